@@ -1,0 +1,1 @@
+# Google Benchmark programs arrive with the issues that name speed targets.

@@ -1,0 +1,14 @@
+#pragma once
+// Each subcommand group registers itself on the app and sets `run` when it is chosen.
+#include <CLI/CLI.hpp>
+#include <functional>
+
+namespace uniwm::cli {
+
+using Action = std::function<void()>;
+
+void add_tokenizer_commands(CLI::App& app, Action& run);
+void add_text_commands(CLI::App& app, Action& run);
+void add_inspect_command(CLI::App& app, Action& run);
+
+}  // namespace uniwm::cli

@@ -1,0 +1,1 @@
+# Node executables (one folder per DDS process) arrive with the distributed-system issue.

@@ -1,0 +1,1 @@
+uniwm_idl_library(uniwm_idl IDLS Tokens.idl)

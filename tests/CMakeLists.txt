@@ -1,0 +1,29 @@
+include(GoogleTest)
+
+# uniwm_test(<name> SOURCES ... LIBS ...): one GoogleTest binary, each test case its own CTest test.
+function(uniwm_test name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE
+    UNIWM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    UNIWM_SAMPLES_DIR="${UNIWM_SAMPLES_DIR}"
+    UNIWM_CLI="$<TARGET_FILE:uniwm>")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+endfunction()
+
+# The real trajectories live next to the checkout (../shared/data/gnm-samples) unless told otherwise.
+set(UNIWM_SAMPLES_DIR "${PROJECT_SOURCE_DIR}/../shared/data/gnm-samples" CACHE PATH "gnm-samples folder")
+
+uniwm_test(worldmodel_tests
+  SOURCES
+    worldmodel/safetensors_test.cpp
+    worldmodel/action_tokenizer_test.cpp
+    worldmodel/vocabulary_test.cpp
+    worldmodel/patch_vq_tokenizer_test.cpp
+    worldmodel/bpe_tokenizer_test.cpp
+  LIBS uniwm_worldmodel)
+
+uniwm_test(idl_tests SOURCES idl/tokens_idl_test.cpp LIBS uniwm_idl)
+uniwm_test(cli_tests SOURCES cli/cli_test.cpp LIBS uniwm_worldmodel)
+add_dependencies(cli_tests uniwm)

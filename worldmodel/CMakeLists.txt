@@ -1,0 +1,13 @@
+add_library(uniwm_worldmodel STATIC
+  action_tokenizer.cpp
+  atomic_write.cpp
+  bpe_tokenizer.cpp
+  dtype.cpp
+  image_io.cpp
+  mapped_file.cpp
+  patch_vq_tokenizer.cpp
+  safetensors.cpp
+  vocabulary.cpp)
+target_include_directories(uniwm_worldmodel PUBLIC ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}/generated)
+target_link_libraries(uniwm_worldmodel PUBLIC Eigen3::Eigen ${OpenCV_LIBS} nlohmann_json::nlohmann_json PRIVATE PkgConfig::PCRE2)
+target_include_directories(uniwm_worldmodel SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
