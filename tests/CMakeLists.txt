@@ -8,9 +8,14 @@ function(uniwm_test name)
   target_compile_definitions(${name} PRIVATE
     UNIWM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     UNIWM_SAMPLES_DIR="${UNIWM_SAMPLES_DIR}"
-    UNIWM_CLI="$<TARGET_FILE:uniwm>")
+    UNIWM_CLI="$<TARGET_FILE:uniwm>"
+    UNIWM_PYTHON="${UNIWM_PYTHON}")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
 endfunction()
+
+# Debian's interpreter, which has python3-numpy, python3-torch and python3-skimage (a pyenv
+# python3 first on PATH would not).
+set(UNIWM_PYTHON "/usr/bin/python3" CACHE FILEPATH "Python with numpy/torch/skimage")
 
 # The real trajectories live next to the checkout (../shared/data/gnm-samples) unless told otherwise.
 set(UNIWM_SAMPLES_DIR "${PROJECT_SOURCE_DIR}/../shared/data/gnm-samples" CACHE PATH "gnm-samples folder")
