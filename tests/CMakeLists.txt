@@ -9,13 +9,17 @@ function(uniwm_test name)
     UNIWM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     UNIWM_SAMPLES_DIR="${UNIWM_SAMPLES_DIR}"
     UNIWM_CLI="$<TARGET_FILE:uniwm>"
-    UNIWM_PYTHON="${UNIWM_PYTHON}")
+    UNIWM_PYTHON="${UNIWM_PYTHON}"
+    UNIWM_NODE_MODULES="${UNIWM_NODE_MODULES}")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
 endfunction()
 
 # Debian's interpreter, which has python3-numpy, python3-torch and python3-skimage (a pyenv
 # python3 first on PATH would not).
 set(UNIWM_PYTHON "/usr/bin/python3" CACHE FILEPATH "Python with numpy/torch/skimage")
+
+# Hugging Face tokenizers for Node.js, the reference for the BPE tests (deploy/test.sh installs it).
+set(UNIWM_NODE_MODULES "${PROJECT_BINARY_DIR}/npm/node_modules" CACHE PATH "node_modules with the tokenizers package")
 
 # The real trajectories live next to the checkout (../shared/data/gnm-samples) unless told otherwise.
 set(UNIWM_SAMPLES_DIR "${PROJECT_SOURCE_DIR}/../shared/data/gnm-samples" CACHE PATH "gnm-samples folder")
