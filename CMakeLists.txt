@@ -15,6 +15,8 @@ option(UNIWM_BUILD_BENCH "Build the Google Benchmark programs" ON)
 option(UNIWM_FUZZ "Build libFuzzer targets (needs clang)" OFF)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+# GCC 12 reports false positives inside Eigen's AVX-512 kernels and libstdc++'s char_traits.
+add_compile_options(-Wno-maybe-uninitialized -Wno-restrict)
 if(UNIWM_NATIVE)
   add_compile_options(-march=native)
 endif()

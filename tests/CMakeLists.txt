@@ -21,8 +21,17 @@ set(UNIWM_PYTHON "/usr/bin/python3" CACHE FILEPATH "Python with numpy/torch/skim
 # Hugging Face tokenizers for Node.js, the reference for the BPE tests (deploy/test.sh installs it).
 set(UNIWM_NODE_MODULES "${PROJECT_BINARY_DIR}/npm/node_modules" CACHE PATH "node_modules with the tokenizers package")
 
-# The real trajectories live next to the checkout (../shared/data/gnm-samples) unless told otherwise.
-set(UNIWM_SAMPLES_DIR "${PROJECT_SOURCE_DIR}/../shared/data/gnm-samples" CACHE PATH "gnm-samples folder")
+# The real trajectories: $UNIWM_SAMPLES_DIR, else shared/ next to the checkout, else the
+# workplace's /work/shared. Tests that need them say so when none is found.
+set(_samples_default "")
+foreach(candidate "$ENV{UNIWM_SAMPLES_DIR}" "${PROJECT_SOURCE_DIR}/../shared/data/gnm-samples"
+                  "${PROJECT_SOURCE_DIR}/shared/data/gnm-samples" "/work/shared/data/gnm-samples")
+  if(candidate AND EXISTS "${candidate}/go_stanford" AND NOT _samples_default)
+    set(_samples_default "${candidate}")
+  endif()
+endforeach()
+set(UNIWM_SAMPLES_DIR "${_samples_default}" CACHE PATH "gnm-samples folder")
+message(STATUS "gnm-samples: ${UNIWM_SAMPLES_DIR}")
 
 uniwm_test(worldmodel_tests
   SOURCES

@@ -159,7 +159,7 @@ TEST(PatchVq, BadInputGivesClearErrors) {
 // evaluated on the other 5 of each, at 64x64 with the default 1024 codes and seed 1.
 TEST(PatchVq, RealDataReconstructionPsnrFloor) {
   const fs::path root = UNIWM_SAMPLES_DIR;
-  if (!fs::exists(root)) GTEST_SKIP() << "no gnm-samples at " << root;
+  if (root.empty() || !fs::exists(root)) GTEST_SKIP() << "no gnm-samples at " << root;
   std::vector<cv::Mat> train, held_out;
   for (const char* dataset : {"go_stanford", "recon", "sacson", "scand", "tartan_drive"}) {
     std::vector<fs::path> trajs;
