@@ -10,5 +10,6 @@ using Action = std::function<void()>;
 void add_tokenizer_commands(CLI::App& app, Action& run);
 void add_text_commands(CLI::App& app, Action& run);
 void add_inspect_command(CLI::App& app, Action& run);
+void add_model_commands(CLI::App& app, Action& run);
 
 }  // namespace uniwm::cli

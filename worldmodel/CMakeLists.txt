@@ -4,10 +4,16 @@ add_library(uniwm_worldmodel STATIC
   bpe_tokenizer.cpp
   dtype.cpp
   image_io.cpp
+  kv_cache.cpp
+  layers.cpp
   mapped_file.cpp
+  model.cpp
+  model_config.cpp
+  parameters.cpp
   patch_vq_tokenizer.cpp
   safetensors.cpp
+  transformer.cpp
   vocabulary.cpp)
 target_include_directories(uniwm_worldmodel PUBLIC ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}/generated)
-target_link_libraries(uniwm_worldmodel PUBLIC Eigen3::Eigen ${OpenCV_LIBS} nlohmann_json::nlohmann_json PRIVATE PkgConfig::PCRE2)
+target_link_libraries(uniwm_worldmodel PUBLIC Eigen3::Eigen ${OpenCV_LIBS} nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX PRIVATE PkgConfig::PCRE2)
 target_include_directories(uniwm_worldmodel SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})

@@ -1,0 +1,75 @@
+// uniwm model init: a model folder with deterministic random weights.
+// uniwm forward: logits of a token sequence, full pass or token by token through the KV cache.
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+
+#include "cli/commands.h"
+#include "cli/io_util.h"
+#include "worldmodel/error.h"
+#include "worldmodel/transformer.h"
+
+namespace uniwm::cli {
+
+void add_model_commands(CLI::App& app, Action& run) {
+  auto* group = app.add_subcommand("model", "Model folders: init");
+  group->require_subcommand(1);
+  {
+    auto* cmd = group->add_subcommand("init", "Write a model folder (config.json, model.safetensors) with random weights");
+    struct Opts {
+      std::string config, out, dtype = "F32";
+      std::uint64_t seed = 0;
+      float std = 0.02f, norm_jitter = 0.0f;
+    };
+    auto o = std::make_shared<Opts>();
+    cmd->add_option("--config", o->config, "Hugging Face style config.json")->required()->check(CLI::ExistingFile);
+    cmd->add_option("--out", o->out, "output folder")->required();
+    cmd->add_option("--seed", o->seed, "random seed")->capture_default_str();
+    cmd->add_option("--init-std", o->std, "standard deviation of the weight matrices")->capture_default_str();
+    cmd->add_option("--norm-jitter", o->norm_jitter, "random spread of norm weights and biases (0: ones, zeros)")->capture_default_str();
+    cmd->add_option("--dtype", o->dtype, "stored dtype: F32, F16 or BF16")->capture_default_str();
+    cmd->callback([&run, o] {
+      run = [o] {
+        const auto dtype = worldmodel::parse_dtype(o->dtype);
+        if (!dtype || !worldmodel::is_floating(*dtype)) throw UsageError("--dtype must be F32, F16 or BF16");
+        worldmodel::Model::random(worldmodel::ModelConfig::load(o->config), o->seed, o->std, o->norm_jitter).save(o->out, *dtype);
+      };
+    });
+  }
+  {
+    auto* cmd = app.add_subcommand("forward", "Write float32 logits [T, vocab] (row-major) for a token sequence");
+    struct Opts {
+      std::string model, tokens, out;
+      bool incremental = false;
+      int threads = 1;
+    };
+    auto o = std::make_shared<Opts>();
+    cmd->add_option("--model", o->model, "model folder")->required();
+    cmd->add_option("--tokens", o->tokens, "comma-separated token ids")->required();
+    cmd->add_option("--out", o->out, "output .f32 file")->required();
+    cmd->add_flag("--incremental", o->incremental, "one token at a time through the KV cache");
+    cmd->add_option("--threads", o->threads, "threads")->capture_default_str();
+    cmd->callback([&run, o] {
+      run = [o] {
+        worldmodel::set_num_threads(o->threads);
+        const auto ids = parse_ids(o->tokens, "--tokens");
+        if (ids.empty()) throw UsageError("--tokens: no ids");
+        const auto model = worldmodel::Model::load(o->model);
+        const worldmodel::Transformer tf(model);
+        worldmodel::KvCache cache(model.config(), static_cast<int>(ids.size()));
+        worldmodel::RowMatrix logits(static_cast<Eigen::Index>(ids.size()), model.config().vocab_size);
+        if (o->incremental) {
+          for (std::size_t t = 0; t < ids.size(); ++t)
+            logits.row(static_cast<Eigen::Index>(t)) = tf.forward(std::span(ids).subspan(t, 1), cache);
+        } else {
+          logits = tf.forward(ids, cache);
+        }
+        std::ofstream out(o->out, std::ios::binary);
+        out.write(reinterpret_cast<const char*>(logits.data()), static_cast<std::streamsize>(sizeof(float) * logits.size()));
+        if (!out) throw Error(o->out + ": cannot write logits");
+      };
+    });
+  }
+}
+
+}  // namespace uniwm::cli

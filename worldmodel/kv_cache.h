@@ -1,0 +1,53 @@
+#pragma once
+// Per-layer keys and values of the tokens seen so far, exactly as attention uses them
+// (after q/k norm and RoPE). Prefill and decode append; truncate rewinds to reuse a prefix.
+#include <vector>
+
+#include "worldmodel/model_config.h"
+#include "worldmodel/parameters.h"
+
+namespace uniwm::worldmodel {
+
+class KvCache {
+ public:
+  KvCache(const ModelConfig& config, int capacity);
+
+  int length() const { return length_; }
+  int capacity() const { return capacity_; }
+  void truncate(int position);  // keeps positions [0, position)
+  void clear() { length_ = 0; }
+
+  RowMatrix& keys(int layer) { return k_.at(layer); }
+  RowMatrix& values(int layer) { return v_.at(layer); }
+  const RowMatrix& keys(int layer) const { return k_.at(layer); }
+  const RowMatrix& values(int layer) const { return v_.at(layer); }
+  void set_length(int length);  // used by the transformer after appending
+
+ private:
+  int capacity_;
+  int length_ = 0;
+  std::vector<RowMatrix> k_, v_;
+};
+
+// K and V rows of one layer: a span of tokens, or a memory bank supplied to attention.
+struct LayerKv {
+  int layer = 0;
+  RowMatrix k;  // [tokens, kv_dim]
+  RowMatrix v;
+};
+
+// Extra keys/values that queries at chosen layers also attend to (the paper's fused memory,
+// Eq. 8-11). By default every query sees them; a query span [query_begin, query_end) of
+// absolute positions restricts that (how the published code applied it).
+struct AttentionMemory {
+  std::vector<LayerKv> layers;
+  int query_begin = 0;
+  int query_end = 1 << 30;
+  const LayerKv* find(int layer) const {
+    for (const auto& l : layers)
+      if (l.layer == layer) return &l;
+    return nullptr;
+  }
+};
+
+}  // namespace uniwm::worldmodel

@@ -1,0 +1,174 @@
+#include "worldmodel/layers.h"
+
+#include <cmath>
+#include <limits>
+
+namespace uniwm::worldmodel {
+
+void linear_forward(const RowMatrix& x, ConstMatrixMap w, RowMatrix& y) { y.noalias() = x * w.transpose(); }
+
+void linear_backward(const RowMatrix& dy, const RowMatrix& x, ConstMatrixMap w, RowMatrix* dx, MatrixMap* dw) {
+  if (dx) dx->noalias() += dy * w;
+  if (dw) dw->noalias() += dy.transpose() * x;
+}
+
+void rmsnorm_forward(const RowMatrix& x, std::span<const float> w, float eps, RowMatrix& y, Vector& rstd) {
+  const Eigen::Index T = x.rows(), H = x.cols();
+  y.resize(T, H);
+  rstd.resize(T);
+  Eigen::Map<const Eigen::RowVectorXf> wv(w.data(), H);
+  for (Eigen::Index t = 0; t < T; ++t) {
+    const double ms = x.row(t).cast<double>().squaredNorm() / static_cast<double>(H);
+    rstd[t] = static_cast<float>(1.0 / std::sqrt(ms + eps));
+    y.row(t) = (x.row(t) * rstd[t]).cwiseProduct(wv);
+  }
+}
+
+void rmsnorm_backward(const RowMatrix& dy, const RowMatrix& x, std::span<const float> w, const Vector& rstd,
+                      RowMatrix& dx, std::span<float> dw) {
+  const Eigen::Index T = x.rows(), H = x.cols();
+  Eigen::Map<const Eigen::RowVectorXf> wv(w.data(), H);
+  Eigen::Map<Eigen::RowVectorXf> dwv(dw.data(), H);
+  for (Eigen::Index t = 0; t < T; ++t) {
+    const float r = rstd[t];
+    dwv += dy.row(t).cwiseProduct(x.row(t)) * r;
+    const Eigen::RowVectorXf g = dy.row(t).cwiseProduct(wv);
+    const float dot = g.dot(x.row(t));
+    dx.row(t) += g * r - x.row(t) * (r * r * r * dot / static_cast<float>(H));
+  }
+}
+
+void headnorm_forward(const RowMatrix& x, int heads, std::span<const float> w, std::span<const float> b, float eps,
+                      RowMatrix& y, RowMatrix& n, RowMatrix& rstd) {
+  const Eigen::Index T = x.rows();
+  const int d = static_cast<int>(x.cols()) / heads;
+  y.resize(T, x.cols());
+  n.resize(T, x.cols());
+  rstd.resize(T, heads);
+  for (Eigen::Index t = 0; t < T; ++t) {
+    for (int h = 0; h < heads; ++h) {
+      const auto xs = x.row(t).segment(h * d, d);
+      const double mean = xs.cast<double>().mean();
+      const double var = (xs.cast<double>().array() - mean).square().mean();
+      const float r = static_cast<float>(1.0 / std::sqrt(var + eps));
+      rstd(t, h) = r;
+      for (int i = 0; i < d; ++i) {
+        const float ni = (xs[i] - static_cast<float>(mean)) * r;
+        n(t, h * d + i) = ni;
+        y(t, h * d + i) = ni * w[h * d + i] + b[h * d + i];
+      }
+    }
+  }
+}
+
+void headnorm_backward(const RowMatrix& dy, const RowMatrix& n, const RowMatrix& rstd, int heads,
+                       std::span<const float> w, RowMatrix& dx, std::span<float> dw, std::span<float> db) {
+  const Eigen::Index T = dy.rows();
+  const int d = static_cast<int>(dy.cols()) / heads;
+  std::vector<float> dn(d);
+  for (Eigen::Index t = 0; t < T; ++t) {
+    for (int h = 0; h < heads; ++h) {
+      float mean_dn = 0.0f, mean_dn_n = 0.0f;
+      for (int i = 0; i < d; ++i) {
+        const int c = h * d + i;
+        db[c] += dy(t, c);
+        dw[c] += dy(t, c) * n(t, c);
+        dn[i] = dy(t, c) * w[c];
+        mean_dn += dn[i];
+        mean_dn_n += dn[i] * n(t, c);
+      }
+      mean_dn /= d;
+      mean_dn_n /= d;
+      const float r = rstd(t, h);
+      for (int i = 0; i < d; ++i) dx(t, h * d + i) += r * (dn[i] - mean_dn - n(t, h * d + i) * mean_dn_n);
+    }
+  }
+}
+
+void rope_apply(RowMatrix& x, int heads, std::span<const int> positions, double theta, bool inverse) {
+  const int d = static_cast<int>(x.cols()) / heads;
+  const int half = d / 2;
+  std::vector<float> cosv(half), sinv(half);
+  for (Eigen::Index t = 0; t < x.rows(); ++t) {
+    for (int i = 0; i < half; ++i) {
+      const double inv_freq = 1.0 / std::pow(theta, (2.0 * i) / d);
+      const double angle = positions[t] * inv_freq;
+      cosv[i] = static_cast<float>(std::cos(angle));
+      sinv[i] = static_cast<float>(inverse ? -std::sin(angle) : std::sin(angle));
+    }
+    float* row = x.row(t).data();
+    for (int h = 0; h < heads; ++h) {
+      float* v = row + h * d;
+      for (int i = 0; i < half; ++i) {
+        const float a = v[i], b = v[i + half];
+        v[i] = a * cosv[i] - b * sinv[i];
+        v[i + half] = b * cosv[i] + a * sinv[i];
+      }
+    }
+  }
+}
+
+namespace {
+inline float sigmoid(float x) { return 1.0f / (1.0f + std::exp(-x)); }
+}  // namespace
+
+void swiglu_forward(const RowMatrix& g, const RowMatrix& u, RowMatrix& a) {
+  a.resize(g.rows(), g.cols());
+  const float* gp = g.data();
+  const float* up = u.data();
+  float* ap = a.data();
+  for (Eigen::Index i = 0; i < g.size(); ++i) ap[i] = gp[i] * sigmoid(gp[i]) * up[i];
+}
+
+void swiglu_backward(const RowMatrix& da, const RowMatrix& g, const RowMatrix& u, RowMatrix& dg, RowMatrix& du) {
+  for (Eigen::Index i = 0; i < g.size(); ++i) {
+    const float x = g.data()[i], s = sigmoid(x);
+    const float silu = x * s;
+    du.data()[i] += da.data()[i] * silu;
+    dg.data()[i] += da.data()[i] * u.data()[i] * s * (1.0f + x * (1.0f - s));
+  }
+}
+
+void attention_forward(const RowMatrix& q, const RowMatrix& k, const RowMatrix& v, int heads, int kv_heads,
+                       RowMatrix& out, std::vector<RowMatrix>& p) {
+  const Eigen::Index T = q.rows();
+  const int d = static_cast<int>(q.cols()) / heads;
+  const int group = heads / kv_heads;
+  const float scale = 1.0f / std::sqrt(static_cast<float>(d));
+  out.resize(T, q.cols());
+  p.resize(heads);
+  for (int h = 0; h < heads; ++h) {
+    const int g = h / group;
+    RowMatrix s = (q.middleCols(h * d, d) * k.middleCols(g * d, d).transpose()) * scale;
+    for (Eigen::Index i = 0; i < T; ++i) {
+      const float m = s.row(i).head(i + 1).maxCoeff();
+      float sum = 0.0f;
+      for (Eigen::Index j = 0; j <= i; ++j) sum += (s(i, j) = std::exp(s(i, j) - m));
+      s.row(i).head(i + 1) /= sum;
+      s.row(i).tail(T - i - 1).setZero();
+    }
+    out.middleCols(h * d, d).noalias() = s * v.middleCols(g * d, d);
+    p[h] = std::move(s);
+  }
+}
+
+void attention_backward(const RowMatrix& dout, const RowMatrix& q, const RowMatrix& k, const RowMatrix& v, int heads,
+                        int kv_heads, const std::vector<RowMatrix>& p, RowMatrix& dq, RowMatrix& dk, RowMatrix& dv) {
+  const int d = static_cast<int>(q.cols()) / heads;
+  const int group = heads / kv_heads;
+  const float scale = 1.0f / std::sqrt(static_cast<float>(d));
+  for (int h = 0; h < heads; ++h) {
+    const int g = h / group;
+    const RowMatrix& P = p[h];
+    const auto dO = dout.middleCols(h * d, d);
+    dv.middleCols(g * d, d).noalias() += P.transpose() * dO;
+    RowMatrix dP = dO * v.middleCols(g * d, d).transpose();
+    // dS = P * (dP - rowsum(dP * P)); masked entries have P = 0.
+    const Eigen::VectorXf rows = dP.cwiseProduct(P).rowwise().sum();
+    RowMatrix dS = P.cwiseProduct(dP.colwise() - rows) * scale;
+    dq.middleCols(h * d, d).noalias() += dS * k.middleCols(g * d, d);
+    dk.middleCols(g * d, d).noalias() += dS.transpose() * q.middleCols(h * d, d);
+  }
+}
+
+}  // namespace uniwm::worldmodel

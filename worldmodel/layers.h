@@ -1,0 +1,46 @@
+#pragma once
+// The transformer's building blocks, each forward beside its backward (llm.c style). Rows are
+// tokens; matrices are row-major floats. Backward functions add into their gradient outputs.
+#include <Eigen/Core>
+#include <span>
+#include <vector>
+
+#include "worldmodel/parameters.h"
+
+namespace uniwm::worldmodel {
+
+using Vector = Eigen::VectorXf;
+
+// y = x W^T for a weight W [out, in].
+void linear_forward(const RowMatrix& x, ConstMatrixMap w, RowMatrix& y);
+// dx += dy W (when dx is given), dW += dy^T x (when dw is given).
+void linear_backward(const RowMatrix& dy, const RowMatrix& x, ConstMatrixMap w, RowMatrix* dx, MatrixMap* dw);
+
+// RMSNorm over each row: y = x / sqrt(mean(x^2) + eps) * w. rstd: one per row.
+void rmsnorm_forward(const RowMatrix& x, std::span<const float> w, float eps, RowMatrix& y, Vector& rstd);
+void rmsnorm_backward(const RowMatrix& dy, const RowMatrix& x, std::span<const float> w, const Vector& rstd,
+                      RowMatrix& dx, std::span<float> dw);
+
+// LayerNorm over each head's slice (head_dim) without built-in affine, then the per-head affine
+// y = n * w[h] + b[h] of Chameleon's q/k norm. n and rstd ([T, heads]) are kept for backward.
+void headnorm_forward(const RowMatrix& x, int heads, std::span<const float> w, std::span<const float> b, float eps,
+                      RowMatrix& y, RowMatrix& n, RowMatrix& rstd);
+void headnorm_backward(const RowMatrix& dy, const RowMatrix& n, const RowMatrix& rstd, int heads,
+                       std::span<const float> w, RowMatrix& dx, std::span<float> dw, std::span<float> db);
+
+// Rotate-half RoPE on every head of x in place, token t at positions[t]. inverse = true applies
+// the transpose (its own backward).
+void rope_apply(RowMatrix& x, int heads, std::span<const int> positions, double theta, bool inverse = false);
+
+// a = silu(g) * u.
+void swiglu_forward(const RowMatrix& g, const RowMatrix& u, RowMatrix& a);
+void swiglu_backward(const RowMatrix& da, const RowMatrix& g, const RowMatrix& u, RowMatrix& dg, RowMatrix& du);
+
+// Causal self-attention of a full sequence with grouped-query heads. p keeps the softmax
+// probabilities ([heads] x [T, T]) for backward.
+void attention_forward(const RowMatrix& q, const RowMatrix& k, const RowMatrix& v, int heads, int kv_heads,
+                       RowMatrix& out, std::vector<RowMatrix>& p);
+void attention_backward(const RowMatrix& dout, const RowMatrix& q, const RowMatrix& k, const RowMatrix& v, int heads,
+                        int kv_heads, const std::vector<RowMatrix>& p, RowMatrix& dq, RowMatrix& dk, RowMatrix& dv);
+
+}  // namespace uniwm::worldmodel
