@@ -40,8 +40,10 @@ uniwm_test(worldmodel_tests
     worldmodel/vocabulary_test.cpp
     worldmodel/patch_vq_tokenizer_test.cpp
     worldmodel/bpe_tokenizer_test.cpp
+    worldmodel/transformer_test.cpp
   LIBS uniwm_worldmodel)
 
 uniwm_test(idl_tests SOURCES idl/tokens_idl_test.cpp LIBS uniwm_idl)
 uniwm_test(cli_tests SOURCES cli/cli_test.cpp LIBS uniwm_worldmodel)
 add_dependencies(cli_tests uniwm)
+add_dependencies(worldmodel_tests uniwm)

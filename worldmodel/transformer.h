@@ -31,9 +31,12 @@ class Transformer {
   // (after q/k norm and RoPE): the paper's intra-step memory extraction (Eq. 7).
   std::vector<LayerKv> span_kv(const KvCache& cache, std::span<const int> layers, int begin, int end) const;
 
- private:
+  // Attention of queries q (positions first ..) over the cached keys/values of `layer` and,
+  // when given, that layer's memory. Public so tests can check it against a direct computation.
   void attend(int layer, const RowMatrix& q, const KvCache& cache, int first, const AttentionMemory* memory,
               RowMatrix& out) const;
+
+ private:
   const Model& model_;
 };
 

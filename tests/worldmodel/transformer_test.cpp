@@ -1,0 +1,268 @@
+#include "worldmodel/transformer.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <random>
+
+#include "../test_util.h"
+#include "worldmodel/error.h"
+#include "worldmodel/safetensors.h"
+
+namespace uniwm::worldmodel {
+namespace {
+
+ModelConfig tiny(bool swin = false, int kv_heads = 2) {
+  ModelConfig c;
+  c.vocab_size = 97;
+  c.hidden_size = 32;
+  c.intermediate_size = 48;
+  c.num_hidden_layers = 3;
+  c.num_attention_heads = 4;
+  c.num_key_value_heads = kv_heads;
+  c.max_position_embeddings = 64;
+  c.swin_norm = swin;
+  return c;
+}
+
+const std::vector<int> kTokens = {0, 17, 5, 3, 96, 44, 2, 2, 1, 60, 61, 7};
+
+RowMatrix full_logits(const Model& m, std::span<const int> tokens) {
+  KvCache cache(m.config(), 64);
+  return Transformer(m).forward(tokens, cache);
+}
+
+// The PyTorch reference (tests/worldmodel/chameleon_reference.py) agrees with `uniwm forward`,
+// full and incremental, for pre-norm and swin-norm blocks, MHA and GQA, F32 and BF16 storage.
+TEST(Transformer, MatchesTheIndependentPyTorchReference) {
+  test::TempDir dir;
+  std::string tokens;
+  for (std::size_t i = 0; i < kTokens.size(); ++i) tokens += (i ? "," : "") + std::to_string(kTokens[i]);
+  const std::string ref = std::string(UNIWM_PYTHON) + " " + UNIWM_SOURCE_DIR + "/tests/worldmodel/chameleon_reference.py ";
+  struct Case { bool swin; int kv; DType dtype; };
+  for (const Case& c : {Case{false, 4, DType::F32}, Case{false, 2, DType::F32}, Case{true, 2, DType::F32}, Case{false, 1, DType::BF16}}) {
+    SCOPED_TRACE("swin " + std::to_string(c.swin) + " kv " + std::to_string(c.kv) + " " + std::string(dtype_name(c.dtype)));
+    const auto model_dir = dir / "model";
+    Model::random(tiny(c.swin, c.kv), 5, 0.3f, 0.5f).save(model_dir, c.dtype);
+    for (const char* mode : {"", " --incremental"}) {
+      const auto logits = (dir / "logits.f32").string();
+      auto r = test::run_command(std::string(UNIWM_CLI) + " forward --model " + model_dir.string() + " --tokens " + tokens +
+                                 " --out " + logits + mode + " 2>&1");
+      ASSERT_EQ(r.exit_code, 0) << r.out;
+      r = test::run_command(ref + model_dir.string() + " " + tokens + " " + logits + " 1e-4 2>&1");
+      EXPECT_EQ(r.exit_code, 0) << mode << ": " << r.out;
+      EXPECT_NE(r.out.find("max_abs_diff"), std::string::npos) << r.out;
+    }
+  }
+}
+
+TEST(Transformer, IncrementalDecodeMatchesFullPass) {
+  const Model m = Model::random(tiny(), 3, 0.3f, 0.5f);
+  const RowMatrix full = full_logits(m, kTokens);
+  KvCache cache(m.config(), 64);
+  const Transformer tf(m);
+  // Prefill 5, then one by one.
+  RowMatrix first = tf.forward(std::span(kTokens).first(5), cache);
+  EXPECT_LT((first - full.topRows(5)).cwiseAbs().maxCoeff(), 1e-4);
+  for (std::size_t t = 5; t < kTokens.size(); ++t) {
+    const RowMatrix row = tf.forward(std::span(kTokens).subspan(t, 1), cache, nullptr, true);
+    EXPECT_LT((row - full.row(t)).cwiseAbs().maxCoeff(), 1e-4) << t;
+  }
+  EXPECT_EQ(cache.length(), static_cast<int>(kTokens.size()));
+}
+
+TEST(Transformer, TruncateReusesAPrefix) {
+  const Model m = Model::random(tiny(), 4, 0.3f, 0.5f);
+  const Transformer tf(m);
+  KvCache cache(m.config(), 64);
+  tf.forward(std::vector<int>{1, 2, 3, 4, 5, 6}, cache);
+  cache.truncate(3);
+  const RowMatrix reused = tf.forward(std::vector<int>{9, 8}, cache);
+  const RowMatrix fresh = full_logits(m, std::vector<int>{1, 2, 3, 9, 8});
+  EXPECT_LT((reused - fresh.bottomRows(2)).cwiseAbs().maxCoeff(), 1e-5);
+  EXPECT_THROW(cache.truncate(6), Error);
+}
+
+TEST(Transformer, SpanKvIsWhatAttentionUsed) {
+  const Model m = Model::random(tiny(), 6, 0.3f, 0.5f);
+  const Transformer tf(m);
+  KvCache cache(m.config(), 64);
+  tf.forward(kTokens, cache);
+  const std::vector<int> layers{0, 2};
+  const auto kv = tf.span_kv(cache, layers, 3, 7);
+  ASSERT_EQ(kv.size(), 2u);
+  EXPECT_EQ(kv[1].layer, 2);
+  EXPECT_EQ(kv[0].k.rows(), 4);
+  EXPECT_EQ(kv[0].k.cols(), m.config().kv_dim());
+  EXPECT_EQ(kv[1].v.row(0), cache.values(2).row(3));
+  // Causality: the K of positions 3..6 do not depend on later tokens.
+  KvCache other(m.config(), 64);
+  std::vector<int> changed = kTokens;
+  changed.back() = 50;
+  tf.forward(changed, other);
+  EXPECT_EQ(tf.span_kv(other, layers, 3, 7)[0].k, kv[0].k);
+  // Layer 0 keys are k_norm + RoPE of the projected embeddings: RoPE preserves each head's norm.
+  EXPECT_THROW_WITH(tf.span_kv(cache, layers, 5, 20), Error, "outside the cached");
+  EXPECT_THROW_WITH(tf.span_kv(cache, std::vector<int>{3}, 0, 1), Error, "layer 3");
+}
+
+TEST(Transformer, EmptyMemoryIsBitIdenticalToThePlainPass) {
+  const Model m = Model::random(tiny(), 7, 0.3f, 0.5f);
+  const RowMatrix plain = full_logits(m, kTokens);
+  AttentionMemory memory;
+  memory.layers.push_back({1, RowMatrix(0, m.config().kv_dim()), RowMatrix(0, m.config().kv_dim())});
+  KvCache cache(m.config(), 64);
+  const RowMatrix with = Transformer(m).forward(kTokens, cache, &memory);
+  EXPECT_TRUE((with.array() == plain.array()).all());
+}
+
+// attend() against a direct double-precision computation of softmax(q [K_mem; K]^T / sqrt(d)) [V_mem; V].
+TEST(Transformer, MemoryAttentionMatchesADirectComputation) {
+  const ModelConfig c = tiny(false, 2);
+  const Model m = Model::random(c, 8, 0.3f, 0.5f);
+  const Transformer tf(m);
+  const int first = 4, T = 3, M = 5, d = c.head_dim();
+  std::mt19937 rng(1);
+  std::normal_distribution<float> n(0.0f, 1.0f);
+  auto randm = [&](int r, int cols) {
+    RowMatrix x(r, cols);
+    for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = n(rng);
+    return x;
+  };
+  KvCache cache(c, 16);
+  cache.keys(1).topRows(first + T) = randm(first + T, c.kv_dim());
+  cache.values(1).topRows(first + T) = randm(first + T, c.kv_dim());
+  const RowMatrix q = randm(T, c.hidden_size);
+  AttentionMemory memory;
+  memory.layers.push_back({1, randm(M, c.kv_dim()), randm(M, c.kv_dim())});
+  for (int restrict_span : {0, 1}) {
+    memory.query_begin = restrict_span ? first + 1 : 0;
+    memory.query_end = restrict_span ? first + 2 : 1 << 30;
+    RowMatrix out;
+    tf.attend(1, q, cache, first, &memory, out);
+    for (int i = 0; i < T; ++i) {
+      const bool sees = (first + i) >= memory.query_begin && (first + i) < memory.query_end;
+      for (int h = 0; h < c.num_attention_heads; ++h) {
+        const int g = h / (c.num_attention_heads / c.num_key_value_heads);
+        std::vector<double> s;
+        std::vector<const float*> vals;
+        auto add = [&](const RowMatrix& K, const RowMatrix& V, int row) {
+          double dot = 0;
+          for (int e = 0; e < d; ++e) dot += double(q(i, h * d + e)) * K(row, g * d + e);
+          s.push_back(dot / std::sqrt(double(d)));
+          vals.push_back(&V(row, g * d));
+        };
+        if (sees)
+          for (int j = 0; j < M; ++j) add(memory.layers[0].k, memory.layers[0].v, j);
+        for (int j = 0; j <= first + i; ++j) add(cache.keys(1), cache.values(1), j);
+        const double mx = *std::max_element(s.begin(), s.end());
+        double z = 0;
+        for (auto& x : s) z += (x = std::exp(x - mx));
+        for (int e = 0; e < d; ++e) {
+          double o = 0;
+          for (std::size_t j = 0; j < s.size(); ++j) o += s[j] / z * vals[j][e];
+          EXPECT_NEAR(out(i, h * d + e), o, 1e-5) << "query " << i << " head " << h << " restrict " << restrict_span;
+        }
+      }
+    }
+  }
+  // Memory of the wrong width is an error naming the layer.
+  memory.layers[0].k = randm(M, c.kv_dim() + 1);
+  RowMatrix out;
+  EXPECT_THROW_WITH(tf.attend(1, q, cache, first, &memory, out), Error, "layer 1");
+}
+
+TEST(Transformer, MemoryChangesOnlyWhatItShould) {
+  const Model m = Model::random(tiny(), 9, 0.3f, 0.5f);
+  const Transformer tf(m);
+  KvCache src(m.config(), 64);
+  tf.forward(std::vector<int>{30, 31, 32, 33}, src);
+  AttentionMemory memory{tf.span_kv(src, std::vector<int>{0, 2}, 0, 4)};
+  memory.query_begin = 5;  // only queries at positions >= 5 see it
+  KvCache cache(m.config(), 64);
+  const RowMatrix with = tf.forward(kTokens, cache, &memory);
+  const RowMatrix plain = full_logits(m, kTokens);
+  EXPECT_TRUE((with.topRows(5).array() == plain.topRows(5).array()).all());
+  EXPECT_GT((with.bottomRows(7) - plain.bottomRows(7)).cwiseAbs().maxCoeff(), 1e-4);
+}
+
+TEST(Transformer, SameThreadCountSameBits) {
+  const Model m = Model::random(tiny(), 10, 0.3f, 0.5f);
+  for (int threads : {1, 2}) {
+    set_num_threads(threads);
+    const RowMatrix a = full_logits(m, kTokens);
+    const RowMatrix b = full_logits(m, kTokens);
+    EXPECT_TRUE((a.array() == b.array()).all()) << threads;
+  }
+  set_num_threads(1);
+}
+
+TEST(Transformer, BadInputNamesTheTensorOrPosition) {
+  test::TempDir dir;
+  const Model m = Model::random(tiny(), 11);
+  const Transformer tf(m);
+  KvCache cache(m.config(), 8);
+  EXPECT_THROW_WITH(tf.forward(std::vector<int>{1, 97}, cache), Error, "token id 97 at position 1");
+  EXPECT_THROW_WITH(tf.forward(std::vector<int>{1, -3}, cache), Error, "token id -3");
+  EXPECT_THROW_WITH(tf.forward(std::vector<int>(9, 1), cache), Error, "exceeds the context");
+  EXPECT_EQ(cache.length(), 0);
+
+  m.save(dir / "good");
+  const auto weights = dir / "good" / "model.safetensors";
+  auto rewrite = [&](const std::string& folder, auto edit) {
+    const SafetensorsFile src(weights);
+    SafetensorsWriter w;
+    for (const auto& t : src.tensors()) edit(w, t, src.read_f32(t.name));
+    std::filesystem::create_directories(dir / folder);
+    std::filesystem::copy_file(dir / "good" / "config.json", dir / folder / "config.json");
+    w.write(dir / folder / "model.safetensors");
+  };
+  const std::string victim = "model.layers.1.self_attn.k_norm.bias";
+  rewrite("missing", [&](SafetensorsWriter& w, const TensorInfo& t, const std::vector<float>& v) {
+    if (t.name != victim) w.add_f32(t.name, t.shape, v);
+  });
+  EXPECT_THROW_WITH(Model::load(dir / "missing"), Error, "'" + victim + "' is missing");
+  rewrite("shape", [&](SafetensorsWriter& w, const TensorInfo& t, const std::vector<float>& v) {
+    w.add_f32(t.name, t.name == victim ? std::vector<std::int64_t>{1, static_cast<std::int64_t>(v.size())} : t.shape, v);
+  });
+  EXPECT_THROW_WITH(Model::load(dir / "shape"), Error, "'" + victim + "' has shape [1, 16], expected [2, 8]");
+  rewrite("dtype", [&](SafetensorsWriter& w, const TensorInfo& t, const std::vector<float>& v) {
+    if (t.name == victim) w.add_i32(t.name, t.shape, std::vector<std::int32_t>(v.size(), 0));
+    else w.add_f32(t.name, t.shape, v);
+  });
+  EXPECT_THROW_WITH(Model::load(dir / "dtype"), Error, "'" + victim + "' has dtype I32");
+  rewrite("nan", [&](SafetensorsWriter& w, const TensorInfo& t, std::vector<float> v) {
+    if (t.name == "lm_head.weight") v[5] = std::nanf("");
+    w.add_f32(t.name, t.shape, v);
+  });
+  EXPECT_THROW_WITH(Model::load(dir / "nan"), Error, "'lm_head.weight' holds a non-finite value at element 5");
+  std::filesystem::create_directories(dir / "noweights");
+  std::filesystem::copy_file(dir / "good" / "config.json", dir / "noweights" / "config.json");
+  EXPECT_THROW_WITH(Model::load(dir / "noweights"), Error, "no model.safetensors");
+  EXPECT_NO_THROW(Model::load(dir / "good"));
+}
+
+TEST(ModelConfig, JsonRoundTripAndValidation) {
+  test::TempDir dir;
+  const ModelConfig c = tiny(true, 2);
+  c.save(dir / "config.json");
+  const ModelConfig back = ModelConfig::load(dir / "config.json");
+  EXPECT_EQ(back.to_json(), c.to_json());
+  auto j = c.to_json();
+  j["hidden_size"] = 30;
+  EXPECT_THROW_WITH(ModelConfig::from_json(j, "config.json"), Error, "not divisible");
+  j = c.to_json();
+  j.erase("num_hidden_layers");
+  EXPECT_THROW_WITH(ModelConfig::from_json(j, "config.json"), Error, "'num_hidden_layers' is missing");
+  j = c.to_json();
+  j["num_key_value_heads"] = 3;
+  EXPECT_THROW_WITH(ModelConfig::from_json(j, "config.json"), Error, "num_key_value_heads");
+  j = c.to_json();
+  j["swin_norm"] = "yes";
+  EXPECT_THROW_WITH(ModelConfig::from_json(j, "config.json"), Error, "'swin_norm'");
+}
+
+}  // namespace
+}  // namespace uniwm::worldmodel
