@@ -41,6 +41,7 @@ uniwm_test(worldmodel_tests
     worldmodel/patch_vq_tokenizer_test.cpp
     worldmodel/bpe_tokenizer_test.cpp
     worldmodel/transformer_test.cpp
+    worldmodel/generation_test.cpp
   LIBS uniwm_worldmodel)
 
 uniwm_test(idl_tests SOURCES idl/tokens_idl_test.cpp LIBS uniwm_idl)

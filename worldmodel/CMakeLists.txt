@@ -3,6 +3,7 @@ add_library(uniwm_worldmodel STATIC
   atomic_write.cpp
   bpe_tokenizer.cpp
   dtype.cpp
+  generation.cpp
   image_io.cpp
   kv_cache.cpp
   layers.cpp

@@ -1,0 +1,135 @@
+#include "worldmodel/generation.h"
+
+#include <gtest/gtest.h>
+
+#include <set>
+
+#include "../test_util.h"
+#include "worldmodel/error.h"
+
+namespace uniwm::worldmodel {
+namespace {
+
+struct Fixture {
+  Vocabulary vocab;
+  Model model;
+  Fixture() : vocab(make_vocab()), model(Model::random(config_for(vocab), 21, 0.5f, 0.3f)) {}
+  static Vocabulary make_vocab() {
+    ActionBinConfig a;
+    a.dims = {{"dx", 0.1}, {"dy", 0.1}, {"dyaw", 0.2}};
+    return Vocabulary::compose(20, 16, a);
+  }
+  static ModelConfig config_for(const Vocabulary& v) {
+    ModelConfig c;
+    c.vocab_size = v.size();
+    c.hidden_size = 32;
+    c.intermediate_size = 64;
+    c.num_hidden_layers = 2;
+    c.num_attention_heads = 4;
+    c.num_key_value_heads = 4;
+    c.max_position_embeddings = 128;
+    return c;
+  }
+};
+
+const std::vector<int> kPrompt = {0, 9, 10, 11, 12};
+
+TEST(Generation, GreedyFollowsTheArgmaxOfTheFullPass) {
+  Fixture f;
+  const Transformer tf(f.model);
+  KvCache cache(f.model.config(), 128);
+  Sampler greedy(SamplingParams{});
+  const auto out = generate(tf, cache, kPrompt, FreeConstraint(6, {}), greedy);
+  ASSERT_EQ(out.size(), 6u);
+  std::vector<int> seq = kPrompt;
+  for (int id : out) {
+    KvCache fresh(f.model.config(), 128);
+    const RowMatrix logits = tf.forward(seq, fresh);
+    Eigen::Index best;
+    logits.row(logits.rows() - 1).maxCoeff(&best);
+    EXPECT_EQ(id, best);
+    seq.push_back(id);
+  }
+  EXPECT_EQ(cache.length(), static_cast<int>(kPrompt.size() + out.size()));
+}
+
+TEST(Generation, SeededSamplingIsDeterministic) {
+  Fixture f;
+  const Transformer tf(f.model);
+  auto run = [&](SamplingParams p) {
+    KvCache cache(f.model.config(), 128);
+    Sampler s(p);
+    return generate(tf, cache, kPrompt, FreeConstraint(20, {}), s);
+  };
+  const SamplingParams hot{1.5f, 0, 1.0f, 7};
+  EXPECT_EQ(run(hot), run(hot));
+  SamplingParams other = hot;
+  other.seed = 8;
+  EXPECT_NE(run(hot), run(other));
+  // top-k 1 and a tiny top-p both reduce to greedy.
+  const auto greedy = run(SamplingParams{});
+  EXPECT_EQ(run(SamplingParams{1.0f, 1, 1.0f, 3}), greedy);
+  EXPECT_EQ(run(SamplingParams{1.0f, 0, 1e-6f, 3}), greedy);
+}
+
+TEST(Generation, TopKAndTopPRestrictTheCandidates) {
+  // Logits 4 > 3 > 2 > 1 > ...: top-k 2 only ever yields ids 0 or 1.
+  std::vector<float> logits = {4.0f, 3.0f, 2.0f, 1.0f, 0.0f, -1.0f};
+  Sampler k2(SamplingParams{5.0f, 2, 1.0f, 1});
+  std::set<int> seen;
+  for (int i = 0; i < 500; ++i) seen.insert(k2.sample(logits, AllowedIds::any()));
+  EXPECT_EQ(seen, (std::set<int>{0, 1}));
+  // With temperature 1 the top two hold 0.64 + 0.24 of the mass: top-p 0.8 keeps both, no more.
+  Sampler p8(SamplingParams{1.0f, 0, 0.8f, 2});
+  seen.clear();
+  for (int i = 0; i < 500; ++i) seen.insert(p8.sample(logits, AllowedIds::any()));
+  EXPECT_EQ(seen, (std::set<int>{0, 1}));
+  // Allowed ids win over the logits.
+  Sampler g(SamplingParams{});
+  EXPECT_EQ(g.sample(logits, AllowedIds().add(Segment{3, 3})), 3);
+  EXPECT_THROW_WITH(g.sample(logits, AllowedIds().add(Segment{10, 2})), Error, "no allowed id");
+  logits[1] = std::nanf("");
+  EXPECT_THROW_WITH(g.sample(logits, AllowedIds::any()), Error, "id 1 is not finite");
+}
+
+TEST(Generation, ActionSubstepEmitsOneBinPerDimensionOrStop) {
+  Fixture f;
+  const Transformer tf(f.model);
+  for (std::uint64_t seed = 0; seed < 20; ++seed) {
+    KvCache cache(f.model.config(), 128);
+    Sampler s(SamplingParams{3.0f, 0, 1.0f, seed});
+    const auto out = generate(tf, cache, kPrompt, ActionConstraint(f.vocab), s);
+    if (out.size() == 1) {
+      EXPECT_EQ(out[0], f.vocab.stop());
+      continue;
+    }
+    ASSERT_EQ(out.size(), 3u);
+    for (int d = 0; d < 3; ++d) {
+      EXPECT_TRUE(f.vocab.action_dim(d).contains(out[d])) << "seed " << seed << " dim " << d;
+      EXPECT_EQ(f.vocab.action_bin(out[d]).dim, d);
+    }
+  }
+}
+
+TEST(Generation, ImageSubstepEmitsExactlyNCodesBetweenMarkers) {
+  Fixture f;
+  const Transformer tf(f.model);
+  KvCache cache(f.model.config(), 128);
+  Sampler s(SamplingParams{2.0f, 0, 1.0f, 5});
+  const auto out = generate(tf, cache, kPrompt, ImageConstraint(f.vocab, 16), s);
+  ASSERT_EQ(out.size(), 18u);
+  EXPECT_EQ(out.front(), f.vocab.begin_image());
+  EXPECT_EQ(out.back(), f.vocab.end_image());
+  for (int i = 1; i <= 16; ++i) EXPECT_EQ(f.vocab.kind(out[i]), TokenKind::Image) << i;
+}
+
+TEST(Generation, EmptyPromptIsAnError) {
+  Fixture f;
+  const Transformer tf(f.model);
+  KvCache cache(f.model.config(), 128);
+  Sampler s(SamplingParams{});
+  EXPECT_THROW_WITH(generate(tf, cache, std::vector<int>{}, FreeConstraint(3, {}), s), Error, "prompt");
+}
+
+}  // namespace
+}  // namespace uniwm::worldmodel

@@ -1,0 +1,113 @@
+#include "worldmodel/generation.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numeric>
+
+#include "worldmodel/error.h"
+
+namespace uniwm::worldmodel {
+
+bool AllowedIds::allows(int id) const {
+  if (ranges_.empty()) return true;
+  for (const auto& r : ranges_)
+    if (r.contains(id)) return true;
+  return false;
+}
+
+AllowedIds ActionConstraint::allowed(std::span<const int> generated) const {
+  AllowedIds a;
+  const int i = static_cast<int>(generated.size());
+  a.add(vocab_.action_dim(i));
+  if (i == 0) a.add(vocab_.stop());
+  return a;
+}
+
+bool ActionConstraint::done(std::span<const int> generated) const {
+  if (!generated.empty() && generated[0] == vocab_.stop()) return true;
+  return static_cast<int>(generated.size()) >= vocab_.actions().dims();
+}
+
+AllowedIds ImageConstraint::allowed(std::span<const int> generated) const {
+  const int i = static_cast<int>(generated.size());
+  AllowedIds a;
+  if (i == 0) a.add(vocab_.begin_image());
+  else if (i <= n_) a.add(vocab_.image());
+  else a.add(vocab_.end_image());
+  return a;
+}
+
+bool ImageConstraint::done(std::span<const int> generated) const {
+  return static_cast<int>(generated.size()) >= n_ + 2;
+}
+
+bool FreeConstraint::done(std::span<const int> generated) const {
+  if (static_cast<int>(generated.size()) >= max_new_) return true;
+  return !generated.empty() && std::find(stop_.begin(), stop_.end(), generated.back()) != stop_.end();
+}
+
+int Sampler::sample(std::span<const float> logits, const AllowedIds& allowed) {
+  const int V = static_cast<int>(logits.size());
+  std::vector<int> candidates;
+  if (allowed.unrestricted()) {
+    candidates.resize(V);
+    std::iota(candidates.begin(), candidates.end(), 0);
+  } else {
+    for (const auto& r : allowed.ranges())
+      for (int id = std::max(r.offset, 0); id < std::min(r.offset + r.size, V); ++id) candidates.push_back(id);
+    std::sort(candidates.begin(), candidates.end());
+    candidates.erase(std::unique(candidates.begin(), candidates.end()), candidates.end());
+  }
+  if (candidates.empty()) throw Error("sampler: no allowed id within the vocabulary of " + std::to_string(V));
+  for (int id : candidates)
+    if (!std::isfinite(logits[id])) throw Error("sampler: logit of id " + std::to_string(id) + " is not finite");
+  if (params_.temperature <= 0.0f) {
+    int best = candidates[0];
+    for (int id : candidates)
+      if (logits[id] > logits[best]) best = id;
+    return best;
+  }
+  // Highest first; ties keep the lower id first so that the order is deterministic.
+  std::stable_sort(candidates.begin(), candidates.end(), [&](int a, int b) { return logits[a] > logits[b]; });
+  if (params_.top_k > 0 && static_cast<int>(candidates.size()) > params_.top_k) candidates.resize(params_.top_k);
+  std::vector<double> p(candidates.size());
+  const double mx = logits[candidates[0]];
+  double z = 0.0;
+  for (std::size_t i = 0; i < candidates.size(); ++i) z += (p[i] = std::exp((logits[candidates[i]] - mx) / params_.temperature));
+  for (auto& x : p) x /= z;
+  if (params_.top_p < 1.0f) {
+    double cum = 0.0;
+    std::size_t keep = 0;
+    while (keep < p.size() && cum < params_.top_p) cum += p[keep++];
+    keep = std::max<std::size_t>(keep, 1);
+    p.resize(keep);
+    candidates.resize(keep);
+    for (auto& x : p) x /= cum;
+  }
+  const double u = std::uniform_real_distribution<double>(0.0, 1.0)(rng_);
+  double cum = 0.0;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    cum += p[i];
+    if (u < cum) return candidates[i];
+  }
+  return candidates.back();
+}
+
+std::vector<int> generate(const Transformer& model, KvCache& cache, std::span<const int> prompt,
+                          const DecodingConstraint& constraint, Sampler& sampler, const AttentionMemory* memory,
+                          int max_new) {
+  if (prompt.empty()) throw Error("generate: a prompt is required to obtain the next-token logits");
+  std::vector<int> out;
+  RowMatrix logits = model.forward(prompt, cache, memory, true);
+  while (static_cast<int>(out.size()) < max_new) {
+    const int id = sampler.sample({logits.data(), static_cast<std::size_t>(logits.cols())}, constraint.allowed(out));
+    out.push_back(id);
+    const bool finished = constraint.done(out);
+    logits = model.forward(std::span<const int>(&out.back(), 1), cache, memory, true);
+    if (finished) break;
+  }
+  return out;
+}
+
+}  // namespace uniwm::worldmodel

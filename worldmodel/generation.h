@@ -1,0 +1,98 @@
+#pragma once
+// Autoregressive generation: greedy, temperature, top-k and top-p sampling (seeded), with
+// constrained decoding by allowed-id sets per generated position.
+#include <cstdint>
+#include <random>
+#include <span>
+#include <vector>
+
+#include "worldmodel/transformer.h"
+#include "worldmodel/vocabulary.h"
+
+namespace uniwm::worldmodel {
+
+struct SamplingParams {
+  float temperature = 0.0f;  // <= 0: greedy
+  int top_k = 0;             // 0: off
+  float top_p = 1.0f;        // 1: off
+  std::uint64_t seed = 0;
+};
+
+// A union of id ranges; empty means every id.
+class AllowedIds {
+ public:
+  static AllowedIds any() { return {}; }
+  AllowedIds& add(Segment s) {
+    ranges_.push_back(s);
+    return *this;
+  }
+  AllowedIds& add(int id) { return add(Segment{id, 1}); }
+  bool unrestricted() const { return ranges_.empty(); }
+  bool allows(int id) const;
+  const std::vector<Segment>& ranges() const { return ranges_; }
+
+ private:
+  std::vector<Segment> ranges_;
+};
+
+// Which ids each generated position admits, and when the output is complete.
+class DecodingConstraint {
+ public:
+  virtual ~DecodingConstraint() = default;
+  virtual AllowedIds allowed(std::span<const int> generated) const = 0;
+  virtual bool done(std::span<const int> generated) const = 0;
+};
+
+// The action substep: one bin token of each dimension in order, or Stop as the first token.
+class ActionConstraint final : public DecodingConstraint {
+ public:
+  explicit ActionConstraint(const Vocabulary& vocab) : vocab_(vocab) {}
+  AllowedIds allowed(std::span<const int> generated) const override;
+  bool done(std::span<const int> generated) const override;
+
+ private:
+  const Vocabulary& vocab_;
+};
+
+// The image substep: begin-of-image, exactly n image codes, end-of-image.
+class ImageConstraint final : public DecodingConstraint {
+ public:
+  ImageConstraint(const Vocabulary& vocab, int image_tokens) : vocab_(vocab), n_(image_tokens) {}
+  AllowedIds allowed(std::span<const int> generated) const override;
+  bool done(std::span<const int> generated) const override;
+
+ private:
+  const Vocabulary& vocab_;
+  int n_;
+};
+
+// Free generation until a stop id or a length limit.
+class FreeConstraint final : public DecodingConstraint {
+ public:
+  FreeConstraint(int max_new, std::vector<int> stop_ids) : max_new_(max_new), stop_(std::move(stop_ids)) {}
+  AllowedIds allowed(std::span<const int>) const override { return AllowedIds::any(); }
+  bool done(std::span<const int> generated) const override;
+
+ private:
+  int max_new_;
+  std::vector<int> stop_;
+};
+
+class Sampler {
+ public:
+  explicit Sampler(SamplingParams params) : params_(params), rng_(params.seed) {}
+  // Picks an id among the allowed ones from one row of logits.
+  int sample(std::span<const float> logits, const AllowedIds& allowed);
+
+ private:
+  SamplingParams params_;
+  std::mt19937_64 rng_;
+};
+
+// Prefills the prompt (appending to the cache), then generates until the constraint is done.
+// Every generated token ends up in the cache, so a caller can continue the sequence.
+std::vector<int> generate(const Transformer& model, KvCache& cache, std::span<const int> prompt,
+                          const DecodingConstraint& constraint, Sampler& sampler,
+                          const AttentionMemory* memory = nullptr, int max_new = 1 << 16);
+
+}  // namespace uniwm::worldmodel
