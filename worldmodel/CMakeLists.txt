@@ -1,12 +1,15 @@
 add_library(uniwm_worldmodel STATIC
   action_tokenizer.cpp
   atomic_write.cpp
+  backprop.cpp
   bpe_tokenizer.cpp
   dtype.cpp
   generation.cpp
   image_io.cpp
   kv_cache.cpp
   layers.cpp
+  lora.cpp
+  losses.cpp
   mapped_file.cpp
   model.cpp
   model_config.cpp

@@ -1,0 +1,120 @@
+#include "worldmodel/losses.h"
+
+#include <cmath>
+
+#include "worldmodel/error.h"
+
+namespace uniwm::worldmodel {
+namespace {
+
+double weight_sum(const std::vector<LossTarget>& targets) {
+  double s = 0.0;
+  for (const auto& t : targets) s += t.weight;
+  return s;
+}
+
+void check_target(const RowMatrix& logits, const LossTarget& t, Segment ids, const char* term) {
+  if (t.position < 0 || t.position >= logits.rows())
+    throw Error(std::string(term) + ": target position " + std::to_string(t.position) + " outside the " +
+                std::to_string(logits.rows()) + " logits rows");
+  if (!ids.contains(t.target))
+    throw Error(std::string(term) + ": target id " + std::to_string(t.target) + " at position " + std::to_string(t.position) +
+                " outside ids [" + std::to_string(ids.offset) + ", " + std::to_string(ids.offset + ids.size) + ")");
+}
+
+// Softmax cross-entropy over logits[row, ids] with label smoothing; adds gradient * g.
+double softmax_ce(const RowMatrix& logits, int row, Segment ids, int target, float smoothing, double g, RowMatrix* dlogits) {
+  const auto z = logits.row(row).segment(ids.offset, ids.size);
+  const double mx = z.maxCoeff();
+  double sum = 0.0;
+  for (int j = 0; j < ids.size; ++j) sum += std::exp(z[j] - mx);
+  const double lse = mx + std::log(sum);
+  const double uniform = smoothing / ids.size;
+  double loss = -(1.0 - smoothing) * (z[target - ids.offset] - lse);
+  if (smoothing > 0.0f) {
+    double mean_z = 0.0;
+    for (int j = 0; j < ids.size; ++j) mean_z += z[j];
+    loss += -smoothing * (mean_z / ids.size - lse);
+  }
+  if (dlogits) {
+    for (int j = 0; j < ids.size; ++j) {
+      const double p = std::exp(z[j] - lse);
+      const double y = (j == target - ids.offset ? 1.0 - smoothing : 0.0) + uniform;
+      (*dlogits)(row, ids.offset + j) += static_cast<float>(g * (p - y));
+    }
+  }
+  return loss;
+}
+
+}  // namespace
+
+LossValues compute_losses(const RowMatrix& logits, const LossSpec& spec, RowMatrix* dlogits) {
+  LossValues out;
+  const Segment all{0, static_cast<int>(logits.cols())};
+  for (const auto& term : spec.cross_entropy) {
+    const double ws = weight_sum(term.targets);
+    double v = 0.0;
+    for (const auto& t : term.targets) {
+      check_target(logits, t, all, "cross-entropy");
+      if (ws > 0) v += t.weight * softmax_ce(logits, t.position, all, t.target, term.label_smoothing, term.scale * t.weight / ws, dlogits);
+    }
+    v = ws > 0 ? v / ws : 0.0;
+    out.cross_entropy.push_back(v);
+    out.total += term.scale * v;
+  }
+  for (const auto& term : spec.restricted) {
+    if (term.ids.size <= 0 || term.ids.offset < 0 || term.ids.offset + term.ids.size > logits.cols())
+      throw Error("restricted cross-entropy: id subset outside the vocabulary");
+    const double ws = weight_sum(term.targets);
+    double v = 0.0;
+    for (const auto& t : term.targets) {
+      check_target(logits, t, term.ids, "restricted cross-entropy");
+      if (ws > 0) v += t.weight * softmax_ce(logits, t.position, term.ids, t.target, term.label_smoothing, term.scale * t.weight / ws, dlogits);
+    }
+    v = ws > 0 ? v / ws : 0.0;
+    out.restricted.push_back(v);
+    out.total += term.scale * v;
+  }
+  for (const auto& term : spec.codebook) {
+    if (!term.distance || term.distance->rows() != term.ids.size || term.distance->cols() != term.ids.size)
+      throw Error("codebook distance: distance matrix must be [K, K] for the " + std::to_string(term.ids.size) + " code ids");
+    if (term.ids.offset < 0 || term.ids.offset + term.ids.size > logits.cols())
+      throw Error("codebook distance: code ids outside the vocabulary");
+    const double ws = weight_sum(term.targets);
+    double v = 0.0;
+    const int K = term.ids.size;
+    std::vector<double> p(K);
+    for (const auto& t : term.targets) {
+      check_target(logits, t, term.ids, "codebook distance");
+      const auto z = logits.row(t.position).segment(term.ids.offset, K);
+      const double mx = z.maxCoeff();
+      double sum = 0.0;
+      for (int j = 0; j < K; ++j) sum += (p[j] = std::exp(z[j] - mx));
+      const auto drow = term.distance->row(t.target - term.ids.offset);
+      double expected = 0.0;
+      for (int j = 0; j < K; ++j) expected += (p[j] /= sum) * drow[j];
+      v += t.weight * expected;
+      if (dlogits && ws > 0) {
+        const double g = term.scale * t.weight / ws;
+        for (int j = 0; j < K; ++j) (*dlogits)(t.position, term.ids.offset + j) += static_cast<float>(g * p[j] * (drow[j] - expected));
+      }
+    }
+    v = ws > 0 ? v / ws : 0.0;
+    out.codebook.push_back(v);
+    out.total += term.scale * v;
+  }
+  return out;
+}
+
+RowMatrix codebook_distances(const RowMatrix& codebook, bool squared) {
+  const Eigen::VectorXf sq = codebook.rowwise().squaredNorm();
+  RowMatrix d = (-2.0f * codebook * codebook.transpose()).eval();
+  d.colwise() += sq;
+  d.rowwise() += sq.transpose();
+  d = d.cwiseMax(0.0f);
+  d.diagonal().setZero();
+  if (!squared) d = d.cwiseSqrt();
+  return d;
+}
+
+}  // namespace uniwm::worldmodel
