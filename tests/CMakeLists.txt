@@ -43,6 +43,7 @@ uniwm_test(worldmodel_tests
     worldmodel/transformer_test.cpp
     worldmodel/generation_test.cpp
     worldmodel/backprop_test.cpp
+    worldmodel/optimizer_test.cpp
   LIBS uniwm_worldmodel)
 
 uniwm_test(idl_tests SOURCES idl/tokens_idl_test.cpp LIBS uniwm_idl)

@@ -13,6 +13,7 @@ add_library(uniwm_worldmodel STATIC
   mapped_file.cpp
   model.cpp
   model_config.cpp
+  optimizer.cpp
   parameters.cpp
   patch_vq_tokenizer.cpp
   safetensors.cpp
