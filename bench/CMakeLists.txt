@@ -1,1 +1,2 @@
-# Google Benchmark programs arrive with the issues that name speed targets.
+add_executable(backbone_bench backbone_bench.cpp)
+target_link_libraries(backbone_bench PRIVATE uniwm_worldmodel benchmark::benchmark)

@@ -137,6 +137,8 @@ void attention_forward(const RowMatrix& q, const RowMatrix& k, const RowMatrix& 
   const float scale = 1.0f / std::sqrt(static_cast<float>(d));
   out.resize(T, q.cols());
   p.resize(heads);
+  // Heads write disjoint columns: parallel and still bit-identical for any thread count.
+#pragma omp parallel for schedule(static)
   for (int h = 0; h < heads; ++h) {
     const int g = h / group;
     RowMatrix s = (q.middleCols(h * d, d) * k.middleCols(g * d, d).transpose()) * scale;
@@ -157,8 +159,10 @@ void attention_backward(const RowMatrix& dout, const RowMatrix& q, const RowMatr
   const int d = static_cast<int>(q.cols()) / heads;
   const int group = heads / kv_heads;
   const float scale = 1.0f / std::sqrt(static_cast<float>(d));
-  for (int h = 0; h < heads; ++h) {
-    const int g = h / group;
+  // One thread per key/value group: the heads sharing dk/dv columns accumulate in order.
+#pragma omp parallel for schedule(static)
+  for (int g = 0; g < kv_heads; ++g)
+  for (int h = g * group; h < (g + 1) * group; ++h) {
     const RowMatrix& P = p[h];
     const auto dO = dout.middleCols(h * d, d);
     dv.middleCols(g * d, d).noalias() += P.transpose() * dO;

@@ -5,6 +5,7 @@
 #include <random>
 
 #include "worldmodel/error.h"
+#include "worldmodel/safetensors.h"
 
 namespace uniwm::worldmodel {
 
@@ -47,6 +48,40 @@ void LoraAdapters::merge_into(Model& model) const {
       auto w = model.weights().matrix(layer_tensor(l, t + ".weight"));
       w.noalias() += scale() * (params_.matrix(b_name(l, t)) * params_.matrix(a_name(l, t)));
     }
+}
+
+void LoraAdapters::save(const std::filesystem::path& path) const {
+  SafetensorsWriter w;
+  w.set_metadata("uniwm.adapter", "lora");
+  w.set_metadata("rank", std::to_string(config_.rank));
+  w.set_metadata("alpha", std::to_string(config_.alpha));
+  w.set_metadata("adapt_o_proj", config_.adapt_o_proj ? "true" : "false");
+  for (const auto& info : params_.tensors()) w.add_f32(info.name, info.shape, params_.tensor(info.name));
+  w.write(path);
+}
+
+LoraAdapters LoraAdapters::load(const std::filesystem::path& path, const ModelConfig& model) {
+  const SafetensorsFile f(path);
+  auto meta = [&](const char* key) {
+    auto it = f.metadata().find(key);
+    if (it == f.metadata().end()) throw Error(path.string() + ": metadata field '" + key + "' is missing");
+    return it->second;
+  };
+  LoraConfig c;
+  try {
+    c.rank = std::stoi(meta("rank"));
+    c.alpha = std::stof(meta("alpha"));
+  } catch (const std::invalid_argument&) {
+    throw Error(path.string() + ": metadata 'rank' or 'alpha' is not a number");
+  }
+  c.adapt_o_proj = meta("adapt_o_proj") == "true";
+  LoraAdapters lora(model, c);
+  for (const auto& info : lora.params_.tensors()) {
+    f.expect_shape(info.name, info.shape);
+    const auto values = f.read_f32(info.name);
+    std::copy(values.begin(), values.end(), lora.params_.tensor(info.name).begin());
+  }
+  return lora;
 }
 
 }  // namespace uniwm::worldmodel

@@ -34,6 +34,10 @@ class LoraAdapters {
   // Adds scale * B A into the base weights (for export and inference).
   void merge_into(Model& model) const;
 
+  // adapter_model.safetensors with PEFT-style names and the config in the metadata.
+  void save(const std::filesystem::path& path) const;
+  static LoraAdapters load(const std::filesystem::path& path, const ModelConfig& model);
+
  private:
   LoraConfig config_;
   int layers_;

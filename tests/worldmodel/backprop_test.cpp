@@ -137,6 +137,12 @@ TEST(Backprop, LoraWithZeroBIsTheBaseModelAndMergesExactly) {
       for (auto& v : lora.params().tensor(info.name)) v = n(rng);
   const double adapted = loss_of(m, &lora, specs.all);
   EXPECT_NE(adapted, loss_of(m, nullptr, specs.all));
+  test::TempDir dir;
+  lora.save(dir / "adapter_model.safetensors");
+  const LoraAdapters back = LoraAdapters::load(dir / "adapter_model.safetensors", m.config());
+  EXPECT_EQ(back.config().rank, 4);
+  EXPECT_TRUE(back.config().adapt_o_proj);
+  EXPECT_DOUBLE_EQ(loss_of(m, &back, specs.all), adapted);
   lora.merge_into(m);
   EXPECT_NEAR(loss_of(m, nullptr, specs.all), adapted, 1e-5);
 }

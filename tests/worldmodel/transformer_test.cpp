@@ -244,6 +244,31 @@ TEST(Transformer, BadInputNamesTheTensorOrPosition) {
   EXPECT_NO_THROW(Model::load(dir / "good"));
 }
 
+// A sharded checkpoint (model.safetensors.index.json + shards), as Hugging Face stores 7B models.
+TEST(Transformer, LoadsAShardedCheckpoint) {
+  test::TempDir dir;
+  const Model m = Model::random(tiny(), 12, 0.3f, 0.5f);
+  m.save(dir / "single");
+  const SafetensorsFile src(dir / "single" / "model.safetensors");
+  std::filesystem::create_directories(dir / "sharded");
+  std::filesystem::copy_file(dir / "single" / "config.json", dir / "sharded" / "config.json");
+  SafetensorsWriter a, b;
+  nlohmann::json index = {{"metadata", {{"total_size", 0}}}, {"weight_map", nlohmann::json::object()}};
+  for (const auto& t : src.tensors()) {
+    const bool first = t.name.find("layers.2") == std::string::npos && t.name != "lm_head.weight";
+    (first ? a : b).add_f32(t.name, t.shape, src.read_f32(t.name));
+    index["weight_map"][t.name] = first ? "model-00001-of-00002.safetensors" : "model-00002-of-00002.safetensors";
+  }
+  a.write(dir / "sharded" / "model-00001-of-00002.safetensors");
+  b.write(dir / "sharded" / "model-00002-of-00002.safetensors");
+  std::ofstream(dir / "sharded" / "model.safetensors.index.json") << index.dump();
+  const Model loaded = Model::load(dir / "sharded");
+  EXPECT_TRUE(std::equal(loaded.weights().values().begin(), loaded.weights().values().end(), m.weights().values().begin()));
+  index["weight_map"].erase("model.norm.weight");
+  std::ofstream(dir / "sharded" / "model.safetensors.index.json") << index.dump();
+  EXPECT_THROW_WITH(Model::load(dir / "sharded"), Error, "'model.norm.weight' is missing from the index");
+}
+
 TEST(ModelConfig, JsonRoundTripAndValidation) {
   test::TempDir dir;
   const ModelConfig c = tiny(true, 2);

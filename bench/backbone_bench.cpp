@@ -1,0 +1,172 @@
+// Backbone speed: prefill and decode tokens/s for the small config and one Anole-7B-shaped
+// layer, and training-step tokens/s for the small config. The machine's dense GEMM peak (a
+// large Eigen float product) is measured first, in the same run, and every figure is also
+// reported as a fraction of it (counter "of_peak"; Google Benchmark prints it with a "/s"
+// suffix because it is computed as a rate: achieved GFLOP/s divided by the peak).
+#include <benchmark/benchmark.h>
+
+#include <chrono>
+#include <iostream>
+
+#include "worldmodel/backprop.h"
+#include "worldmodel/optimizer.h"
+#include "worldmodel/transformer.h"
+
+namespace uw = uniwm::worldmodel;
+
+namespace {
+
+double g_peak_gflops[3] = {0, 0, 0};  // by thread count
+
+double measure_gemm_peak(int threads) {
+  uw::set_num_threads(threads);
+  const int n = 2048;
+  uw::RowMatrix a = uw::RowMatrix::Random(n, n), b = uw::RowMatrix::Random(n, n), c(n, n);
+  c.noalias() = a * b;  // warm up
+  double best = 0;
+  for (int rep = 0; rep < 5; ++rep) {
+    const auto t0 = std::chrono::steady_clock::now();
+    c.noalias() = a * b;
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    best = std::max(best, 2.0 * n * n * n / s / 1e9);
+  }
+  benchmark::DoNotOptimize(c.data());
+  return best;
+}
+
+uw::ModelConfig small_config() {
+  uw::ModelConfig c;
+  c.vocab_size = 4096;
+  c.hidden_size = 256;
+  c.intermediate_size = 688;
+  c.num_hidden_layers = 6;
+  c.num_attention_heads = 8;
+  c.num_key_value_heads = 8;
+  c.max_position_embeddings = 1024;
+  return c;
+}
+
+uw::ModelConfig anole_layer_config() {
+  uw::ModelConfig c;
+  c.vocab_size = 256;  // one layer alone: embeddings and lm_head kept negligible
+  c.hidden_size = 4096;
+  c.intermediate_size = 11008;
+  c.num_hidden_layers = 1;
+  c.num_attention_heads = 32;
+  c.num_key_value_heads = 32;
+  c.max_position_embeddings = 4096;
+  return c;
+}
+
+// Matmul FLOPs of a forward pass over T new tokens after `past` cached ones (causal attention
+// counted as computed: every query against every visible key).
+double forward_flops(const uw::ModelConfig& c, int T, int past) {
+  const double H = c.hidden_size, I = c.intermediate_size, KV = c.kv_dim(), V = c.vocab_size;
+  const double per_token = 2.0 * (H * H * 2 + 2 * H * KV + 3 * H * I);
+  double attn = 0;
+  for (int t = 0; t < T; ++t) attn += 2.0 * 2.0 * H * (past + t + 1);
+  return c.num_hidden_layers * (per_token * T + attn) + 2.0 * V * H * T;
+}
+
+std::vector<int> prompt(int n, int vocab) {
+  std::vector<int> t(n);
+  for (int i = 0; i < n; ++i) t[i] = (i * 7919) % vocab;
+  return t;
+}
+
+void report(benchmark::State& state, double tokens, double flops, int threads) {
+  state.counters["tokens/s"] = benchmark::Counter(tokens, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["GFLOP/s"] = benchmark::Counter(flops / 1e9, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["peak_GFLOP/s"] = g_peak_gflops[threads];
+  state.SetLabel(std::to_string(threads) + " thread(s)");
+}
+
+void BM_GemmPeak(benchmark::State& state) {
+  const int threads = static_cast<int>(state.range(0));
+  uw::set_num_threads(threads);
+  const int n = 2048;
+  uw::RowMatrix a = uw::RowMatrix::Random(n, n), b = uw::RowMatrix::Random(n, n), c(n, n);
+  for (auto _ : state) {
+    c.noalias() = a * b;
+    benchmark::DoNotOptimize(c.data());
+  }
+  report(state, 0, 2.0 * n * n * n, threads);
+}
+
+void BM_Prefill(benchmark::State& state, uw::ModelConfig config, int tokens) {
+  const int threads = static_cast<int>(state.range(0));
+  uw::set_num_threads(threads);
+  const uw::Model model = uw::Model::random(config, 1);
+  const uw::Transformer tf(model);
+  uw::KvCache cache(config, tokens + 1);
+  const auto p = prompt(tokens, config.vocab_size);
+  for (auto _ : state) {
+    cache.clear();
+    auto logits = tf.forward(p, cache, nullptr, true);
+    benchmark::DoNotOptimize(logits.data());
+  }
+  const double flops = forward_flops(config, tokens, 0);
+  report(state, tokens, flops, threads);
+  state.counters["of_peak"] = benchmark::Counter(flops / 1e9 / g_peak_gflops[threads], benchmark::Counter::kIsIterationInvariantRate);
+}
+
+void BM_Decode(benchmark::State& state, uw::ModelConfig config, int context) {
+  const int threads = static_cast<int>(state.range(0));
+  uw::set_num_threads(threads);
+  const uw::Model model = uw::Model::random(config, 1);
+  const uw::Transformer tf(model);
+  uw::KvCache cache(config, context + 2);
+  tf.forward(prompt(context, config.vocab_size), cache, nullptr, true);
+  const int token = 5;
+  for (auto _ : state) {
+    cache.truncate(context);
+    auto logits = tf.forward(std::span<const int>(&token, 1), cache, nullptr, true);
+    benchmark::DoNotOptimize(logits.data());
+  }
+  const double flops = forward_flops(config, 1, context);
+  report(state, 1, flops, threads);
+  state.counters["of_peak"] = benchmark::Counter(flops / 1e9 / g_peak_gflops[threads], benchmark::Counter::kIsIterationInvariantRate);
+}
+
+void BM_TrainStep(benchmark::State& state) {
+  const int threads = static_cast<int>(state.range(0));
+  uw::set_num_threads(threads);
+  const auto config = small_config();
+  uw::Model model = uw::Model::random(config, 1);
+  const int T = 300;
+  const auto seq = prompt(T, config.vocab_size);
+  uw::LossSpec spec;
+  uw::CrossEntropyTerm ce;
+  for (int t = 0; t + 1 < T; ++t) ce.targets.push_back({t, seq[t + 1], 1.0f});
+  spec.cross_entropy.push_back(ce);
+  uw::ParameterSet grads = model.weights().zeros_like();
+  uw::AdamW opt(model.weights(), uw::AdamWConfig{});
+  for (auto _ : state) {
+    uw::zero(grads);
+    uw::forward_backward(model, nullptr, seq, spec, {&grads, nullptr});
+    opt.step(model.weights(), grads);
+  }
+  const double flops = 3.0 * forward_flops(config, T, 0);  // backward ~ 2x forward
+  report(state, T, flops, threads);
+  state.counters["of_peak"] = benchmark::Counter(flops / 1e9 / g_peak_gflops[threads], benchmark::Counter::kIsIterationInvariantRate);
+}
+
+}  // namespace
+
+BENCHMARK(BM_GemmPeak)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_Prefill, small_300, small_config(), 300)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_Decode, small_ctx300, small_config(), 300)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_Prefill, anole_layer_784, anole_layer_config(), 784)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
+BENCHMARK_CAPTURE(BM_Decode, anole_layer_ctx784, anole_layer_config(), 784)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_TrainStep)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+int main(int argc, char** argv) {
+  for (int t : {1, 2}) {
+    g_peak_gflops[t] = measure_gemm_peak(t);
+    std::cerr << "GEMM peak (2048^3 float, " << t << " thread(s)): " << g_peak_gflops[t] << " GFLOP/s\n";
+  }
+  benchmark::Initialize(&argc, argv);
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
