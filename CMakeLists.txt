@@ -40,12 +40,16 @@ configure_file(cmake/version.h.in ${CMAKE_CURRENT_BINARY_DIR}/generated/uniwm/ve
 
 add_subdirectory(idl)
 add_subdirectory(worldmodel)
+add_subdirectory(dataset)
 add_subdirectory(planner)
 add_subdirectory(memory)
 add_subdirectory(gateway)
 add_subdirectory(components)
 add_subdirectory(cli)
 
+if(UNIWM_FUZZ)
+  add_subdirectory(fuzz)
+endif()
 if(UNIWM_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)

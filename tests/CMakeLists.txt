@@ -50,3 +50,5 @@ uniwm_test(idl_tests SOURCES idl/tokens_idl_test.cpp LIBS uniwm_idl)
 uniwm_test(cli_tests SOURCES cli/cli_test.cpp LIBS uniwm_worldmodel)
 add_dependencies(cli_tests uniwm)
 add_dependencies(worldmodel_tests uniwm)
+
+uniwm_test(dataset_tests SOURCES dataset/dataset_test.cpp LIBS uniwm_dataset)
