@@ -16,7 +16,9 @@ option(UNIWM_FUZZ "Build libFuzzer targets (needs clang)" OFF)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 # GCC 12 reports false positives inside Eigen's AVX-512 kernels and libstdc++'s char_traits.
-add_compile_options(-Wno-maybe-uninitialized -Wno-restrict)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  add_compile_options(-Wno-maybe-uninitialized -Wno-restrict)
+endif()
 if(UNIWM_NATIVE)
   add_compile_options(-march=native)
 endif()
@@ -41,6 +43,7 @@ configure_file(cmake/version.h.in ${CMAKE_CURRENT_BINARY_DIR}/generated/uniwm/ve
 add_subdirectory(idl)
 add_subdirectory(worldmodel)
 add_subdirectory(dataset)
+add_subdirectory(sim)
 add_subdirectory(planner)
 add_subdirectory(memory)
 add_subdirectory(gateway)
@@ -48,6 +51,9 @@ add_subdirectory(components)
 add_subdirectory(cli)
 
 if(UNIWM_FUZZ)
+  # Coverage and sanitizers on every library the fuzz targets reach.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
   add_subdirectory(fuzz)
 endif()
 if(UNIWM_BUILD_TESTS)

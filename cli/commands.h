@@ -11,5 +11,7 @@ void add_tokenizer_commands(CLI::App& app, Action& run);
 void add_text_commands(CLI::App& app, Action& run);
 void add_inspect_command(CLI::App& app, Action& run);
 void add_model_commands(CLI::App& app, Action& run);
+void add_dataset_commands(CLI::App& app, Action& run);
+void add_sim_commands(CLI::App& app, Action& run);
 
 }  // namespace uniwm::cli

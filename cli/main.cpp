@@ -17,6 +17,8 @@ int main(int argc, char** argv) {
   uniwm::cli::add_text_commands(app, run);
   uniwm::cli::add_inspect_command(app, run);
   uniwm::cli::add_model_commands(app, run);
+  uniwm::cli::add_dataset_commands(app, run);
+  uniwm::cli::add_sim_commands(app, run);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

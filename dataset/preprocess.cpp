@@ -1,6 +1,8 @@
 #include "dataset/preprocess.h"
 
 #include <cmath>
+#include <fstream>
+#include <nlohmann/json.hpp>
 #include <map>
 #include <numbers>
 
@@ -31,6 +33,18 @@ double published_step_length(const std::string& dataset) {
       {"go_stanford", 0.12}, {"recon", 0.25}, {"scand", 0.38}, {"sacson", 0.255}, {"huron", 0.255}, {"tartan_drive", 0.72}};
   auto it = spacing.find(dataset);
   return it == spacing.end() ? 0.0 : it->second;
+}
+
+double recorded_step_length(const std::filesystem::path& dataset_dir) {
+  const auto meta = dataset_dir / "dataset.json";
+  if (!std::filesystem::exists(meta)) return 0.0;
+  std::ifstream in(meta);
+  try {
+    const auto j = nlohmann::json::parse(in);
+    return j.value("step_length", 0.0);
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(meta.string() + ": " + e.what());
+  }
 }
 
 double measured_step_length(const std::vector<Trajectory>& trajectories) {
@@ -82,6 +96,7 @@ std::vector<Episode> load_episodes(const std::filesystem::path& dataset_dir, con
   for (const auto& dir : list_trajectories(dataset_dir)) trajectories.push_back(load_trajectory(dir));
   if (trajectories.empty()) throw Error(dataset_dir.string() + ": no trajectory (no sub-folder with traj_data.pkl)");
   double spacing = options.step_length;
+  if (!(spacing > 0)) spacing = recorded_step_length(dataset_dir);
   if (!(spacing > 0)) spacing = published_step_length(dataset);
   if (!(spacing > 0)) spacing = measured_step_length(trajectories);
   if (!(spacing > 0)) throw Error(dataset_dir.string() + ": cannot determine the step length (no motion)");

@@ -24,6 +24,8 @@ Pose2 apply_action(const Pose2& p, const Eigen::Vector3d& action);
 
 // Published metric_waypoint_spacing (metres) of the known datasets; 0 when unknown.
 double published_step_length(const std::string& dataset);
+// step_length recorded in <dataset>/dataset.json (written by `uniwm sim generate`); 0 if none.
+double recorded_step_length(const std::filesystem::path& dataset_dir);
 // Mean distance between consecutive positions over the trajectories.
 double measured_step_length(const std::vector<Trajectory>& trajectories);
 
@@ -48,7 +50,8 @@ struct PreprocessOptions {
 // Splits a trajectory at backward steps and keeps the stretches of at least min_steps steps.
 std::vector<Episode> preprocess(const Trajectory& trajectory, const std::string& dataset, double step_length,
                                 const PreprocessOptions& options = {});
-// Loads and preprocesses every trajectory of a dataset folder (its name picks the spacing).
+// Loads and preprocesses every trajectory of a dataset folder. Step length: the option, else
+// dataset.json, else the published value for the folder's name, else the measured mean.
 std::vector<Episode> load_episodes(const std::filesystem::path& dataset_dir, const PreprocessOptions& options = {});
 
 // Deterministic split by seed: a trajectory goes to test when a seeded hash of its name falls

@@ -119,7 +119,7 @@ Trajectory load_trajectory(const fs::path& dir) {
 }
 
 void write_trajectory(const fs::path& dir, const Eigen::MatrixX2d& position, const Eigen::VectorXd& yaw,
-                      const std::vector<cv::Mat>& frames, ImageFormat format, int jpeg_quality) {
+                      const std::vector<cv::Mat>& frames, ImageFormat format, int jpeg_quality, bool durable) {
   const auto T = position.rows();
   if (yaw.size() != T || static_cast<Eigen::Index>(frames.size()) != T)
     throw Error(dir.string() + ": " + std::to_string(T) + " positions, " + std::to_string(yaw.size()) + " yaws and " +
@@ -146,9 +146,9 @@ void write_trajectory(const fs::path& dir, const Eigen::MatrixX2d& position, con
     if (!cv::imencode(ext, frames[i], buf, params)) throw Error(dir.string() + ": cannot encode frame " + std::to_string(i));
     worldmodel::write_file_atomically(dir / (std::to_string(i) + ext), [&](std::ostream& out) {
       out.write(reinterpret_cast<const char*>(buf.data()), static_cast<std::streamsize>(buf.size()));
-    });
+    }, durable);
   }
-  worldmodel::write_file_atomically(dir / "traj_data.pkl", [&](std::ostream& out) { out << pkl; });
+  worldmodel::write_file_atomically(dir / "traj_data.pkl", [&](std::ostream& out) { out << pkl; }, durable);
 }
 
 }  // namespace uniwm::dataset

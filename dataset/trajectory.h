@@ -32,8 +32,10 @@ std::vector<std::filesystem::path> list_trajectories(const std::filesystem::path
 enum class ImageFormat { Jpeg, Png };
 
 // Writes a trajectory folder: traj_data.pkl (pickle protocol 4, float64 numpy arrays that
-// Python's pickle + numpy load) and frames 0..T-1. Atomic per file.
+// Python's pickle + numpy load) and frames 0..T-1. Atomic per file; durable also fsyncs each
+// file (bulk generation turns that off: a crash there loses only regenerable data).
 void write_trajectory(const std::filesystem::path& dir, const Eigen::MatrixX2d& position, const Eigen::VectorXd& yaw,
-                      const std::vector<cv::Mat>& frames, ImageFormat format = ImageFormat::Jpeg, int jpeg_quality = 95);
+                      const std::vector<cv::Mat>& frames, ImageFormat format = ImageFormat::Jpeg, int jpeg_quality = 95,
+                      bool durable = true);
 
 }  // namespace uniwm::dataset

@@ -52,3 +52,4 @@ add_dependencies(cli_tests uniwm)
 add_dependencies(worldmodel_tests uniwm)
 
 uniwm_test(dataset_tests SOURCES dataset/dataset_test.cpp LIBS uniwm_dataset)
+uniwm_test(sim_tests SOURCES sim/sim_test.cpp LIBS uniwm_sim)

@@ -23,7 +23,7 @@ void fsync_path(const std::filesystem::path& path, int flags) {
 }  // namespace
 
 void write_file_atomically(const std::filesystem::path& path,
-                           const std::function<void(std::ostream&)>& write) {
+                           const std::function<void(std::ostream&)>& write, bool sync) {
   std::filesystem::path dir = path.parent_path();
   if (dir.empty()) dir = ".";
   std::random_device rd;
@@ -38,14 +38,14 @@ void write_file_atomically(const std::filesystem::path& path,
       throw Error(path.string() + ": write failed");
     }
   }
-  fsync_path(tmp, O_RDONLY);
+  if (sync) fsync_path(tmp, O_RDONLY);
   std::error_code ec;
   std::filesystem::rename(tmp, path, ec);
   if (ec) {
     std::filesystem::remove(tmp);
     throw Error(path.string() + ": cannot rename temporary file: " + ec.message());
   }
-  fsync_path(dir, O_RDONLY | O_DIRECTORY);
+  if (sync) fsync_path(dir, O_RDONLY | O_DIRECTORY);
 }
 
 }  // namespace uniwm::worldmodel

@@ -7,7 +7,8 @@
 
 namespace uniwm::worldmodel {
 
+// sync = false skips the fsyncs (still atomic against a crash of this process, not of the OS).
 void write_file_atomically(const std::filesystem::path& path,
-                           const std::function<void(std::ostream&)>& write);
+                           const std::function<void(std::ostream&)>& write, bool sync = true);
 
 }  // namespace uniwm::worldmodel

@@ -1,0 +1,149 @@
+#include "sim/navigation.h"
+
+#include <algorithm>
+#include <cmath>
+#include <queue>
+
+#include "worldmodel/error.h"
+
+namespace uniwm::sim {
+
+namespace {
+double wrap(double a) {
+  a = std::fmod(a, 2 * M_PI);
+  if (a <= -M_PI) a += 2 * M_PI;
+  if (a > M_PI) a -= 2 * M_PI;
+  return a;
+}
+}  // namespace
+
+std::optional<std::vector<Point>> plan_path(const World& w, Point start, Point goal, double radius) {
+  const double cs = w.cell_size();
+  const int W = w.width(), H = w.height();
+  auto cell_of = [&](Point p) { return std::pair{static_cast<int>(std::floor(p.x / cs)), static_cast<int>(std::floor(p.y / cs))}; };
+  auto usable = [&](int x, int y) { return x >= 0 && y >= 0 && x < W && y < H && w.disc_free((x + 0.5) * cs, (y + 0.5) * cs, radius); };
+  const auto [sx, sy] = cell_of(start);
+  const auto [gx, gy] = cell_of(goal);
+  if (!usable(sx, sy) || !usable(gx, gy)) return std::nullopt;
+  std::vector<double> g(static_cast<std::size_t>(W) * H, 1e30);
+  std::vector<int> parent(g.size(), -1);
+  using Item = std::pair<double, int>;
+  std::priority_queue<Item, std::vector<Item>, std::greater<>> open;
+  auto idx = [&](int x, int y) { return y * W + x; };
+  auto h = [&](int x, int y) { return std::hypot(x - gx, y - gy); };
+  g[idx(sx, sy)] = 0;
+  open.push({h(sx, sy), idx(sx, sy)});
+  while (!open.empty()) {
+    const auto [f, cur] = open.top();
+    open.pop();
+    const int cx = cur % W, cy = cur / W;
+    if (cx == gx && cy == gy) break;
+    if (f - h(cx, cy) > g[cur] + 1e-9) continue;  // stale
+    for (int dy = -1; dy <= 1; ++dy)
+      for (int dx = -1; dx <= 1; ++dx) {
+        if (!dx && !dy) continue;
+        const int nx = cx + dx, ny = cy + dy;
+        if (!usable(nx, ny)) continue;
+        if (dx && dy && (!usable(cx + dx, cy) || !usable(cx, cy + dy))) continue;  // no corner cutting
+        const double ng = g[cur] + ((dx && dy) ? M_SQRT2 : 1.0);
+        if (ng < g[idx(nx, ny)]) {
+          g[idx(nx, ny)] = ng;
+          parent[idx(nx, ny)] = cur;
+          open.push({ng + h(nx, ny), idx(nx, ny)});
+        }
+      }
+  }
+  if (parent[idx(gx, gy)] < 0 && !(sx == gx && sy == gy)) return std::nullopt;
+  std::vector<Point> path;
+  for (int c = idx(gx, gy); c >= 0; c = parent[c]) path.push_back({(c % W + 0.5) * cs, (c / W + 0.5) * cs});
+  std::reverse(path.begin(), path.end());
+  path.front() = start;
+  path.back() = goal;
+  return path;
+}
+
+std::vector<Point> smooth_path(const World& w, const std::vector<Point>& path, double radius) {
+  if (path.size() < 3) return path;
+  std::vector<Point> out{path.front()};
+  std::size_t i = 0;
+  while (i + 1 < path.size()) {
+    std::size_t j = path.size() - 1;
+    while (j > i + 1 && !w.segment_free(path[i].x, path[i].y, path[j].x, path[j].y, radius)) --j;
+    out.push_back(path[j]);
+    i = j;
+  }
+  return out;
+}
+
+std::optional<std::vector<CameraPose>> sample_trajectory(const World& w, std::mt19937_64& rng, const TrajectoryConfig& c,
+                                                         int attempts) {
+  std::uniform_real_distribution<double> ux(0.0, w.width() * w.cell_size()), uy(0.0, w.height() * w.cell_size());
+  std::normal_distribution<double> pos_noise(0.0, c.position_noise), yaw_noise(0.0, c.heading_noise);
+  for (int a = 0; a < attempts; ++a) {
+    const Point s{ux(rng), uy(rng)}, g{ux(rng), uy(rng)};
+    if (!w.disc_free(s.x, s.y, c.radius) || !w.disc_free(g.x, g.y, c.radius)) continue;
+    const double straight = std::hypot(g.x - s.x, g.y - s.y);
+    if (straight < c.min_steps * c.step_length * 0.8 || straight > c.max_steps * c.step_length) continue;
+    auto raw = plan_path(w, s, g, c.radius);
+    if (!raw) continue;
+    const auto path = smooth_path(w, *raw, c.radius);
+    // Arc length along the polyline.
+    std::vector<double> acc{0.0};
+    for (std::size_t i = 1; i < path.size(); ++i) acc.push_back(acc.back() + std::hypot(path[i].x - path[i - 1].x, path[i].y - path[i - 1].y));
+    const int n = static_cast<int>(std::floor(acc.back() / c.step_length));
+    if (n < c.min_steps || n > c.max_steps) continue;
+    std::vector<Point> pts;
+    std::size_t seg = 0;
+    for (int k = 0; k <= n; ++k) {
+      const double s_k = k * c.step_length;
+      while (seg + 2 < path.size() && acc[seg + 1] < s_k) ++seg;
+      const double len = acc[seg + 1] - acc[seg];
+      const double t = len > 0 ? std::clamp((s_k - acc[seg]) / len, 0.0, 1.0) : 0.0;
+      Point p{path[seg].x + t * (path[seg + 1].x - path[seg].x), path[seg].y + t * (path[seg + 1].y - path[seg].y)};
+      if (k > 0) {
+        p.x += pos_noise(rng);
+        p.y += pos_noise(rng);
+      }
+      pts.push_back(p);
+    }
+    bool ok = true;
+    for (int k = 0; k < n && ok; ++k) ok = w.segment_free(pts[k].x, pts[k].y, pts[k + 1].x, pts[k + 1].y, c.radius);
+    if (!ok) continue;
+    std::vector<CameraPose> poses;
+    for (int k = 0; k <= n; ++k) {
+      const int j = std::min(k, n - 1);
+      const double heading = std::atan2(pts[j + 1].y - pts[j].y, pts[j + 1].x - pts[j].x);
+      poses.push_back({pts[k].x, pts[k].y, wrap(heading + yaw_noise(rng))});
+    }
+    return poses;
+  }
+  return std::nullopt;
+}
+
+Simulator::Simulator(const World& world, RenderConfig render, double radius)
+    : world_(world), renderer_(world, render), radius_(radius) {}
+
+StepResult Simulator::step(const Eigen::Vector3d& a) {
+  if (!a.allFinite()) throw Error("simulator: action holds NaN or Inf");
+  const double c = std::cos(pose_.yaw), s = std::sin(pose_.yaw);
+  const double tx = pose_.x + c * a[0] - s * a[1], ty = pose_.y + s * a[0] + c * a[1];
+  StepResult r;
+  if (world_.segment_free(pose_.x, pose_.y, tx, ty, radius_)) {
+    pose_ = {tx, ty, wrap(pose_.yaw + a[2])};
+    r.pose = pose_;
+    return r;
+  }
+  // Stop at the last free point along the segment (bisection on the fraction travelled).
+  double lo = 0.0, hi = 1.0;
+  for (int it = 0; it < 30; ++it) {
+    const double mid = 0.5 * (lo + hi);
+    if (world_.segment_free(pose_.x, pose_.y, pose_.x + mid * (tx - pose_.x), pose_.y + mid * (ty - pose_.y), radius_)) lo = mid;
+    else hi = mid;
+  }
+  pose_ = {pose_.x + lo * (tx - pose_.x), pose_.y + lo * (ty - pose_.y), wrap(pose_.yaw + a[2])};
+  r.pose = pose_;
+  r.collided = true;
+  return r;
+}
+
+}  // namespace uniwm::sim
