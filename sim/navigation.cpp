@@ -75,15 +75,62 @@ std::vector<Point> smooth_path(const World& w, const std::vector<Point>& path, d
   return out;
 }
 
+namespace {
+
+// Path lengths (metres, 8-connected grid steps) from one cell to every usable cell.
+std::vector<double> geodesic_from(const World& w, int sx, int sy, double radius) {
+  const int W = w.width(), H = w.height();
+  const double cs = w.cell_size();
+  std::vector<char> usable(static_cast<std::size_t>(W) * H);
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) usable[y * W + x] = w.disc_free((x + 0.5) * cs, (y + 0.5) * cs, radius);
+  std::vector<double> dist(usable.size(), 1e30);
+  using Item = std::pair<double, int>;
+  std::priority_queue<Item, std::vector<Item>, std::greater<>> open;
+  dist[sy * W + sx] = 0;
+  open.push({0, sy * W + sx});
+  while (!open.empty()) {
+    const auto [d, cur] = open.top();
+    open.pop();
+    if (d > dist[cur]) continue;
+    const int cx = cur % W, cy = cur / W;
+    for (int dy = -1; dy <= 1; ++dy)
+      for (int dx = -1; dx <= 1; ++dx) {
+        const int nx = cx + dx, ny = cy + dy;
+        if ((!dx && !dy) || nx < 0 || ny < 0 || nx >= W || ny >= H || !usable[ny * W + nx]) continue;
+        if (dx && dy && (!usable[cy * W + nx] || !usable[ny * W + cx])) continue;
+        const double nd = d + ((dx && dy) ? M_SQRT2 : 1.0) * cs;
+        if (nd < dist[ny * W + nx]) {
+          dist[ny * W + nx] = nd;
+          open.push({nd, ny * W + nx});
+        }
+      }
+  }
+  return dist;
+}
+
+}  // namespace
+
 std::optional<std::vector<CameraPose>> sample_trajectory(const World& w, std::mt19937_64& rng, const TrajectoryConfig& c,
                                                          int attempts) {
   std::uniform_real_distribution<double> ux(0.0, w.width() * w.cell_size()), uy(0.0, w.height() * w.cell_size());
+  std::uniform_real_distribution<double> jitter(-0.25, 0.25);
   std::normal_distribution<double> pos_noise(0.0, c.position_noise), yaw_noise(0.0, c.heading_noise);
+  const double cs = w.cell_size();
   for (int a = 0; a < attempts; ++a) {
-    const Point s{ux(rng), uy(rng)}, g{ux(rng), uy(rng)};
-    if (!w.disc_free(s.x, s.y, c.radius) || !w.disc_free(g.x, g.y, c.radius)) continue;
-    const double straight = std::hypot(g.x - s.x, g.y - s.y);
-    if (straight < c.min_steps * c.step_length * 0.8 || straight > c.max_steps * c.step_length) continue;
+    const Point s{ux(rng), uy(rng)};
+    if (!w.disc_free(s.x, s.y, c.radius)) continue;
+    // The goal: a free cell whose path length from the start gives min..max steps.
+    const int sx = static_cast<int>(std::floor(s.x / cs)), sy = static_cast<int>(std::floor(s.y / cs));
+    if (!w.disc_free((sx + 0.5) * cs, (sy + 0.5) * cs, c.radius)) continue;
+    const auto dist = geodesic_from(w, sx, sy, c.radius);
+    std::vector<int> candidates;
+    for (int i = 0; i < static_cast<int>(dist.size()); ++i)
+      if (dist[i] >= (c.min_steps + 1) * c.step_length && dist[i] <= (c.max_steps - 1) * c.step_length) candidates.push_back(i);
+    if (candidates.empty()) continue;
+    const int gi = candidates[std::uniform_int_distribution<std::size_t>(0, candidates.size() - 1)(rng)];
+    Point g{(gi % w.width() + 0.5) * cs + jitter(rng) * cs, (gi / w.width() + 0.5) * cs + jitter(rng) * cs};
+    if (!w.disc_free(g.x, g.y, c.radius)) g = {(gi % w.width() + 0.5) * cs, (gi / w.width() + 0.5) * cs};
     auto raw = plan_path(w, s, g, c.radius);
     if (!raw) continue;
     const auto path = smooth_path(w, *raw, c.radius);

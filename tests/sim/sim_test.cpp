@@ -92,7 +92,7 @@ TEST(Sim, TrajectoriesNeverCrossWallsAndHaveFiveToTwentySteps) {
           ASSERT_TRUE(w.segment_free(a.x, a.y, b.x, b.y, c.radius)) << style_name(s) << " step " << i;
           const double step = std::hypot(b.x - a.x, b.y - a.y);
           // The step is fixed along the path; a chord across a corner is shorter.
-          EXPECT_LT(step, c.step_length + 0.1);
+          EXPECT_LT(step, c.step_length + 0.15);  // plus position noise (std 0.02 per pose)
           EXPECT_GT(step, 0.5 * c.step_length);
           // Heading follows the motion: the step is mostly forward.
           const double fwd = std::cos(a.yaw) * (b.x - a.x) + std::sin(a.yaw) * (b.y - a.y);
