@@ -6,6 +6,8 @@
 #include <opencv2/imgproc.hpp>
 
 #include "../test_util.h"
+#include <nlohmann/json.hpp>
+
 #include "worldmodel/safetensors.h"
 
 namespace uniwm {
@@ -131,6 +133,32 @@ TEST(Cli, TextTrainEncodeDecodeRoundTrip) {
   test::write_bytes(dir / "broken.json", "{");
   EXPECT_EQ(run_cli("text encode --tokenizer " + (dir / "broken.json").string() + " < /dev/null", dir, &err).exit_code, 1);
   EXPECT_NE(err.find("broken.json"), std::string::npos) << err;
+}
+
+TEST(Cli, SimGenerateThenDatasetStatsAndShow) {
+  test::TempDir dir;
+  std::string err;
+  const auto out = (dir / "park").string();
+  ASSERT_EQ(run_cli("sim generate --style park --trajectories 3 --seed 3 --out " + out, dir, &err).exit_code, 0) << err;
+  auto r = run_cli("dataset stats " + out, dir, &err);
+  ASSERT_EQ(r.exit_code, 0) << err;
+  const auto stats = nlohmann::json::parse(r.out);
+  EXPECT_EQ(stats["trajectories"], 3);
+  EXPECT_EQ(stats["image_sizes"]["64x64"], 3);
+  const std::string traj = out + "/park_s3_00001";
+  r = run_cli("dataset show " + traj + " --json", dir, &err);
+  ASSERT_EQ(r.exit_code, 0) << err;
+  const auto show = nlohmann::json::parse(r.out);
+  EXPECT_EQ(show["frames"].get<int>(), static_cast<int>(show["yaw"].size()));
+  EXPECT_EQ(show["position"][0].size(), 2u);
+  EXPECT_EQ(run_cli("sim generate --style moon --trajectories 1 --out " + out, dir, &err).exit_code, 2);
+  EXPECT_NE(err.find("unknown style 'moon'"), std::string::npos) << err;
+  EXPECT_EQ(run_cli("dataset show " + (dir / "none").string() + " --json", dir, &err).exit_code, 1);
+  EXPECT_NE(err.find("trajectory none"), std::string::npos) << err;
+  EXPECT_EQ(run_cli("dataset stats " + dir.path().string(), dir, &err).exit_code, 1);
+  EXPECT_NE(err.find("no trajectory"), std::string::npos) << err;
+  ASSERT_EQ(run_cli("sim contact-sheet --size 32 --out " + (dir / "sheet.png").string(), dir, &err).exit_code, 0) << err;
+  EXPECT_EQ(cv::imread((dir / "sheet.png").string()).rows, 5 * 32);
 }
 
 }  // namespace
