@@ -23,6 +23,12 @@ if(UNIWM_NATIVE)
   add_compile_options(-march=native)
 endif()
 
+if(UNIWM_FUZZ)
+  # Coverage and sanitizers on every library the fuzz targets reach (before any target exists).
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(nlohmann_json 3.10 REQUIRED)
@@ -51,9 +57,6 @@ add_subdirectory(components)
 add_subdirectory(cli)
 
 if(UNIWM_FUZZ)
-  # Coverage and sanitizers on every library the fuzz targets reach.
-  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
-  add_link_options(-fsanitize=address,undefined)
   add_subdirectory(fuzz)
 endif()
 if(UNIWM_BUILD_TESTS)

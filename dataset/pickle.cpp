@@ -31,7 +31,7 @@ std::string kind_name(Kind kind) {
 
 const PyValue* PyValue::get(const std::string& key) const {
   for (const auto& [k, v] : entries)
-    if ((k->kind == Kind::Str || k->kind == Kind::Bytes) && k->text == key) return v.get();
+    if ((k->kind == Kind::Str || k->kind == Kind::Bytes) && k->text == key) return v;
   return nullptr;
 }
 
@@ -39,15 +39,10 @@ namespace {
 
 constexpr std::size_t kMaxElements = std::size_t{1} << 28;
 
-PyPtr make(Kind k) {
-  auto v = std::make_shared<PyValue>();
-  v->kind = k;
-  return v;
-}
-
 class Unpickler {
  public:
-  Unpickler(std::span<const std::uint8_t> data, const std::string& where) : data_(data), where_(where) {}
+  Unpickler(std::span<const std::uint8_t> data, const std::string& where, Pickle& out)
+      : data_(data), where_(where), out_(out) {}
 
   PyPtr run() {
     while (true) {
@@ -62,6 +57,12 @@ class Unpickler {
   }
 
  private:
+  PyPtr make(Kind k) {
+    out_.values.push_back(std::make_unique<PyValue>());
+    out_.values.back()->kind = k;
+    return out_.values.back().get();
+  }
+
   [[noreturn]] void fail(const std::string& what) const {
     char op[8];
     std::snprintf(op, sizeof op, "0x%02x", op_);
@@ -297,7 +298,7 @@ class Unpickler {
     const std::string& f = callable->text;
     const auto& a = args->items;
     if (ends_with(f, "multiarray._reconstruct")) {
-      auto v = make(Kind::Array);  // filled by BUILD
+      PyPtr v = make(Kind::Array);  // filled by BUILD
       v->array.dtype = "";
       return v;
     }
@@ -443,10 +444,15 @@ class Unpickler {
   std::vector<PyPtr> stack_;
   std::vector<std::size_t> marks_;
   std::map<std::uint32_t, PyPtr> memo_;
+  Pickle& out_;
 };
 
 }  // namespace
 
-PyPtr load_pickle(std::span<const std::uint8_t> data, const std::string& where) { return Unpickler(data, where).run(); }
+Pickle load_pickle(std::span<const std::uint8_t> data, const std::string& where) {
+  Pickle p;
+  p.root = Unpickler(data, where, p).run();
+  return p;
+}
 
 }  // namespace uniwm::dataset

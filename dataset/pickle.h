@@ -14,7 +14,9 @@
 namespace uniwm::dataset {
 
 struct PyValue;
-using PyPtr = std::shared_ptr<PyValue>;
+// Values point at each other (a pickle may even build cycles through its memo), so they are
+// owned by the Pickle that holds them all, and refer to each other by plain pointers.
+using PyPtr = PyValue*;
 
 // A numpy array decoded to doubles in C order (object arrays keep their items).
 struct NdArray {
@@ -42,7 +44,13 @@ struct PyValue {
 
 std::string kind_name(PyValue::Kind kind);
 
+// A parsed pickle: every value it built, and the one it returned.
+struct Pickle {
+  std::vector<std::unique_ptr<PyValue>> values;
+  PyPtr root = nullptr;
+};
+
 // Parses a whole pickle. `where` (a file name) prefixes every error.
-PyPtr load_pickle(std::span<const std::uint8_t> data, const std::string& where);
+Pickle load_pickle(std::span<const std::uint8_t> data, const std::string& where);
 
 }  // namespace uniwm::dataset

@@ -68,7 +68,8 @@ Trajectory load_trajectory(const fs::path& dir) {
   std::ifstream in(pkl, std::ios::binary);
   if (!in) throw Error("trajectory " + t.name + ": cannot open " + where);
   const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  const PyPtr root = load_pickle({reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size()}, where);
+  const Pickle pickle = load_pickle({reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size()}, where);
+  const PyValue* root = pickle.root;
   if (root->kind != Kind::Dict) throw Error(where + ": top-level object is a " + kind_name(root->kind) + ", expected a dict");
   const PyValue* pos = root->get("position");
   const PyValue* yaw = root->get("yaw");
