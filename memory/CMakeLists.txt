@@ -1,3 +1,2 @@
-# The memory library arrives with its issue; the target exists so the layout and link graph are fixed.
-add_library(uniwm_memory INTERFACE)
-target_link_libraries(uniwm_memory INTERFACE uniwm_worldmodel)
+add_library(uniwm_memory STATIC hierarchical_memory.cpp)
+target_link_libraries(uniwm_memory PUBLIC uniwm_worldmodel)

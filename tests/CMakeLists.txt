@@ -53,3 +53,4 @@ add_dependencies(worldmodel_tests uniwm)
 
 uniwm_test(dataset_tests SOURCES dataset/dataset_test.cpp LIBS uniwm_dataset)
 uniwm_test(sim_tests SOURCES sim/sim_test.cpp LIBS uniwm_sim)
+uniwm_test(memory_tests SOURCES memory/memory_test.cpp LIBS uniwm_memory)

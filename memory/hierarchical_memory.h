@@ -1,0 +1,70 @@
+#pragma once
+// The paper's hierarchical memory (Eq. 7-11): the intra-step bank holds the K/V of the current
+// observation's span at the memory layers; the cross-step bank keeps past intra-step banks with
+// their step index; fusion selects, per layer, the top-k past entries by cosine similarity of
+// flattened keys, weights them by a softmax of -gamma (t - t_m), and concatenates them after
+// the current entry. The result is what memory-augmented attention attends to.
+#include <cstdint>
+#include <nlohmann/json_fwd.hpp>
+#include <vector>
+
+#include "worldmodel/kv_cache.h"
+
+namespace uniwm::memory {
+
+using worldmodel::LayerKv;
+using worldmodel::RowMatrix;
+
+struct MemoryConfig {
+  std::vector<int> layers;  // empty: spread_layers(num_layers, 5) for the model at hand
+  int top_k = 3;
+  double gamma = 0.2;
+  // The published code's 0.1 scaling: history weights times history_scale, and the current
+  // entry times current_scale once history exists. The paper: both 1.
+  float history_scale = 1.0f;
+  float current_scale = 1.0f;
+  // Restrict memory attention to the queries of the current-observation span (published code).
+  bool current_span_only = false;
+
+  nlohmann::json to_json() const;
+  static MemoryConfig from_json(const nlohmann::json& j, const std::string& where);
+  static MemoryConfig published_code();  // layers {7, 13, 19, 25, 31}, gamma 0.3, 0.1 scaling
+};
+
+// `count` layers spread over the depth: floor(i (L - 1) / (count - 1)); {0, 7, 15, 23, 31} for 32.
+std::vector<int> spread_layers(int num_layers, int count);
+
+struct IntraStepMemory {
+  int step = 0;
+  std::vector<LayerKv> layers;  // one per memory layer, [span tokens, kv_dim]
+  const LayerKv* find(int layer) const;
+};
+
+class CrossStepBank {
+ public:
+  void append(IntraStepMemory entry);
+  void reset() { entries_.clear(); }
+  const std::vector<IntraStepMemory>& entries() const { return entries_; }
+  std::size_t size() const { return entries_.size(); }
+
+ private:
+  std::vector<IntraStepMemory> entries_;
+};
+
+// Which past steps each layer selected, with their similarity and weight (for logs and tests).
+struct FusionTrace {
+  struct Pick {
+    int step;
+    double similarity;
+    double weight;
+  };
+  std::vector<std::vector<Pick>> per_layer;  // same order as current.layers
+};
+
+double cosine_similarity(const RowMatrix& a, const RowMatrix& b);  // of the flattened matrices
+
+// Fused memory for step `current.step`. With an empty bank, the current entry alone.
+worldmodel::AttentionMemory fuse(const IntraStepMemory& current, const CrossStepBank& bank, const MemoryConfig& config,
+                                 FusionTrace* trace = nullptr);
+
+}  // namespace uniwm::memory
