@@ -13,5 +13,6 @@ void add_inspect_command(CLI::App& app, Action& run);
 void add_model_commands(CLI::App& app, Action& run);
 void add_dataset_commands(CLI::App& app, Action& run);
 void add_sim_commands(CLI::App& app, Action& run);
+void add_metrics_commands(CLI::App& app, Action& run);
 
 }  // namespace uniwm::cli
