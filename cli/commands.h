@@ -14,5 +14,6 @@ void add_model_commands(CLI::App& app, Action& run);
 void add_dataset_commands(CLI::App& app, Action& run);
 void add_sim_commands(CLI::App& app, Action& run);
 void add_metrics_commands(CLI::App& app, Action& run);
+void add_train_command(CLI::App& app, Action& run);
 
 }  // namespace uniwm::cli

@@ -16,6 +16,7 @@ add_library(uniwm_worldmodel STATIC
   optimizer.cpp
   parameters.cpp
   patch_vq_tokenizer.cpp
+  prompt.cpp
   safetensors.cpp
   transformer.cpp
   vocabulary.cpp)

@@ -1,0 +1,61 @@
+#include "planner/model_bundle.h"
+
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "worldmodel/atomic_write.h"
+#include "worldmodel/error.h"
+#include "worldmodel/patch_vq_tokenizer.h"
+
+namespace uniwm::planner {
+
+namespace fs = std::filesystem;
+
+ModelBundle ModelBundle::load(const fs::path& dir) {
+  if (!fs::is_directory(dir)) throw Error(dir.string() + ": no such model folder");
+  for (const char* f : {"config.json", "uniwm_vocabulary.json", "tokenizer.json", "image_tokenizer.safetensors", "uniwm.json"})
+    if (!fs::exists(dir / f)) throw Error(dir.string() + ": model file '" + f + "' is missing");
+  ModelBundle b{worldmodel::Vocabulary::load(dir / worldmodel::Vocabulary::kFileName),
+                worldmodel::BpeTokenizer::load(dir / "tokenizer.json"),
+                worldmodel::load_image_tokenizer(dir / "image_tokenizer.safetensors"),
+                std::make_unique<worldmodel::Model>(worldmodel::Model::load(dir))};
+  std::ifstream in(dir / "uniwm.json");
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(in);
+    b.prompt_template = worldmodel::parse_prompt_template(j.at("prompt_template").get<std::string>());
+    b.memory = memory::MemoryConfig::from_json(j.at("memory"), (dir / "uniwm.json").string());
+    b.step_length = j.value("step_length", 1.0);
+  } catch (const nlohmann::json::exception& e) {
+    throw Error((dir / "uniwm.json").string() + ": " + e.what());
+  }
+  const std::string where = dir.string() + ": ";
+  if (b.model->config().vocab_size != b.vocab.size())
+    throw Error(where + "config.json vocab_size " + std::to_string(b.model->config().vocab_size) + " does not match the vocabulary's " +
+                std::to_string(b.vocab.size()));
+  if (b.vocab.text().size < b.text.vocab_size())
+    throw Error(where + "tokenizer.json has " + std::to_string(b.text.vocab_size()) + " tokens, the vocabulary's text segment " +
+                std::to_string(b.vocab.text().size));
+  if (b.vocab.image().size != b.images->codebook_size())
+    throw Error(where + "image tokenizer has " + std::to_string(b.images->codebook_size()) + " codes, the vocabulary's image segment " +
+                std::to_string(b.vocab.image().size));
+  for (int l : b.memory.layers)
+    if (l < 0 || l >= b.model->config().num_hidden_layers) throw Error(where + "memory layer " + std::to_string(l) + " outside the model");
+  return b;
+}
+
+void ModelBundle::save(const fs::path& dir) const {
+  fs::create_directories(dir);
+  model->save(dir);
+  vocab.save(dir / worldmodel::Vocabulary::kFileName);
+  text.save(dir / "tokenizer.json");
+  const auto* patch = dynamic_cast<const worldmodel::PatchVqTokenizer*>(images.get());
+  if (!patch) throw Error("model bundle: only patch_vq image tokenizers can be saved");
+  patch->save(dir / "image_tokenizer.safetensors");
+  const nlohmann::json j = {{"prompt_template", prompt_template == worldmodel::PromptTemplate::Compact ? "compact" : "paper"},
+                            {"memory", memory.to_json()},
+                            {"step_length", step_length}};
+  worldmodel::write_file_atomically(dir / "uniwm.json", [&](std::ostream& o) { o << j.dump(2) << "\n"; });
+}
+
+}  // namespace uniwm::planner

@@ -1,0 +1,30 @@
+#pragma once
+// A UniWM checkpoint folder: the backbone (config.json, model.safetensors), the unified
+// vocabulary, the text tokenizer (tokenizer.json), the image tokenizer, the prompt template
+// and the memory settings, loaded and saved together and checked against each other.
+#include <filesystem>
+#include <memory>
+
+#include "memory/hierarchical_memory.h"
+#include "worldmodel/bpe_tokenizer.h"
+#include "worldmodel/image_tokenizer.h"
+#include "worldmodel/model.h"
+#include "worldmodel/prompt.h"
+#include "worldmodel/vocabulary.h"
+
+namespace uniwm::planner {
+
+struct ModelBundle {
+  worldmodel::Vocabulary vocab;
+  worldmodel::BpeTokenizer text;
+  std::shared_ptr<const worldmodel::ImageTokenizer> images;
+  std::unique_ptr<worldmodel::Model> model;
+  worldmodel::PromptTemplate prompt_template = worldmodel::PromptTemplate::Compact;
+  memory::MemoryConfig memory;
+  double step_length = 1.0;  // metres per normalised unit of the training data (informative)
+
+  static ModelBundle load(const std::filesystem::path& dir);
+  void save(const std::filesystem::path& dir) const;
+};
+
+}  // namespace uniwm::planner

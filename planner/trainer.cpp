@@ -1,0 +1,256 @@
+#include "planner/trainer.h"
+
+#include <algorithm>
+#include <chrono>
+#include <fstream>
+#include <random>
+
+#include "worldmodel/atomic_write.h"
+#include "worldmodel/backprop.h"
+#include "worldmodel/error.h"
+#include "worldmodel/transformer.h"
+
+namespace uniwm::planner {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+using namespace worldmodel;
+
+TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
+  static const char* const known[] = {"data", "test_fraction", "split_seed", "image_tokenizer", "tokenizer", "model",
+                                      "prompt_template", "text_vocab", "steps", "batch", "optimizer", "loss", "distance",
+                                      "planner_only", "lora", "init_from", "seed", "threads", "out", "checkpoint_every", "memory"};
+  if (!j.is_object()) throw Error(where + ": training config is not a JSON object");
+  for (auto it = j.begin(); it != j.end(); ++it)
+    if (std::none_of(std::begin(known), std::end(known), [&](const char* k) { return it.key() == k; }))
+      throw Error(where + ": unknown field '" + it.key() + "'");
+  TrainConfig c;
+  try {
+    c.data = j.at("data").get<std::vector<std::string>>();
+    c.out = j.at("out").get<std::string>();
+    c.test_fraction = j.value("test_fraction", c.test_fraction);
+    c.split_seed = j.value("split_seed", c.split_seed);
+    c.image_tokenizer = j.value("image_tokenizer", c.image_tokenizer);
+    if (j.contains("tokenizer")) {
+      const json& t = j["tokenizer"];
+      c.tokenizer.image_size = t.value("image_size", c.tokenizer.image_size);
+      c.tokenizer.patch_size = t.value("patch_size", c.tokenizer.patch_size);
+      c.tokenizer.codebook_size = t.value("codebook_size", c.tokenizer.codebook_size);
+      c.tokenizer.kmeans_iterations = t.value("kmeans_iterations", c.tokenizer.kmeans_iterations);
+      c.tokenizer.seed = t.value("seed", c.tokenizer.seed);
+    }
+    c.model = j.value("model", json::object());
+    c.prompt_template = j.value("prompt_template", c.prompt_template);
+    c.text_vocab = j.value("text_vocab", c.text_vocab);
+    c.steps = j.value("steps", c.steps);
+    c.batch = j.value("batch", c.batch);
+    if (j.contains("optimizer")) {
+      const json& o = j["optimizer"];
+      c.optimizer.lr = o.value("lr", c.optimizer.lr);
+      c.optimizer.beta1 = o.value("beta1", c.optimizer.beta1);
+      c.optimizer.beta2 = o.value("beta2", c.optimizer.beta2);
+      c.optimizer.eps = o.value("eps", c.optimizer.eps);
+      c.optimizer.weight_decay = o.value("weight_decay", c.optimizer.weight_decay);
+      c.optimizer.clip_norm = o.value("clip_norm", c.optimizer.clip_norm);
+      c.optimizer.warmup_steps = o.value("warmup_steps", c.optimizer.warmup_steps);
+      c.optimizer.min_lr_ratio = o.value("min_lr_ratio", c.optimizer.min_lr_ratio);
+    }
+    if (j.contains("loss")) {
+      const json& l = j["loss"];
+      c.loss.plan = l.value("plan", c.loss.plan);
+      c.loss.world = l.value("world", c.loss.world);
+      c.loss.label_smoothing = l.value("label_smoothing", c.loss.label_smoothing);
+    }
+    c.distance = j.value("distance", c.distance);
+    c.planner_only = j.value("planner_only", c.planner_only);
+    if (j.contains("lora") && !j["lora"].is_null()) {
+      LoraConfig lc;
+      lc.rank = j["lora"].value("rank", lc.rank);
+      lc.alpha = j["lora"].value("alpha", lc.alpha);
+      lc.adapt_o_proj = j["lora"].value("adapt_o_proj", lc.adapt_o_proj);
+      c.lora = lc;
+    }
+    c.init_from = j.value("init_from", c.init_from);
+    c.seed = j.value("seed", c.seed);
+    c.threads = j.value("threads", c.threads);
+    c.checkpoint_every = j.value("checkpoint_every", c.checkpoint_every);
+    if (j.contains("memory")) c.memory = memory::MemoryConfig::from_json(j["memory"], where);
+  } catch (const json::exception& e) {
+    throw Error(where + ": " + e.what());
+  }
+  if (c.data.empty()) throw Error(where + ": field 'data' lists no dataset");
+  if (c.steps < 1 || c.batch < 1) throw Error(where + ": 'steps' and 'batch' must be positive");
+  if (c.distance != "euclidean" && c.distance != "squared") throw Error(where + ": field 'distance' must be euclidean or squared");
+  if (c.lora && c.init_from.empty()) throw Error(where + ": LoRA training needs 'init_from' (a base model folder)");
+  parse_prompt_template(c.prompt_template);
+  c.optimizer.total_steps = c.steps;
+  return c;
+}
+
+json TrainConfig::to_json() const {
+  json j = {{"data", data}, {"test_fraction", test_fraction}, {"split_seed", split_seed}, {"image_tokenizer", image_tokenizer},
+            {"tokenizer", {{"image_size", tokenizer.image_size}, {"patch_size", tokenizer.patch_size},
+                           {"codebook_size", tokenizer.codebook_size}, {"kmeans_iterations", tokenizer.kmeans_iterations},
+                           {"seed", tokenizer.seed}}},
+            {"model", model}, {"prompt_template", prompt_template}, {"text_vocab", text_vocab}, {"steps", steps}, {"batch", batch},
+            {"optimizer", {{"lr", optimizer.lr}, {"beta1", optimizer.beta1}, {"beta2", optimizer.beta2}, {"eps", optimizer.eps},
+                           {"weight_decay", optimizer.weight_decay}, {"clip_norm", optimizer.clip_norm},
+                           {"warmup_steps", optimizer.warmup_steps}, {"min_lr_ratio", optimizer.min_lr_ratio}}},
+            {"loss", {{"plan", loss.plan}, {"world", loss.world}, {"label_smoothing", loss.label_smoothing}}},
+            {"distance", distance}, {"planner_only", planner_only}, {"init_from", init_from}, {"seed", seed},
+            {"threads", threads}, {"out", out}, {"checkpoint_every", checkpoint_every}, {"memory", memory.to_json()}};
+  j["lora"] = lora ? json{{"rank", lora->rank}, {"alpha", lora->alpha}, {"adapt_o_proj", lora->adapt_o_proj}} : json(nullptr);
+  return j;
+}
+
+std::vector<dataset::Episode> split_episodes(const std::vector<std::string>& data, double test_fraction, std::uint64_t seed,
+                                             bool test) {
+  std::vector<dataset::Episode> out;
+  for (const auto& d : data) {
+    for (auto& e : dataset::load_episodes(d))
+      if (dataset::in_test_split(e.trajectory, test_fraction, seed) == test) out.push_back(std::move(e));
+  }
+  return out;
+}
+
+namespace {
+
+// Text the prompts will contain, for the text tokenizer: task words and formatted poses.
+std::string prompt_corpus(const std::vector<dataset::Episode>& episodes, PromptTemplate t) {
+  std::string s = "act see Stop ";
+  for (const auto& e : episodes) s += format_pose({e.poses[0].x, e.poses[0].y, e.poses[0].yaw}, t) + "\n";
+  return s;
+}
+
+void write_state(const fs::path& dir, int step, const TrainConfig& c, bool merged) {
+  write_file_atomically(dir / "trainer_state.json",
+                        [&](std::ostream& o) { o << json{{"step", step}, {"seed", c.seed}, {"lora_merged", merged}}.dump() << "\n"; });
+}
+
+}  // namespace
+
+TrainProgress train(const TrainConfig& c, const std::function<void(const TrainProgress&)>& progress) {
+  set_num_threads(c.threads);
+  const fs::path out = c.out;
+  fs::create_directories(out);
+  // Everything that can fail on input fails here, before the long work.
+  auto train_eps = split_episodes(c.data, c.test_fraction, c.split_seed, false);
+  if (train_eps.empty()) throw Error("train: no usable training trajectory in " + json(c.data).dump());
+  const bool resume = fs::exists(out / "trainer_state.json") && fs::exists(out / "optimizer.safetensors");
+  ModelBundle bundle = [&]() -> ModelBundle {
+    if (resume) return ModelBundle::load(out);
+    if (!c.init_from.empty()) return ModelBundle::load(c.init_from);
+    std::shared_ptr<const ImageTokenizer> images;
+    if (!c.image_tokenizer.empty()) {
+      images = load_image_tokenizer(c.image_tokenizer);
+    } else {
+      std::vector<cv::Mat> frames;
+      for (const auto& e : train_eps)
+        for (const auto& f : e.frames) frames.push_back(read_image(f));
+      images = std::make_shared<PatchVqTokenizer>(PatchVqTokenizer::train(frames, c.tokenizer));
+    }
+    const PromptTemplate t = parse_prompt_template(c.prompt_template);
+    BpeTokenizer text = BpeTokenizer::train(prompt_corpus(train_eps, t), c.text_vocab);
+    Vocabulary vocab = Vocabulary::compose(text.vocab_size(), images->codebook_size());
+    json mc = c.model;
+    mc["vocab_size"] = vocab.size();
+    for (const char* f : {"hidden_size", "intermediate_size", "num_hidden_layers", "num_attention_heads"})
+      if (!mc.contains(f)) throw Error("train: field 'model." + std::string(f) + "' is missing");
+    if (!mc.contains("max_position_embeddings")) mc["max_position_embeddings"] = 1024;
+    const ModelConfig config = ModelConfig::from_json(mc, "train config model");
+    ModelBundle b{std::move(vocab), std::move(text), images, std::make_unique<Model>(Model::random(config, c.seed))};
+    b.prompt_template = t;
+    b.memory = c.memory;
+    if (b.memory.layers.empty()) b.memory.layers = memory::spread_layers(config.num_hidden_layers, 5);
+    return b;
+  }();
+  bundle.step_length = train_eps.front().step_length;
+  std::optional<LoraAdapters> lora;
+  if (c.lora) lora.emplace(bundle.model->config(), *c.lora);
+  ParameterSet& params = lora ? lora->params() : bundle.model->weights();
+  AdamW opt(params, c.optimizer);
+  int start_step = 0;
+  bool merged = false;
+  if (resume) {
+    std::ifstream in(out / "trainer_state.json");
+    const json state = json::parse(in);
+    start_step = state.at("step").get<int>();
+    merged = state.value("lora_merged", false);
+    if (merged) return TrainProgress{start_step, c.steps};  // finished and exported already
+    if (lora) lora.emplace(LoraAdapters::load(out / "adapter_model.safetensors", bundle.model->config()));
+    opt = AdamW(lora ? lora->params() : bundle.model->weights(), c.optimizer);
+    opt.load(out / "optimizer.safetensors");
+  }
+  ParameterSet& trained = lora ? lora->params() : bundle.model->weights();
+  write_file_atomically(out / "train_config.json", [&](std::ostream& o) { o << c.to_json().dump(2) << "\n"; });
+
+  // Samples: planner and world model, drawn alternately from seeded orders per epoch.
+  std::vector<dataset::PlannerSample> plan;
+  std::vector<dataset::WorldModelSample> world;
+  for (const auto& e : train_eps) {
+    for (const auto& s : dataset::planner_samples(e)) plan.push_back(s);
+    if (!c.planner_only)
+      for (const auto& s : dataset::world_model_samples(e)) world.push_back(s);
+  }
+  const RowMatrix distance = codebook_distances(bundle.images->codebook(), c.distance == "squared");
+  CodeCache codes(*bundle.images);
+  auto order = [&](std::size_t n, int epoch, std::uint64_t salt) {
+    std::vector<std::size_t> idx(n);
+    std::iota(idx.begin(), idx.end(), 0);
+    std::mt19937_64 rng(c.seed * 0x9E3779B97F4A7C15ull + static_cast<std::uint64_t>(epoch) * 7919 + salt);
+    std::shuffle(idx.begin(), idx.end(), rng);
+    return idx;
+  };
+  auto pick = [&](std::size_t n, long k, std::uint64_t salt) {  // the k-th draw over repeated epochs
+    const int epoch = static_cast<int>(k / static_cast<long>(n));
+    return order(n, epoch, salt)[static_cast<std::size_t>(k % static_cast<long>(n))];
+  };
+
+  ParameterSet grads = trained.zeros_like();
+  TrainProgress p;
+  p.steps = c.steps;
+  const auto t0 = std::chrono::steady_clock::now();
+  long tokens = 0;
+  for (int step = start_step; step < c.steps; ++step) {
+    zero(grads);
+    double plan_loss = 0, world_loss = 0;
+    int plan_n = 0, world_n = 0;
+    for (int b = 0; b < c.batch; ++b) {
+      const long k = static_cast<long>(step) * c.batch + b;
+      const bool use_world = !world.empty() && (b % 2 == 1);
+      const TrainingSequence seq = use_world ? world_sequence(bundle, codes, world[pick(world.size(), k / 2, 2)], distance, c.loss)
+                                             : planner_sequence(bundle, codes, plan[pick(plan.size(), world.empty() ? k : k / 2, 1)],
+                                                                c.loss, c.planner_only);
+      const auto v = forward_backward(*bundle.model, lora ? &*lora : nullptr, seq.tokens, seq.loss,
+                                      lora ? Gradients{nullptr, &grads} : Gradients{&grads, nullptr});
+      (use_world ? world_loss : plan_loss) += v.total;
+      (use_world ? world_n : plan_n) += 1;
+      tokens += static_cast<long>(seq.tokens.size());
+    }
+    scale_in_place(grads, 1.0f / static_cast<float>(c.batch));
+    opt.step(trained, grads);
+    const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    p.step = step + 1;
+    p.plan_loss = plan_n ? plan_loss / plan_n : 0;
+    p.world_loss = world_n ? world_loss / world_n : 0;
+    p.tokens_per_second = tokens / std::max(secs, 1e-9);
+    p.eta_seconds = secs / (step + 1 - start_step) * (c.steps - step - 1);
+    if (progress) progress(p);
+    if ((step + 1) % c.checkpoint_every == 0 || step + 1 == c.steps) {
+      if (lora) {
+        lora->save(out / "adapter_model.safetensors");
+      }
+      bundle.save(out);
+      opt.save(out / "optimizer.safetensors");
+      write_state(out, step + 1, c, false);
+    }
+  }
+  if (lora) {
+    lora->merge_into(*bundle.model);  // export: the merged model is what inference loads
+    bundle.save(out);
+    write_state(out, c.steps, c, true);
+  }
+  return p;
+}
+
+}  // namespace uniwm::planner

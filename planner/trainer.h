@@ -1,0 +1,58 @@
+#pragma once
+// `uniwm train`: interleaved planner and world-model samples in every batch, L_plan + L_world,
+// full or LoRA training, warmup + cosine AdamW, periodic checkpoints and resume, deterministic
+// for a seed and thread count.
+#include <cstdint>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "planner/training_sequences.h"
+#include "worldmodel/lora.h"
+#include "worldmodel/optimizer.h"
+#include "worldmodel/patch_vq_tokenizer.h"
+
+namespace uniwm::planner {
+
+struct TrainConfig {
+  std::vector<std::string> data;         // dataset folders
+  double test_fraction = 0.1;            // held out by a seeded hash of the trajectory name
+  std::uint64_t split_seed = 0;
+  std::string image_tokenizer;           // an existing tokenizer, or empty to learn one on the training frames
+  worldmodel::PatchVqConfig tokenizer;   // used when learning one
+  nlohmann::json model;                  // Hugging Face config fields; vocab_size is filled in
+  std::string prompt_template = "compact";
+  int text_vocab = 320;
+  int steps = 1000;
+  int batch = 8;                         // sequences per optimizer step, half planner and half world model
+  worldmodel::AdamWConfig optimizer;
+  LossWeights loss;
+  std::string distance = "euclidean";    // or "squared" (the paper's Eq. 6)
+  bool planner_only = false;             // the direct-policy baseline: no imagination
+  std::optional<worldmodel::LoraConfig> lora;
+  std::string init_from;                 // a model folder to start from (LoRA or fine-tuning)
+  std::uint64_t seed = 0;
+  int threads = 2;
+  std::string out;
+  int checkpoint_every = 200;
+  memory::MemoryConfig memory;
+
+  static TrainConfig from_json(const nlohmann::json& j, const std::string& where);
+  nlohmann::json to_json() const;
+};
+
+struct TrainProgress {
+  int step = 0, steps = 0;
+  double plan_loss = 0, world_loss = 0, tokens_per_second = 0, eta_seconds = 0;
+};
+
+// Runs (or resumes) training; writes the model folder to config.out. Returns the final losses.
+TrainProgress train(const TrainConfig& config, const std::function<void(const TrainProgress&)>& progress = {});
+
+// The episodes of the configured data folders on one side of the split.
+std::vector<dataset::Episode> split_episodes(const std::vector<std::string>& data, double test_fraction,
+                                             std::uint64_t seed, bool test);
+
+}  // namespace uniwm::planner

@@ -1,0 +1,65 @@
+#include "planner/training_sequences.h"
+
+#include "planner/action_prompt.h"
+#include "worldmodel/error.h"
+
+namespace uniwm::planner {
+
+using namespace worldmodel;
+
+const std::vector<int>& CodeCache::codes(const std::filesystem::path& frame) {
+  auto it = cache_.find(frame);
+  if (it != cache_.end()) return it->second;
+  return cache_[frame] = tokenizer_.encode(read_image(frame));
+}
+
+PromptInputs prompt_inputs(CodeCache& codes, const dataset::Episode& e, int start, int goal, int current) {
+  PromptInputs in;
+  in.start = codes.codes(e.frames.at(start));
+  in.goal = codes.codes(e.frames.at(goal));
+  in.current = codes.codes(e.frames.at(current));
+  in.start_pose = {e.poses.at(start).x, e.poses.at(start).y, e.poses.at(start).yaw};
+  return in;
+}
+
+TrainingSequence planner_sequence(const ModelBundle& m, CodeCache& codes, const dataset::PlannerSample& s, const LossWeights& w,
+                                  bool direct_policy) {
+  const PromptInputs in = prompt_inputs(codes, *s.episode, s.start, s.goal, direct_policy ? s.start : s.current);
+  TrainingSequence seq;
+  seq.tokens = action_prompt(m.vocab, m.text, m.prompt_template, in).tokens;
+  const int first = static_cast<int>(seq.tokens.size()) - 1;  // logits here predict the first target
+  if (s.stop) {
+    seq.tokens.push_back(m.vocab.stop());
+    seq.loss.cross_entropy.push_back({{{first, m.vocab.stop(), 1.0f}}, w.plan, w.label_smoothing});
+    return seq;
+  }
+  const auto bins = m.vocab.actions().encode(std::vector<double>(s.action.data(), s.action.data() + s.action.size()));
+  const int dims = static_cast<int>(bins.size());
+  for (int d = 0; d < dims; ++d) {
+    const int id = m.vocab.action_token(bins[d]);
+    seq.tokens.push_back(id);
+    seq.loss.restricted.push_back({m.vocab.action_dim(d), {{first + d, id, 1.0f}}, w.plan / dims, w.label_smoothing});
+  }
+  return seq;
+}
+
+TrainingSequence world_sequence(const ModelBundle& m, CodeCache& codes, const dataset::WorldModelSample& s,
+                                const RowMatrix& distance, const LossWeights& w) {
+  const PromptInputs in = prompt_inputs(codes, *s.episode, s.start, s.goal, s.current);
+  const auto bins = m.vocab.actions().encode(std::vector<double>(s.action.data(), s.action.data() + s.action.size()));
+  TrainingSequence seq;
+  seq.planner = false;
+  seq.tokens = visualization_prompt(m.vocab, m.text, m.prompt_template, in, bins).tokens;
+  seq.tokens.push_back(m.vocab.begin_image());
+  const std::vector<int>& next = codes.codes(s.episode->frames.at(s.next));
+  CodebookDistanceTerm term{m.vocab.image(), &distance, {}, w.world};
+  for (int code : next) {
+    term.targets.push_back({static_cast<int>(seq.tokens.size()) - 1, m.vocab.image_token(code), 1.0f});
+    seq.tokens.push_back(m.vocab.image_token(code));
+  }
+  seq.tokens.push_back(m.vocab.end_image());
+  seq.loss.codebook.push_back(std::move(term));
+  return seq;
+}
+
+}  // namespace uniwm::planner

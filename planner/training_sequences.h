@@ -1,0 +1,48 @@
+#pragma once
+// Planner and world-model samples as token sequences with their loss terms:
+// L_plan = per action dimension, cross-entropy with the softmax restricted to that
+// dimension's bins (averaged over the dimensions), or plain cross-entropy on Stop;
+// L_world = expected codebook distance over the image-code logits of the next frame (Eq. 6).
+#include <filesystem>
+#include <map>
+#include <vector>
+
+#include "dataset/preprocess.h"
+#include "planner/model_bundle.h"
+#include "worldmodel/losses.h"
+
+namespace uniwm::planner {
+
+// Image codes of frames, encoded once and kept.
+class CodeCache {
+ public:
+  explicit CodeCache(const worldmodel::ImageTokenizer& tokenizer) : tokenizer_(tokenizer) {}
+  const std::vector<int>& codes(const std::filesystem::path& frame);
+  std::size_t size() const { return cache_.size(); }
+
+ private:
+  const worldmodel::ImageTokenizer& tokenizer_;
+  std::map<std::filesystem::path, std::vector<int>> cache_;
+};
+
+struct LossWeights {
+  float plan = 1.0f;
+  float world = 1.0f;
+  float label_smoothing = 0.0f;  // the published code's ablation option (0.1 there)
+};
+
+struct TrainingSequence {
+  std::vector<int> tokens;
+  worldmodel::LossSpec loss;
+  bool planner = true;
+};
+
+worldmodel::PromptInputs prompt_inputs(CodeCache& codes, const dataset::Episode& e, int start, int goal, int current);
+
+// direct_policy: the baseline without imagination, whose current observation stays the start.
+TrainingSequence planner_sequence(const ModelBundle& m, CodeCache& codes, const dataset::PlannerSample& s,
+                                  const LossWeights& w, bool direct_policy = false);
+TrainingSequence world_sequence(const ModelBundle& m, CodeCache& codes, const dataset::WorldModelSample& s,
+                                const worldmodel::RowMatrix& distance, const LossWeights& w);
+
+}  // namespace uniwm::planner

@@ -1,0 +1,96 @@
+#include "worldmodel/prompt.h"
+
+#include <cstdio>
+
+#include "worldmodel/error.h"
+
+namespace uniwm::worldmodel {
+
+PromptTemplate parse_prompt_template(const std::string& name) {
+  if (name == "compact") return PromptTemplate::Compact;
+  if (name == "paper") return PromptTemplate::Paper;
+  throw Error("unknown prompt template '" + name + "' (compact or paper)");
+}
+
+PromptBuilder& PromptBuilder::special(int id) {
+  vocab_.check(id, "prompt");
+  tokens_.push_back(id);
+  return *this;
+}
+
+PromptBuilder& PromptBuilder::text(const std::string& s) {
+  for (int id : text_.encode(s)) tokens_.push_back(vocab_.text_token(id));
+  return *this;
+}
+
+Segment PromptBuilder::image(std::span<const int> codes) {
+  tokens_.push_back(vocab_.begin_image());
+  const int begin = static_cast<int>(tokens_.size());
+  for (int c : codes) tokens_.push_back(vocab_.image_token(c));
+  tokens_.push_back(vocab_.end_image());
+  return {begin, static_cast<int>(codes.size())};
+}
+
+PromptBuilder& PromptBuilder::action(std::span<const ActionBin> bins) {
+  for (const auto& b : bins) tokens_.push_back(vocab_.action_token(b));
+  return *this;
+}
+
+std::string format_pose(const PosePrompt& p, PromptTemplate t) {
+  char buf[128];
+  if (t == PromptTemplate::Paper) std::snprintf(buf, sizeof buf, "(%.8f, %.8f, %.8f)", p.x, p.y, p.yaw);
+  else std::snprintf(buf, sizeof buf, "%.2f %.2f %.2f", p.x, p.y, p.yaw);
+  return buf;
+}
+
+const char* const kActionFormatText =
+    "Action Format: The action can be the language command 'Stop', indicating the end of the trajectory. "
+    "Alternatively, the action can be shifts composed of three components: - dx: displacement along the agent's facing "
+    "direction), - dy: displacement perpendicular to the facing direction), - dyaw: change in heading angle (i.e., how "
+    "much the agent rotates). All components are discretized into bin tokens: for example, - `dx pos bin 02`: dx = "
+    "+0.02 meters, - `dy neg bin 23`: dy = -0.23 meters, - `dyaw pos bin 26`: counterclockwise rotation of +0.26 "
+    "radians.";
+
+Prompt visualization_prompt(const Vocabulary& vocab, const BpeTokenizer& text, PromptTemplate t, const PromptInputs& in,
+                            std::span<const ActionBin> action) {
+  PromptBuilder b(vocab, text);
+  Prompt p;
+  b.special(vocab.bos());
+  if (t == PromptTemplate::Compact) {
+    b.text("see").action(action).text(format_pose(in.start_pose, t));
+    b.image(in.start);
+    b.image(in.goal);
+    p.current_span = b.image(in.current);
+  } else {
+    b.text(
+        "Task: Navigation Single Step Visualization\nDescription: Given the current first-person observation, predict "
+        "the next first-person view observation after the agent executes a specified navigation action. To assist your "
+        "prediction, you may refer to the start observation and pose (position: x, y and heading: yaw), as well as the "
+        "goal and current observation.\nInputs: Next Action: ");
+    b.text(vocab.actions().action_text(action).substr(0, 8));  // "Move by "
+    for (std::size_t i = 0; i < action.size(); ++i) {
+      char v[64];
+      std::snprintf(v, sizeof v, "%s%s: %.2f", i ? ", " : "", vocab.actions().config().dims.at(action[i].dim).name.c_str(),
+                    vocab.actions().value_of(action[i]));
+      b.text(v);
+    }
+    b.text("\nStarting Pose: " + format_pose(in.start_pose, t) + "\nStart Observation: ");
+    b.image(in.start);
+    b.text(" Goal Observation: ");
+    b.image(in.goal);
+    b.text("\nCurrent Observation: ");
+    p.current_span = b.image(in.current);
+    b.text(std::string("\n") + kActionFormatText +
+           "\nSpatial Interpretation: - The magnitude of [dx, dy] reflects how far the agent moves in this step - larger "
+           "values indicate greater positional shift, leading to larger visual changes. - dyaw controls the agent's "
+           "rotation (change in heading). A positive dyaw indicates a left turn (counter-clockwise), while a negative dyaw "
+           "indicates a right turn (clockwise).\nGoal: Predict the most likely next first-person observation, considering "
+           "how the movement and rotation implied by `dx`, `dy`, and `dyaw` would affect what the agent sees next.\n"
+           "Predicted observation: ");
+  }
+  b.special(vocab.end_of_turn());
+  p.tokens = std::move(b.tokens());
+  return p;
+}
+
+}  // namespace uniwm::worldmodel
