@@ -15,5 +15,6 @@ void add_dataset_commands(CLI::App& app, Action& run);
 void add_sim_commands(CLI::App& app, Action& run);
 void add_metrics_commands(CLI::App& app, Action& run);
 void add_train_command(CLI::App& app, Action& run);
+void add_eval_command(CLI::App& app, Action& run);
 
 }  // namespace uniwm::cli

@@ -1,0 +1,236 @@
+#include "planner/evaluation.h"
+
+#include <chrono>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+
+#include "planner/local_components.h"
+#include "planner/metrics.h"
+#include "planner/training_sequences.h"
+#include "worldmodel/atomic_write.h"
+#include "worldmodel/error.h"
+#include "worldmodel/transformer.h"
+
+namespace uniwm::planner {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+using namespace worldmodel;
+
+namespace {
+
+struct Variant {
+  std::string name;
+  const ModelBundle* bundle;
+  RolloutConfig config;
+};
+
+std::vector<dataset::Episode> eval_episodes(const std::string& dir, const EvalConfig& c) {
+  auto eps = dataset::load_episodes(dir);
+  const bool generated = fs::exists(fs::path(dir) / "dataset.json");
+  std::vector<dataset::Episode> out;
+  for (auto& e : eps)
+    if (!generated || dataset::in_test_split(e.trajectory, c.test_fraction, c.split_seed)) out.push_back(std::move(e));
+  if (static_cast<int>(out.size()) > c.max_episodes) out.resize(c.max_episodes);
+  if (out.empty()) throw Error(dir + ": no usable trajectory to evaluate");
+  return out;
+}
+
+json pose_list(const std::vector<dataset::Pose2>& poses, double scale) {
+  json a = json::array();
+  for (const auto& p : poses) a.push_back({p.x * scale, p.y * scale, p.yaw});
+  return a;
+}
+
+void plot_overlays(const fs::path& path, const std::vector<std::vector<dataset::Pose2>>& gt,
+                   const std::vector<std::vector<dataset::Pose2>>& pred, const std::string& title) {
+  const int cell = 220, cols = 3;
+  const int n = std::min<int>(static_cast<int>(gt.size()), 6);
+  if (n == 0) return;
+  const int rows = (n + cols - 1) / cols;
+  cv::Mat img(rows * cell + 24, cols * cell, CV_8UC3, cv::Scalar(255, 255, 255));
+  cv::putText(img, title + "  (green: ground truth, red: predicted)", {6, 17}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {0, 0, 0}, 1, cv::LINE_AA);
+  for (int i = 0; i < n; ++i) {
+    double minx = 1e9, maxx = -1e9, miny = 1e9, maxy = -1e9;
+    for (const auto* v : {&gt[i], &pred[i]})
+      for (const auto& p : *v) minx = std::min(minx, p.x), maxx = std::max(maxx, p.x), miny = std::min(miny, p.y), maxy = std::max(maxy, p.y);
+    const double span = std::max({maxx - minx, maxy - miny, 1e-6});
+    const int ox = (i % cols) * cell, oy = 24 + (i / cols) * cell;
+    auto px = [&](const dataset::Pose2& p) {
+      return cv::Point(ox + 15 + static_cast<int>((p.x - minx) / span * (cell - 30)),
+                       oy + cell - 15 - static_cast<int>((p.y - miny) / span * (cell - 30)));
+    };
+    for (const auto& [v, col] : {std::pair{&gt[i], cv::Scalar(40, 160, 40)}, std::pair{&pred[i], cv::Scalar(40, 40, 210)}}) {
+      for (std::size_t k = 0; k + 1 < v->size(); ++k) cv::line(img, px((*v)[k]), px((*v)[k + 1]), col, 2, cv::LINE_AA);
+      for (const auto& p : *v) cv::circle(img, px(p), 3, col, -1, cv::LINE_AA);
+    }
+    cv::rectangle(img, {ox + 2, oy + 2}, {ox + cell - 2, oy + cell - 2}, {200, 200, 200});
+  }
+  cv::imwrite(path.string(), img);
+}
+
+// One-step and @5 imagination under ground-truth actions, and the tokenizer's upper bound.
+json imagination(const ModelBundle& m, Backbone& backbone, CodeCache& codes, const std::vector<dataset::Episode>& eps,
+                 int max_episodes) {
+  double s1 = 0, p1 = 0, s5 = 0, p5 = 0, st = 0, pt = 0;
+  int n1 = 0, n5 = 0;
+  for (int e = 0; e < std::min<int>(max_episodes, static_cast<int>(eps.size())); ++e) {
+    const auto& ep = eps[e];
+    std::vector<int> current = codes.codes(ep.frames[0]);
+    for (int t = 0; t < ep.steps() && t < 5; ++t) {
+      PromptInputs pin = prompt_inputs(codes, ep, 0, ep.steps(), t);
+      const std::vector<int> gt_current = codes.codes(ep.frames[t]);
+      const auto bins = m.vocab.actions().encode(std::vector<double>(ep.actions[t].data(), ep.actions[t].data() + 3));
+      auto imagine = [&](std::span<const int> cur) {
+        pin.current = cur;
+        const Prompt vp = visualization_prompt(m.vocab, m.text, m.prompt_template, pin, bins);
+        const auto img = backbone.generate(vp.tokens, Role::Image, SamplingParams{}, nullptr);
+        std::vector<int> out;
+        for (std::size_t k = 1; k + 1 < img.size(); ++k) out.push_back(m.vocab.image_code(img[k]));
+        return out;
+      };
+      const cv::Mat truth = m.images->preprocess(read_image(ep.frames[t + 1]));
+      const cv::Mat one = m.images->decode(imagine(gt_current));
+      s1 += ssim(one, truth);
+      p1 += std::min(psnr(one, truth), 100.0);
+      const cv::Mat rec = m.images->decode(codes.codes(ep.frames[t + 1]));
+      st += ssim(rec, truth);
+      pt += std::min(psnr(rec, truth), 100.0);
+      ++n1;
+      current = imagine(current);  // open loop: feed back the imagination
+      if (t == 4) {
+        const cv::Mat five = m.images->decode(current);
+        s5 += ssim(five, truth);
+        p5 += std::min(psnr(five, truth), 100.0);
+        ++n5;
+      }
+    }
+  }
+  json j = {{"frames", n1}, {"ssim_1", n1 ? s1 / n1 : 0}, {"psnr_1", n1 ? p1 / n1 : 0},
+            {"tokenizer_ssim", n1 ? st / n1 : 0}, {"tokenizer_psnr", n1 ? pt / n1 : 0}, {"episodes_at_5", n5}};
+  if (n5) j["ssim_5"] = s5 / n5, j["psnr_5"] = p5 / n5;
+  return j;
+}
+
+}  // namespace
+
+json evaluate(const EvalConfig& c) {
+  set_num_threads(c.threads);
+  // Every input is checked before the long work.
+  const ModelBundle main = ModelBundle::load(c.model);
+  std::optional<ModelBundle> baseline;
+  if (!c.baseline.empty()) baseline.emplace(ModelBundle::load(c.baseline));
+  std::vector<std::pair<std::string, std::vector<dataset::Episode>>> datasets;
+  for (const auto& d : c.data) datasets.push_back({fs::path(d).filename().string(), eval_episodes(d, c)});
+  std::vector<Variant> variants;
+  for (const auto& mode : c.memory_modes) {
+    RolloutConfig rc;
+    rc.max_steps = c.max_steps;
+    rc.memory = parse_memory_mode(mode);
+    rc.memory_layers = main.memory.layers;
+    rc.current_span_only = main.memory.current_span_only;
+    variants.push_back({"uniwm/" + mode, &main, rc});
+  }
+  if (baseline) {
+    RolloutConfig rc;
+    rc.max_steps = c.max_steps;
+    rc.memory = MemoryMode::None;
+    rc.imagine = false;
+    variants.push_back({"direct-policy", &*baseline, rc});
+  }
+  fs::create_directories(c.out);
+  std::ofstream traj_log(fs::path(c.out) / "trajectories.jsonl");
+  json metrics = json::object();
+  for (const auto& [name, eps] : datasets) {
+    for (const auto& v : variants) {
+      LocalBackbone backbone(*v.bundle->model, v.bundle->vocab, v.bundle->images->tokens_per_image());
+      LocalMemoryStore store(v.bundle->memory);
+      CodeCache codes(*v.bundle->images);
+      const RolloutContext ctx{v.bundle->vocab, v.bundle->text, v.bundle->prompt_template};
+      double sr = 0, ate_sum = 0, rpe_t = 0, rpe_r = 0, secs = 0, steps = 0, final_dist = 0;
+      std::vector<std::vector<dataset::Pose2>> gt_all, pred_all;
+      for (std::size_t i = 0; i < eps.size(); ++i) {
+        const auto& e = eps[i];
+        RolloutInputs in;
+        in.start = codes.codes(e.frames.front());
+        in.goal = codes.codes(e.frames.back());
+        in.start_pose = e.poses.front();
+        in.episode = i;
+        const RolloutResult r = rollout(ctx, backbone, store, in, v.config);
+        const double scale = e.step_length;
+        auto metres = [&](std::vector<dataset::Pose2> p) {
+          for (auto& q : p) q.x *= scale, q.y *= scale;
+          return p;
+        };
+        const auto gt = metres(e.poses), pred = metres(r.poses);
+        const bool ok = success(pred.back(), gt.back(), scale);
+        const Rpe rp = rpe(pred, gt);
+        const double a = ate(pred, gt);
+        sr += ok;
+        ate_sum += a;
+        rpe_t += rp.translation;
+        rpe_r += rp.rotation;
+        final_dist += std::hypot(pred.back().x - gt.back().x, pred.back().y - gt.back().y);
+        double ep_secs = 0;
+        json actions = json::array(), per_step = json::array();
+        for (const auto& s : r.steps) {
+          ep_secs += s.seconds;
+          per_step.push_back(s.seconds);
+          actions.push_back(s.stop ? json("Stop") : json{s.action[0] * scale, s.action[1] * scale, s.action[2]});
+        }
+        secs += ep_secs;
+        steps += static_cast<double>(r.steps.size());
+        traj_log << json{{"dataset", name}, {"trajectory", e.trajectory}, {"variant", v.name}, {"success", ok}, {"ate", a},
+                         {"ground_truth", pose_list(e.poses, scale)}, {"predicted", pose_list(r.poses, scale)},
+                         {"actions", actions}, {"step_seconds", per_step}, {"stopped", r.stopped}}
+                         .dump()
+                 << "\n";
+        gt_all.push_back(gt);
+        pred_all.push_back(pred);
+        std::cerr << "\r" << name << " " << v.name << ": " << i + 1 << "/" << eps.size() << " episodes   " << std::flush;
+      }
+      const double n = static_cast<double>(eps.size());
+      metrics[name][v.name] = {{"episodes", eps.size()}, {"sr", sr / n}, {"ate", ate_sum / n}, {"rpe_translation", rpe_t / n},
+                               {"rpe_rotation", rpe_r / n}, {"final_distance", final_dist / n},
+                               {"seconds_per_step", steps > 0 ? secs / steps : 0}, {"seconds_per_trajectory", secs / n}};
+      std::string safe = v.name;
+      std::replace(safe.begin(), safe.end(), '/', '_');
+      std::replace(safe.begin(), safe.end(), '+', '_');
+      plot_overlays(fs::path(c.out) / ("trajectories_" + name + "_" + safe + ".png"), gt_all, pred_all, name + " " + v.name);
+    }
+    {
+      LocalBackbone backbone(*main.model, main.vocab, main.images->tokens_per_image());
+      CodeCache codes(*main.images);
+      metrics[name]["imagination"] = imagination(main, backbone, codes, eps, c.image_episodes);
+    }
+    std::cerr << "\n";
+  }
+  // Markdown table.
+  std::ostringstream md;
+  md << "| dataset | variant | episodes | SR | ATE (m) | RPE trans (m) | RPE rot | s / trajectory |\n|---|---|---|---|---|---|---|---|\n";
+  for (auto it = metrics.begin(); it != metrics.end(); ++it)
+    for (auto v = it.value().begin(); v != it.value().end(); ++v) {
+      if (v.key() == "imagination") continue;
+      const json& m = v.value();
+      md << std::fixed << std::setprecision(3) << "| " << it.key() << " | " << v.key() << " | " << m["episodes"].get<int>() << " | "
+         << m["sr"].get<double>() << " | " << m["ate"].get<double>() << " | " << m["rpe_translation"].get<double>() << " | "
+         << m["rpe_rotation"].get<double>() << " | " << m["seconds_per_trajectory"].get<double>() << " |\n";
+    }
+  md << "\n| dataset | frames | SSIM 1-step | PSNR 1-step | SSIM @5 | PSNR @5 | tokenizer SSIM | tokenizer PSNR |\n|---|---|---|---|---|---|---|---|\n";
+  for (auto it = metrics.begin(); it != metrics.end(); ++it) {
+    const json& im = it.value()["imagination"];
+    md << std::fixed << std::setprecision(3) << "| " << it.key() << " | " << im["frames"].get<int>() << " | " << im["ssim_1"].get<double>()
+       << " | " << im["psnr_1"].get<double>() << " | " << (im.contains("ssim_5") ? im["ssim_5"].get<double>() : 0.0) << " | "
+       << (im.contains("psnr_5") ? im["psnr_5"].get<double>() : 0.0) << " | " << im["tokenizer_ssim"].get<double>() << " | "
+       << im["tokenizer_psnr"].get<double>() << " |\n";
+  }
+  write_file_atomically(fs::path(c.out) / "metrics.json", [&](std::ostream& o) { o << metrics.dump(2) << "\n"; });
+  write_file_atomically(fs::path(c.out) / "table.md", [&](std::ostream& o) { o << md.str(); });
+  return metrics;
+}
+
+}  // namespace uniwm::planner

@@ -1,0 +1,31 @@
+#pragma once
+// `uniwm eval`: navigation (SR, ATE, RPE) of rollout variants per dataset, and imagination
+// quality (SSIM/PSNR one-step and @5 open loop under ground-truth actions, with the tokenizer's
+// reconstruction as the upper bound). Writes metrics.json, trajectories.jsonl, table.md and PNG
+// trajectory overlays.
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "planner/model_bundle.h"
+#include "planner/rollout.h"
+
+namespace uniwm::planner {
+
+struct EvalConfig {
+  std::string model;
+  std::vector<std::string> data;
+  std::string out;
+  std::string baseline;  // optional: a direct-policy model folder (trained with planner_only)
+  std::vector<std::string> memory_modes = {"none", "intra", "intra+cross"};
+  int max_steps = 10;
+  int max_episodes = 20;        // per dataset (evaluation time)
+  int image_episodes = 5;       // per dataset, for the imagination metrics
+  double test_fraction = 0.1;   // datasets with a dataset.json (generated) use their test split
+  std::uint64_t split_seed = 0;
+  int threads = 2;
+};
+
+nlohmann::json evaluate(const EvalConfig& config);
+
+}  // namespace uniwm::planner

@@ -1,0 +1,36 @@
+#pragma once
+// What the rollout loop needs from the backbone and the memory store. In-process
+// implementations live in local_components.h; DDS-backed remote ones implement the same
+// interfaces, so the loop runs unchanged in one process or across machines.
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "memory/hierarchical_memory.h"
+#include "worldmodel/generation.h"
+
+namespace uniwm::planner {
+
+enum class Role { Action, Image };
+
+class Backbone {
+ public:
+  virtual ~Backbone() = default;
+  // Runs `prompt` from position 0 without memory and returns the K/V of `span` at `layers`.
+  virtual std::vector<worldmodel::LayerKv> extract(std::span<const int> prompt, worldmodel::Segment span,
+                                                   std::span<const int> layers) = 0;
+  // Runs `prompt` (attending to `memory` when given) and decodes the role's constrained output:
+  // one bin per action dimension or Stop; or <boi>, the image codes, <eoi>.
+  virtual std::vector<int> generate(std::span<const int> prompt, Role role, const worldmodel::SamplingParams& sampling,
+                                    const worldmodel::AttentionMemory* memory) = 0;
+};
+
+class MemoryStore {
+ public:
+  virtual ~MemoryStore() = default;
+  virtual void reset(std::uint64_t episode) = 0;
+  virtual worldmodel::AttentionMemory fuse(std::uint64_t episode, const memory::IntraStepMemory& current) = 0;
+  virtual void append(std::uint64_t episode, const memory::IntraStepMemory& entry) = 0;
+};
+
+}  // namespace uniwm::planner

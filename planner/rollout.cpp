@@ -1,0 +1,94 @@
+#include "planner/rollout.h"
+
+#include <chrono>
+
+#include "planner/action_prompt.h"
+#include "worldmodel/error.h"
+
+namespace uniwm::planner {
+
+using namespace worldmodel;
+
+MemoryMode parse_memory_mode(const std::string& name) {
+  if (name == "none") return MemoryMode::None;
+  if (name == "intra") return MemoryMode::Intra;
+  if (name == "intra+cross") return MemoryMode::IntraCross;
+  throw UsageError("unknown memory mode '" + name + "' (none, intra, intra+cross)");
+}
+
+std::string memory_mode_name(MemoryMode m) {
+  switch (m) {
+    case MemoryMode::None: return "none";
+    case MemoryMode::Intra: return "intra";
+    case MemoryMode::IntraCross: return "intra+cross";
+  }
+  return "?";
+}
+
+RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore& store, const RolloutInputs& in,
+                      const RolloutConfig& config) {
+  RolloutResult r;
+  r.poses.push_back(in.start_pose);
+  std::vector<int> current = in.start;
+  store.reset(in.episode);
+  for (int t = 0; t < config.max_steps; ++t) {
+    const auto t0 = std::chrono::steady_clock::now();
+    PromptInputs pin;
+    pin.start = in.start;
+    pin.goal = in.goal;
+    pin.current = config.imagine ? std::span<const int>(current) : std::span<const int>(in.start);
+    pin.start_pose = {in.start_pose.x, in.start_pose.y, in.start_pose.yaw};
+    const Prompt ap = action_prompt(ctx.vocab, ctx.text, ctx.prompt_template, pin);
+
+    // Intra-step memory of the current observation, fused with the cross-step bank.
+    AttentionMemory fused;
+    memory::IntraStepMemory intra;
+    const bool use_memory = config.memory != MemoryMode::None && !config.memory_layers.empty();
+    if (use_memory) {
+      intra.step = t;
+      intra.layers = backbone.extract(ap.tokens, ap.current_span, config.memory_layers);
+      if (config.memory == MemoryMode::IntraCross) {
+        fused = store.fuse(in.episode, intra);
+      } else {
+        fused.layers = intra.layers;
+      }
+      if (config.current_span_only) {
+        fused.query_begin = ap.current_span.offset;
+        fused.query_end = ap.current_span.offset + ap.current_span.size;
+      }
+    }
+    const AttentionMemory* mem = use_memory ? &fused : nullptr;
+    const std::vector<int> act = backbone.generate(ap.tokens, Role::Action, config.sampling, mem);
+    RolloutStep step;
+    if (act.empty()) throw Error("rollout: the backbone returned no action tokens");
+    if (act[0] == ctx.vocab.stop()) {
+      step.stop = true;
+      step.pose = r.poses.back();
+      step.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      r.steps.push_back(step);
+      r.stopped = true;
+      break;
+    }
+    std::vector<ActionBin> bins;
+    for (int id : act) bins.push_back(ctx.vocab.action_bin(id));
+    const auto values = ctx.vocab.actions().decode(bins);
+    step.action = {values.at(0), values.size() > 1 ? values[1] : 0.0, values.size() > 2 ? values[2] : 0.0};
+    step.pose = dataset::apply_action(r.poses.back(), step.action);
+    r.poses.push_back(step.pose);
+    // Imagine the next observation with the same fused memory.
+    if (config.imagine) {
+      pin.current = current;
+      const Prompt vp = visualization_prompt(ctx.vocab, ctx.text, ctx.prompt_template, pin, bins);
+      const std::vector<int> img = backbone.generate(vp.tokens, Role::Image, config.sampling, mem);
+      for (std::size_t k = 1; k + 1 < img.size(); ++k) step.imagined.push_back(ctx.vocab.image_code(img[k]));
+    }
+    if (use_memory && config.memory == MemoryMode::IntraCross) store.append(in.episode, intra);
+    if (in.execute) current = in.execute(step.action);
+    else if (config.imagine) current = step.imagined;
+    step.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    r.steps.push_back(std::move(step));
+  }
+  return r;
+}
+
+}  // namespace uniwm::planner

@@ -1,0 +1,63 @@
+#pragma once
+// The paper's Algorithm 1, step for step: reset the intra-step memory, extract the current
+// observation's K/V, fuse with the cross-step memory, predict the action under memory-augmented
+// attention, imagine the next observation with the same fused memory, append the intra-step
+// memory to the cross-step bank; until Stop or the step limit. Poses integrate from the start
+// pose in the robot frame.
+#include <functional>
+#include <optional>
+#include <vector>
+
+#include "dataset/preprocess.h"
+#include "planner/interfaces.h"
+#include "worldmodel/bpe_tokenizer.h"
+#include "worldmodel/prompt.h"
+
+namespace uniwm::planner {
+
+enum class MemoryMode { None, Intra, IntraCross };
+MemoryMode parse_memory_mode(const std::string& name);  // none, intra, intra+cross
+std::string memory_mode_name(MemoryMode mode);
+
+struct RolloutConfig {
+  int max_steps = 10;
+  MemoryMode memory = MemoryMode::IntraCross;
+  worldmodel::SamplingParams sampling;  // greedy by default
+  bool imagine = true;                  // false: the direct policy (the current observation stays the start)
+  bool current_span_only = false;       // memory attention only for the current-observation queries
+  std::vector<int> memory_layers;
+};
+
+struct RolloutInputs {
+  std::vector<int> start, goal;  // image codes
+  dataset::Pose2 start_pose;     // normalised units
+  std::uint64_t episode = 0;
+  // Closed loop: called with each predicted action (normalised), returns the real next
+  // observation's codes; empty: the loop feeds back its own imagination (open loop).
+  std::function<std::vector<int>(const Eigen::Vector3d&)> execute;
+};
+
+struct RolloutStep {
+  bool stop = false;
+  Eigen::Vector3d action = Eigen::Vector3d::Zero();
+  dataset::Pose2 pose;           // after the action
+  std::vector<int> imagined;     // next observation's codes (when imagining)
+  double seconds = 0;
+};
+
+struct RolloutResult {
+  std::vector<RolloutStep> steps;
+  std::vector<dataset::Pose2> poses;  // start pose, then one per executed action
+  bool stopped = false;
+};
+
+struct RolloutContext {
+  const worldmodel::Vocabulary& vocab;
+  const worldmodel::BpeTokenizer& text;
+  worldmodel::PromptTemplate prompt_template;
+};
+
+RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore& memory, const RolloutInputs& in,
+                      const RolloutConfig& config);
+
+}  // namespace uniwm::planner
