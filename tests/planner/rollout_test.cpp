@@ -1,0 +1,156 @@
+#include "planner/rollout.h"
+
+#include <gtest/gtest.h>
+
+#include "../test_util.h"
+#include "planner/local_components.h"
+#include "planner/trainer.h"
+#include "sim/generator.h"
+#include "worldmodel/error.h"
+
+namespace uniwm::planner {
+namespace {
+
+// Records the calls the rollout makes, forwarding to the real in-process components.
+struct Recorder {
+  std::vector<std::string> calls;
+};
+
+class RecordingBackbone final : public Backbone {
+ public:
+  RecordingBackbone(Backbone& inner, Recorder& r) : inner_(inner), r_(r) {}
+  std::vector<worldmodel::LayerKv> extract(std::span<const int> p, worldmodel::Segment s, std::span<const int> l) override {
+    r_.calls.push_back("extract");
+    return inner_.extract(p, s, l);
+  }
+  std::vector<int> generate(std::span<const int> p, Role role, const worldmodel::SamplingParams& sp,
+                            const worldmodel::AttentionMemory* m) override {
+    r_.calls.push_back(std::string(role == Role::Action ? "action" : "image") + (m ? "+memory" : ""));
+    return inner_.generate(p, role, sp, m);
+  }
+
+ private:
+  Backbone& inner_;
+  Recorder& r_;
+};
+
+class RecordingStore final : public MemoryStore {
+ public:
+  RecordingStore(MemoryStore& inner, Recorder& r) : inner_(inner), r_(r) {}
+  void reset(std::uint64_t e) override {
+    r_.calls.push_back("reset");
+    inner_.reset(e);
+  }
+  worldmodel::AttentionMemory fuse(std::uint64_t e, const memory::IntraStepMemory& m) override {
+    r_.calls.push_back("fuse");
+    return inner_.fuse(e, m);
+  }
+  void append(std::uint64_t e, const memory::IntraStepMemory& m) override {
+    r_.calls.push_back("append");
+    inner_.append(e, m);
+  }
+
+ private:
+  MemoryStore& inner_;
+  Recorder& r_;
+};
+
+class RolloutTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new test::TempDir();
+    sim::GenerateConfig g;
+    g.style = sim::Style::Campus;
+    g.trajectories = 4;
+    g.seed = 2;
+    sim::generate_dataset(g, dir_->path() / "campus");
+    const nlohmann::json c = {{"data", {(dir_->path() / "campus").string()}}, {"out", (dir_->path() / "m").string()},
+                              {"tokenizer", {{"codebook_size", 16}, {"kmeans_iterations", 2}}},
+                              {"model", {{"hidden_size", 32}, {"intermediate_size", 48}, {"num_hidden_layers", 3}, {"num_attention_heads", 2}}},
+                              {"steps", 1}, {"batch", 2}, {"threads", 1}};
+    train(TrainConfig::from_json(c, "test"));
+    bundle_ = new ModelBundle(ModelBundle::load(dir_->path() / "m"));
+  }
+  static void TearDownTestSuite() {
+    delete bundle_;
+    delete dir_;
+  }
+  static RolloutInputs inputs(CodeCache& codes) {
+    const auto eps = dataset::load_episodes(dir_->path() / "campus");
+    RolloutInputs in;
+    in.start = codes.codes(eps[0].frames.front());
+    in.goal = codes.codes(eps[0].frames.back());
+    in.start_pose = eps[0].poses.front();
+    return in;
+  }
+  static test::TempDir* dir_;
+  static ModelBundle* bundle_;
+};
+test::TempDir* RolloutTest::dir_ = nullptr;
+ModelBundle* RolloutTest::bundle_ = nullptr;
+
+TEST_F(RolloutTest, FollowsAlgorithmOneStepForStep) {
+  LocalBackbone local(*bundle_->model, bundle_->vocab, bundle_->images->tokens_per_image());
+  LocalMemoryStore local_store(bundle_->memory);
+  Recorder rec;
+  RecordingBackbone backbone(local, rec);
+  RecordingStore store(local_store, rec);
+  CodeCache codes(*bundle_->images);
+  RolloutConfig rc;
+  rc.max_steps = 3;
+  rc.memory_layers = bundle_->memory.layers;
+  rc.sampling.temperature = 1.0f;  // an untrained model: sample so that it moves
+  rc.sampling.seed = 5;
+  const RolloutContext ctx{bundle_->vocab, bundle_->text, bundle_->prompt_template};
+  const auto r = rollout(ctx, backbone, store, inputs(codes), rc);
+  ASSERT_FALSE(r.steps.empty());
+  std::vector<std::string> expected{"reset"};
+  for (std::size_t t = 0; t < r.steps.size(); ++t) {
+    for (const char* c : {"extract", "fuse", "action+memory"}) expected.push_back(c);
+    if (!r.steps[t].stop) {
+      expected.push_back("image+memory");
+      expected.push_back("append");
+    }
+  }
+  EXPECT_EQ(rec.calls, expected);
+  // Poses integrate the decoded actions from the start pose in the robot frame.
+  ASSERT_EQ(r.poses.size(), 1 + std::count_if(r.steps.begin(), r.steps.end(), [](const RolloutStep& s) { return !s.stop; }));
+  for (std::size_t t = 0; t + 1 < r.poses.size(); ++t) {
+    const auto p = dataset::apply_action(r.poses[t], r.steps[t].action);
+    EXPECT_NEAR(p.x, r.poses[t + 1].x, 1e-12);
+    EXPECT_NEAR(p.yaw, r.poses[t + 1].yaw, 1e-12);
+    EXPECT_EQ(r.steps[t].imagined.size(), 64u);
+  }
+}
+
+TEST_F(RolloutTest, MemoryModesAndTheDirectPolicy) {
+  LocalBackbone local(*bundle_->model, bundle_->vocab, bundle_->images->tokens_per_image());
+  LocalMemoryStore local_store(bundle_->memory);
+  CodeCache codes(*bundle_->images);
+  const RolloutContext ctx{bundle_->vocab, bundle_->text, bundle_->prompt_template};
+  for (MemoryMode mode : {MemoryMode::None, MemoryMode::Intra}) {
+    Recorder rec;
+    RecordingBackbone backbone(local, rec);
+    RecordingStore store(local_store, rec);
+    RolloutConfig rc;
+    rc.max_steps = 2;
+    rc.memory = mode;
+    rc.memory_layers = bundle_->memory.layers;
+    rc.imagine = mode == MemoryMode::Intra;
+    rollout(ctx, backbone, store, inputs(codes), rc);
+    for (const auto& c : rec.calls) {
+      EXPECT_NE(c, "fuse");
+      EXPECT_NE(c, "append");
+      if (mode == MemoryMode::None) {
+        EXPECT_EQ(c.find("memory"), std::string::npos) << c;
+        EXPECT_NE(c, "extract");
+        EXPECT_NE(c, "image");  // the direct policy does not imagine
+      }
+    }
+  }
+  EXPECT_EQ(parse_memory_mode("intra+cross"), MemoryMode::IntraCross);
+  EXPECT_THROW_WITH(parse_memory_mode("all"), UsageError, "unknown memory mode 'all'");
+}
+
+}  // namespace
+}  // namespace uniwm::planner
