@@ -21,6 +21,7 @@ void add_eval_command(CLI::App& app, Action& run) {
   cmd->add_option("--test-fraction", c->test_fraction, "test split of generated datasets")->capture_default_str();
   cmd->add_option("--split-seed", c->split_seed, "seed of the split")->capture_default_str();
   cmd->add_option("--threads", c->threads, "threads")->capture_default_str();
+  cmd->add_option("--closed-loop", c->closed_loop, "also run the last memory variant closed loop in the simulator")->capture_default_str();
   cmd->callback([&run, c] {
     run = [c] {
       planner::evaluate(*c);

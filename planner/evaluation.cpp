@@ -11,6 +11,7 @@
 #include "planner/local_components.h"
 #include "planner/metrics.h"
 #include "planner/training_sequences.h"
+#include "sim/generator.h"
 #include "worldmodel/atomic_write.h"
 #include "worldmodel/error.h"
 #include "worldmodel/transformer.h"
@@ -27,7 +28,28 @@ struct Variant {
   std::string name;
   const ModelBundle* bundle;
   RolloutConfig config;
+  bool closed_loop = false;  // execute in the simulator (generated datasets only)
 };
+
+// The simulator world of a generated trajectory, from the dataset's dataset.json.
+std::optional<sim::GenerateConfig> generator_of(const fs::path& dataset_dir) {
+  const fs::path meta = dataset_dir / "dataset.json";
+  if (!fs::exists(meta)) return std::nullopt;
+  std::ifstream in(meta);
+  const json j = json::parse(in);
+  sim::GenerateConfig g;
+  g.style = sim::parse_style(j.at("style").get<std::string>());
+  g.seed = j.at("seed").get<std::uint64_t>();
+  g.trajectories_per_world = j.at("trajectories_per_world").get<int>();
+  g.render.width = j.value("image_width", 64);
+  g.render.height = j.value("image_height", 64);
+  return g;
+}
+
+int trajectory_index(const std::string& name) {
+  const auto pos = name.rfind('_');
+  return std::stoi(name.substr(pos + 1));
+}
 
 std::vector<dataset::Episode> eval_episodes(const std::string& dir, const EvalConfig& c) {
   auto eps = dataset::load_episodes(dir);
@@ -75,7 +97,8 @@ void plot_overlays(const fs::path& path, const std::vector<std::vector<dataset::
 
 // One-step and @5 imagination under ground-truth actions, and the tokenizer's upper bound.
 json imagination(const ModelBundle& m, Backbone& backbone, CodeCache& codes, const std::vector<dataset::Episode>& eps,
-                 int max_episodes) {
+                 int max_episodes, const fs::path& strip_png) {
+  std::vector<cv::Mat> strip_real, strip_one, strip_open;
   double s1 = 0, p1 = 0, s5 = 0, p5 = 0, st = 0, pt = 0;
   int n1 = 0, n5 = 0;
   for (int e = 0; e < std::min<int>(max_episodes, static_cast<int>(eps.size())); ++e) {
@@ -102,6 +125,11 @@ json imagination(const ModelBundle& m, Backbone& backbone, CodeCache& codes, con
       pt += std::min(psnr(rec, truth), 100.0);
       ++n1;
       current = imagine(current);  // open loop: feed back the imagination
+      if (e == 0) {
+        strip_real.push_back(truth);
+        strip_one.push_back(one);
+        strip_open.push_back(m.images->decode(current));
+      }
       if (t == 4) {
         const cv::Mat five = m.images->decode(current);
         s5 += ssim(five, truth);
@@ -109,6 +137,16 @@ json imagination(const ModelBundle& m, Backbone& backbone, CodeCache& codes, con
         ++n5;
       }
     }
+  }
+  if (!strip_real.empty()) {
+    // Rows: real next frames, one-step imagination, open-loop imagination.
+    cv::Mat a, b, d, sheet;
+    cv::hconcat(strip_real, a);
+    cv::hconcat(strip_one, b);
+    cv::hconcat(strip_open, d);
+    cv::vconcat(std::vector<cv::Mat>{a, b, d}, sheet);
+    cv::resize(sheet, sheet, {}, 2.0, 2.0, cv::INTER_NEAREST);
+    cv::imwrite(strip_png.string(), sheet);
   }
   json j = {{"frames", n1}, {"ssim_1", n1 ? s1 / n1 : 0}, {"psnr_1", n1 ? p1 / n1 : 0},
             {"tokenizer_ssim", n1 ? st / n1 : 0}, {"tokenizer_psnr", n1 ? pt / n1 : 0}, {"episodes_at_5", n5}};
@@ -124,8 +162,13 @@ json evaluate(const EvalConfig& c) {
   const ModelBundle main = ModelBundle::load(c.model);
   std::optional<ModelBundle> baseline;
   if (!c.baseline.empty()) baseline.emplace(ModelBundle::load(c.baseline));
-  std::vector<std::pair<std::string, std::vector<dataset::Episode>>> datasets;
-  for (const auto& d : c.data) datasets.push_back({fs::path(d).filename().string(), eval_episodes(d, c)});
+  struct Dataset {
+    std::string name;
+    std::vector<dataset::Episode> episodes;
+    std::optional<sim::GenerateConfig> generator;
+  };
+  std::vector<Dataset> datasets;
+  for (const auto& d : c.data) datasets.push_back({fs::path(d).filename().string(), eval_episodes(d, c), generator_of(d)});
   std::vector<Variant> variants;
   for (const auto& mode : c.memory_modes) {
     RolloutConfig rc;
@@ -134,6 +177,10 @@ json evaluate(const EvalConfig& c) {
     rc.memory_layers = main.memory.layers;
     rc.current_span_only = main.memory.current_span_only;
     variants.push_back({"uniwm/" + mode, &main, rc});
+  }
+  if (c.closed_loop) {
+    RolloutConfig rc = variants.back().config;
+    variants.push_back({"uniwm/" + memory_mode_name(rc.memory) + "/closed-loop", &main, rc, true});
   }
   if (baseline) {
     RolloutConfig rc;
@@ -145,13 +192,14 @@ json evaluate(const EvalConfig& c) {
   fs::create_directories(c.out);
   std::ofstream traj_log(fs::path(c.out) / "trajectories.jsonl");
   json metrics = json::object();
-  for (const auto& [name, eps] : datasets) {
+  for (const auto& [name, eps, generator] : datasets) {
     for (const auto& v : variants) {
+      if (v.closed_loop && !generator) continue;
       LocalBackbone backbone(*v.bundle->model, v.bundle->vocab, v.bundle->images->tokens_per_image());
       LocalMemoryStore store(v.bundle->memory);
       CodeCache codes(*v.bundle->images);
       const RolloutContext ctx{v.bundle->vocab, v.bundle->text, v.bundle->prompt_template};
-      double sr = 0, ate_sum = 0, rpe_t = 0, rpe_r = 0, secs = 0, steps = 0, final_dist = 0;
+      double sr = 0, ate_sum = 0, rpe_t = 0, rpe_r = 0, secs = 0, steps = 0, final_dist = 0, collisions = 0;
       std::vector<std::vector<dataset::Pose2>> gt_all, pred_all;
       for (std::size_t i = 0; i < eps.size(); ++i) {
         const auto& e = eps[i];
@@ -160,8 +208,25 @@ json evaluate(const EvalConfig& c) {
         in.goal = codes.codes(e.frames.back());
         in.start_pose = e.poses.front();
         in.episode = i;
-        const RolloutResult r = rollout(ctx, backbone, store, in, v.config);
         const double scale = e.step_length;
+        std::optional<sim::World> world;
+        std::optional<sim::Simulator> simulator;
+        int collided = 0;
+        if (v.closed_loop) {
+          world.emplace(sim::world_for(*generator, trajectory_index(e.trajectory)));
+          simulator.emplace(*world, generator->render);
+          simulator->reset({e.poses.front().x * scale, e.poses.front().y * scale, e.poses.front().yaw});
+          in.execute = [&](const Eigen::Vector3d& a) {
+            const auto res = simulator->step({a[0] * scale, a[1] * scale, a[2]});
+            collided += res.collided;
+            cv::Mat rgb;
+            simulator->observe(rgb);
+            return v.bundle->images->encode(rgb);
+          };
+        }
+        RolloutResult r = rollout(ctx, backbone, store, in, v.config);
+        if (simulator) r.poses.back() = {simulator->pose().x / scale, simulator->pose().y / scale, simulator->pose().yaw};
+        collisions += collided;
         auto metres = [&](std::vector<dataset::Pose2> p) {
           for (auto& q : p) q.x *= scale, q.y *= scale;
           return p;
@@ -197,6 +262,7 @@ json evaluate(const EvalConfig& c) {
       metrics[name][v.name] = {{"episodes", eps.size()}, {"sr", sr / n}, {"ate", ate_sum / n}, {"rpe_translation", rpe_t / n},
                                {"rpe_rotation", rpe_r / n}, {"final_distance", final_dist / n},
                                {"seconds_per_step", steps > 0 ? secs / steps : 0}, {"seconds_per_trajectory", secs / n}};
+      if (v.closed_loop) metrics[name][v.name]["collisions_per_episode"] = collisions / n;
       std::string safe = v.name;
       std::replace(safe.begin(), safe.end(), '/', '_');
       std::replace(safe.begin(), safe.end(), '+', '_');
@@ -205,7 +271,7 @@ json evaluate(const EvalConfig& c) {
     {
       LocalBackbone backbone(*main.model, main.vocab, main.images->tokens_per_image());
       CodeCache codes(*main.images);
-      metrics[name]["imagination"] = imagination(main, backbone, codes, eps, c.image_episodes);
+      metrics[name]["imagination"] = imagination(main, backbone, codes, eps, c.image_episodes, fs::path(c.out) / ("imagination_" + name + ".png"));
     }
     std::cerr << "\n";
   }

@@ -24,6 +24,7 @@ struct EvalConfig {
   double test_fraction = 0.1;   // datasets with a dataset.json (generated) use their test split
   std::uint64_t split_seed = 0;
   int threads = 2;
+  bool closed_loop = true;      // also execute the last memory variant in the simulator (generated datasets)
 };
 
 nlohmann::json evaluate(const EvalConfig& config);

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "../test_util.h"
+#include "planner/evaluation.h"
 #include "planner/local_components.h"
 #include "planner/trainer.h"
 #include "sim/generator.h"
@@ -150,6 +151,42 @@ TEST_F(RolloutTest, MemoryModesAndTheDirectPolicy) {
   }
   EXPECT_EQ(parse_memory_mode("intra+cross"), MemoryMode::IntraCross);
   EXPECT_THROW_WITH(parse_memory_mode("all"), UsageError, "unknown memory mode 'all'");
+}
+
+TEST_F(RolloutTest, EvaluationWritesEveryReport) {
+  EvalConfig c;
+  c.model = (dir_->path() / "m").string();
+  c.data = {(dir_->path() / "campus").string()};
+  c.out = (dir_->path() / "eval").string();
+  c.max_steps = 2;
+  c.max_episodes = 1;
+  c.image_episodes = 1;
+  c.test_fraction = 1.0;  // every trajectory is in the test split
+  c.threads = 1;
+  const auto m = evaluate(c);
+  for (const char* v : {"uniwm/none", "uniwm/intra", "uniwm/intra+cross", "uniwm/intra+cross/closed-loop"}) {
+    ASSERT_TRUE(m["campus"].contains(v)) << v;
+    const auto& r = m["campus"][v];
+    EXPECT_EQ(r["episodes"], 1);
+    EXPECT_GE(r["sr"].get<double>(), 0.0);
+    EXPECT_GE(r["ate"].get<double>(), 0.0);
+    EXPECT_GT(r["seconds_per_trajectory"].get<double>(), 0.0);
+  }
+  EXPECT_TRUE(m["campus"]["uniwm/intra+cross/closed-loop"].contains("collisions_per_episode"));
+  EXPECT_GT(m["campus"]["imagination"]["tokenizer_psnr"].get<double>(), m["campus"]["imagination"]["psnr_1"].get<double>() - 50);
+  for (const char* f : {"metrics.json", "table.md", "trajectories.jsonl", "imagination_campus.png", "trajectories_campus_uniwm_none.png"})
+    EXPECT_TRUE(std::filesystem::exists(dir_->path() / "eval" / f)) << f;
+  const std::string lines = test::read_bytes(dir_->path() / "eval" / "trajectories.jsonl");
+  EXPECT_EQ(std::count(lines.begin(), lines.end(), '\n'), 4);
+  const auto first = nlohmann::json::parse(lines.substr(0, lines.find('\n')));
+  for (const char* k : {"dataset", "trajectory", "variant", "ground_truth", "predicted", "actions", "step_seconds"})
+    EXPECT_TRUE(first.contains(k)) << k;
+  // Bad input fails before any long work.
+  c.model = (dir_->path() / "campus").string();
+  EXPECT_THROW_WITH(evaluate(c), Error, "model file 'config.json' is missing");
+  c.model = (dir_->path() / "m").string();
+  c.data = {(dir_->path() / "nowhere").string()};
+  EXPECT_THROW_WITH(evaluate(c), Error, "not a dataset folder");
 }
 
 }  // namespace
