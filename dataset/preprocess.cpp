@@ -7,6 +7,7 @@
 #include <numbers>
 
 #include "worldmodel/error.h"
+#include "worldmodel/json_file.h"
 
 namespace uniwm::dataset {
 
@@ -38,13 +39,10 @@ double published_step_length(const std::string& dataset) {
 double recorded_step_length(const std::filesystem::path& dataset_dir) {
   const auto meta = dataset_dir / "dataset.json";
   if (!std::filesystem::exists(meta)) return 0.0;
-  std::ifstream in(meta);
-  try {
-    const auto j = nlohmann::json::parse(in);
-    return j.value("step_length", 0.0);
-  } catch (const nlohmann::json::exception& e) {
-    throw Error(meta.string() + ": " + e.what());
-  }
+  const auto j = worldmodel::read_json_file(meta, "dataset description");
+  if (j.contains("step_length") && !j["step_length"].is_number())
+    throw Error(meta.string() + ": field 'step_length' is not a number");
+  return j.value("step_length", 0.0);
 }
 
 double measured_step_length(const std::vector<Trajectory>& trajectories) {

@@ -13,6 +13,7 @@
 #include "planner/training_sequences.h"
 #include "sim/generator.h"
 #include "worldmodel/atomic_write.h"
+#include "worldmodel/json_file.h"
 #include "worldmodel/error.h"
 #include "worldmodel/transformer.h"
 
@@ -35,8 +36,7 @@ struct Variant {
 std::optional<sim::GenerateConfig> generator_of(const fs::path& dataset_dir) {
   const fs::path meta = dataset_dir / "dataset.json";
   if (!fs::exists(meta)) return std::nullopt;
-  std::ifstream in(meta);
-  const json j = json::parse(in);
+  const json j = read_json_file(meta, "dataset description");
   sim::GenerateConfig g;
   g.style = sim::parse_style(j.at("style").get<std::string>());
   g.seed = j.at("seed").get<std::uint64_t>();
@@ -294,7 +294,7 @@ json evaluate(const EvalConfig& c) {
        << (im.contains("psnr_5") ? im["psnr_5"].get<double>() : 0.0) << " | " << im["tokenizer_ssim"].get<double>() << " | "
        << im["tokenizer_psnr"].get<double>() << " |\n";
   }
-  write_file_atomically(fs::path(c.out) / "metrics.json", [&](std::ostream& o) { o << metrics.dump(2) << "\n"; });
+  write_json_file(fs::path(c.out) / "metrics.json", metrics);
   write_file_atomically(fs::path(c.out) / "table.md", [&](std::ostream& o) { o << md.str(); });
   return metrics;
 }

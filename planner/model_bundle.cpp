@@ -3,7 +3,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
-#include "worldmodel/atomic_write.h"
+#include "worldmodel/json_file.h"
 #include "worldmodel/error.h"
 #include "worldmodel/patch_vq_tokenizer.h"
 
@@ -19,10 +19,8 @@ ModelBundle ModelBundle::load(const fs::path& dir) {
                 worldmodel::BpeTokenizer::load(dir / "tokenizer.json"),
                 worldmodel::load_image_tokenizer(dir / "image_tokenizer.safetensors"),
                 std::make_unique<worldmodel::Model>(worldmodel::Model::load(dir))};
-  std::ifstream in(dir / "uniwm.json");
-  nlohmann::json j;
+  const nlohmann::json j = worldmodel::read_json_file(dir / "uniwm.json", "model settings");
   try {
-    j = nlohmann::json::parse(in);
     b.prompt_template = worldmodel::parse_prompt_template(j.at("prompt_template").get<std::string>());
     b.memory = memory::MemoryConfig::from_json(j.at("memory"), (dir / "uniwm.json").string());
     b.step_length = j.value("step_length", 1.0);
@@ -55,7 +53,7 @@ void ModelBundle::save(const fs::path& dir) const {
   const nlohmann::json j = {{"prompt_template", prompt_template == worldmodel::PromptTemplate::Compact ? "compact" : "paper"},
                             {"memory", memory.to_json()},
                             {"step_length", step_length}};
-  worldmodel::write_file_atomically(dir / "uniwm.json", [&](std::ostream& o) { o << j.dump(2) << "\n"; });
+  worldmodel::write_json_file(dir / "uniwm.json", j);
 }
 
 }  // namespace uniwm::planner

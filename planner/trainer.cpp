@@ -7,6 +7,7 @@
 
 #include "worldmodel/atomic_write.h"
 #include "worldmodel/backprop.h"
+#include "worldmodel/json_file.h"
 #include "worldmodel/error.h"
 #include "worldmodel/transformer.h"
 
@@ -172,8 +173,7 @@ TrainProgress train(const TrainConfig& c, const std::function<void(const TrainPr
   int start_step = 0;
   bool merged = false;
   if (resume) {
-    std::ifstream in(out / "trainer_state.json");
-    const json state = json::parse(in);
+    const json state = read_json_file(out / "trainer_state.json", "trainer state");
     start_step = state.at("step").get<int>();
     merged = state.value("lora_merged", false);
     if (merged) return TrainProgress{start_step, c.steps};  // finished and exported already
@@ -182,7 +182,7 @@ TrainProgress train(const TrainConfig& c, const std::function<void(const TrainPr
     opt.load(out / "optimizer.safetensors");
   }
   ParameterSet& trained = lora ? lora->params() : bundle.model->weights();
-  write_file_atomically(out / "train_config.json", [&](std::ostream& o) { o << c.to_json().dump(2) << "\n"; });
+  write_json_file(out / "train_config.json", c.to_json());
 
   // Samples: planner and world model, drawn alternately from seeded orders per epoch.
   std::vector<dataset::PlannerSample> plan;

@@ -3,7 +3,7 @@
 #include <cstdio>
 #include <nlohmann/json.hpp>
 
-#include "worldmodel/atomic_write.h"
+#include "worldmodel/json_file.h"
 #include "worldmodel/error.h"
 
 namespace uniwm::sim {
@@ -60,7 +60,7 @@ void generate_dataset(const GenerateConfig& c, const std::filesystem::path& out,
                                {"image_width", c.render.width},
                                {"image_height", c.render.height},
                                {"fov_deg", c.render.fov_deg}};
-  worldmodel::write_file_atomically(out / "dataset.json", [&](std::ostream& o) { o << meta.dump(2) << "\n"; });
+  worldmodel::write_json_file(out / "dataset.json", meta);
 }
 
 }  // namespace uniwm::sim

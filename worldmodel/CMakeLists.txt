@@ -6,6 +6,7 @@ add_library(uniwm_worldmodel STATIC
   dtype.cpp
   generation.cpp
   image_io.cpp
+  json_file.cpp
   kv_cache.cpp
   layers.cpp
   lora.cpp

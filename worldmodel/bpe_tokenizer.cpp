@@ -13,7 +13,7 @@
 #include <tuple>
 #include <unordered_set>
 
-#include "worldmodel/atomic_write.h"
+#include "worldmodel/json_file.h"
 #include "worldmodel/error.h"
 
 namespace uniwm::worldmodel {
@@ -463,19 +463,9 @@ BpeTokenizer BpeTokenizer::from_json(const json& j, const std::string& where) {
 }
 
 BpeTokenizer BpeTokenizer::load(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error(path.string() + ": cannot open tokenizer");
-  json j;
-  try {
-    j = json::parse(in);
-  } catch (const json::parse_error& e) {
-    throw Error(path.string() + ": not valid JSON: " + e.what());
-  }
-  return from_json(j, path.string());
+  return from_json(read_json_file(path, "tokenizer"), path.string());
 }
 
-void BpeTokenizer::save(const std::filesystem::path& path) const {
-  write_file_atomically(path, [&](std::ostream& out) { out << to_json().dump(2) << "\n"; });
-}
+void BpeTokenizer::save(const std::filesystem::path& path) const { write_json_file(path, to_json()); }
 
 }  // namespace uniwm::worldmodel

@@ -8,6 +8,7 @@
 #include <random>
 
 #include "worldmodel/error.h"
+#include "worldmodel/json_file.h"
 #include "worldmodel/safetensors.h"
 
 namespace uniwm::worldmodel {
@@ -73,10 +74,8 @@ std::map<std::string, fs::path> weight_files(const fs::path& dir) {
   const fs::path single = dir / "model.safetensors";
   const fs::path index = dir / "model.safetensors.index.json";
   if (fs::exists(index)) {
-    std::ifstream in(index);
-    nlohmann::json j;
+    const nlohmann::json j = read_json_file(index, "checkpoint index");
     try {
-      j = nlohmann::json::parse(in);
       for (auto it = j.at("weight_map").begin(); it != j.at("weight_map").end(); ++it)
         where[it.key()] = dir / it.value().get<std::string>();
     } catch (const nlohmann::json::exception& e) {

@@ -3,7 +3,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
-#include "worldmodel/atomic_write.h"
+#include "worldmodel/json_file.h"
 #include "worldmodel/error.h"
 
 namespace uniwm::worldmodel {
@@ -88,19 +88,9 @@ ModelConfig ModelConfig::from_json(const json& j, const std::string& where) {
 }
 
 ModelConfig ModelConfig::load(const std::filesystem::path& path) {
-  std::ifstream in(path);
-  if (!in) throw Error(path.string() + ": cannot open config");
-  json j;
-  try {
-    j = json::parse(in);
-  } catch (const json::parse_error& e) {
-    throw Error(path.string() + ": not valid JSON: " + e.what());
-  }
-  return from_json(j, path.string());
+  return from_json(read_json_file(path, "config"), path.string());
 }
 
-void ModelConfig::save(const std::filesystem::path& path) const {
-  write_file_atomically(path, [&](std::ostream& out) { out << to_json().dump(2) << "\n"; });
-}
+void ModelConfig::save(const std::filesystem::path& path) const { write_json_file(path, to_json()); }
 
 }  // namespace uniwm::worldmodel

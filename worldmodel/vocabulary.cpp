@@ -5,7 +5,7 @@
 #include <nlohmann/json.hpp>
 #include <vector>
 
-#include "worldmodel/atomic_write.h"
+#include "worldmodel/json_file.h"
 #include "worldmodel/error.h"
 
 namespace uniwm::worldmodel {
@@ -85,20 +85,10 @@ Vocabulary Vocabulary::from_json(const json& j, const std::string& where) {
 }
 
 Vocabulary Vocabulary::load(const std::filesystem::path& path) {
-  std::ifstream in(path);
-  if (!in) throw Error(path.string() + ": cannot open vocabulary");
-  json j;
-  try {
-    j = json::parse(in);
-  } catch (const json::parse_error& e) {
-    throw Error(path.string() + ": not valid JSON: " + e.what());
-  }
-  return from_json(j, path.string());
+  return from_json(read_json_file(path, "vocabulary"), path.string());
 }
 
-void Vocabulary::save(const std::filesystem::path& path) const {
-  write_file_atomically(path, [&](std::ostream& out) { out << to_json().dump(2) << "\n"; });
-}
+void Vocabulary::save(const std::filesystem::path& path) const { write_json_file(path, to_json()); }
 
 int Vocabulary::special(const std::string& name) const {
   auto it = specials_.find(name);
