@@ -61,6 +61,7 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
       c.loss.plan = l.value("plan", c.loss.plan);
       c.loss.world = l.value("world", c.loss.world);
       c.loss.label_smoothing = l.value("label_smoothing", c.loss.label_smoothing);
+      c.loss.stop_decision = l.value("stop_decision", c.loss.stop_decision);
     }
     c.distance = j.value("distance", c.distance);
     c.planner_only = j.value("planner_only", c.planner_only);
@@ -97,7 +98,7 @@ json TrainConfig::to_json() const {
             {"optimizer", {{"lr", optimizer.lr}, {"beta1", optimizer.beta1}, {"beta2", optimizer.beta2}, {"eps", optimizer.eps},
                            {"weight_decay", optimizer.weight_decay}, {"clip_norm", optimizer.clip_norm},
                            {"warmup_steps", optimizer.warmup_steps}, {"min_lr_ratio", optimizer.min_lr_ratio}}},
-            {"loss", {{"plan", loss.plan}, {"world", loss.world}, {"label_smoothing", loss.label_smoothing}}},
+            {"loss", {{"plan", loss.plan}, {"world", loss.world}, {"label_smoothing", loss.label_smoothing}, {"stop_decision", loss.stop_decision}}},
             {"distance", distance}, {"planner_only", planner_only}, {"init_from", init_from}, {"seed", seed},
             {"threads", threads}, {"out", out}, {"checkpoint_every", checkpoint_every}, {"memory", memory.to_json()}};
   j["lora"] = lora ? json{{"rank", lora->rank}, {"alpha", lora->alpha}, {"adapt_o_proj", lora->adapt_o_proj}} : json(nullptr);

@@ -40,6 +40,11 @@ TrainingSequence planner_sequence(const ModelBundle& m, CodeCache& codes, const 
     seq.tokens.push_back(id);
     seq.loss.restricted.push_back({m.vocab.action_dim(d), {{first + d, id, 1.0f}}, w.plan / dims, w.label_smoothing});
   }
+  // The restricted softmax alone never weighs the first bin against Stop, so a model trained
+  // on it alone learns "Stop" wins at the first action position. A full-vocabulary term on the
+  // first token (what the published code used at every action position) teaches that decision.
+  if (w.stop_decision > 0)
+    seq.loss.cross_entropy.push_back({{{first, m.vocab.action_token(bins[0]), 1.0f}}, w.plan * w.stop_decision, w.label_smoothing});
   return seq;
 }
 

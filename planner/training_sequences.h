@@ -29,6 +29,9 @@ struct LossWeights {
   float plan = 1.0f;
   float world = 1.0f;
   float label_smoothing = 0.0f;  // the published code's ablation option (0.1 there)
+  // Weight of the full-vocabulary cross-entropy on the first action token of move samples,
+  // which decides Stop against moving (0: the paper's L_plan only).
+  float stop_decision = 1.0f;
 };
 
 struct TrainingSequence {

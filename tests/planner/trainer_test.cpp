@@ -102,6 +102,13 @@ TEST_F(TrainerTest, PromptsHaveThePaperOrderAndTheCurrentSpan) {
   const auto sample = dataset::planner_samples(eps[0])[1];
   const auto seq = planner_sequence(m, codes, sample, LossWeights{});
   ASSERT_EQ(seq.loss.restricted.size(), 3u);
+  // The first action token also learns Stop-versus-move over the whole vocabulary.
+  ASSERT_EQ(seq.loss.cross_entropy.size(), 1u);
+  EXPECT_EQ(seq.loss.cross_entropy[0].targets[0].target, seq.tokens[seq.tokens.size() - 3]);
+  EXPECT_EQ(seq.loss.cross_entropy[0].targets[0].position, static_cast<int>(seq.tokens.size()) - 4);
+  LossWeights paper_only;
+  paper_only.stop_decision = 0.0f;
+  EXPECT_TRUE(planner_sequence(m, codes, sample, paper_only).loss.cross_entropy.empty());
   EXPECT_EQ(m.vocab.action_bin(seq.tokens.back()).dim, 2);
   const auto stop = planner_sequence(m, codes, dataset::planner_samples(eps[0]).back(), LossWeights{});
   EXPECT_EQ(stop.tokens.back(), m.vocab.stop());
