@@ -29,5 +29,5 @@ for samples in "$root/../shared/data/gnm-samples" /work/shared/data/gnm-samples;
 done
 
 "$uniwm" eval --model "$root/models/default" --data "${sets[@]}" --out "$build/demo-eval" \
-  --max-episodes "$episodes" --image-episodes 1 --test-fraction 0.1 --split-seed 0
+  --max-episodes "$episodes" --max-steps 20 --image-episodes 1 --test-fraction 0.1 --split-seed 0
 echo "reports: $build/demo-eval (metrics.json, trajectories.jsonl, table.md, PNG plots)"

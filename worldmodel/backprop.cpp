@@ -203,19 +203,17 @@ LossValues forward_backward(const Model& model, const LoraAdapters* lora, std::s
     rope_apply(dqn, heads, positions, c.rope_theta, true);
     rope_apply(dkn, kv_heads, positions, c.rope_theta, true);
     RowMatrix dq = RowMatrix::Zero(T, c.hidden_size), dk = RowMatrix::Zero(T, c.kv_dim());
-    const std::size_t qsz = static_cast<std::size_t>(c.hidden_size), ksz = static_cast<std::size_t>(c.kv_dim());
-    {
+    // q/k norm backward; without model gradients (LoRA) the affine's gradients go to scratch.
+    auto norm_backward = [&](const char* weight, const char* bias, const RowMatrix& dy, const RowMatrix& hat,
+                             const RowMatrix& rstd, int norm_heads, RowMatrix& din) {
+      const std::size_t size = w.tensor(name(weight)).size();
       std::vector<float> sw, sb;
-      std::span<float> gw = grads.model ? grads.model->tensor(name("self_attn.q_norm.weight")) : (sw.assign(qsz, 0), std::span<float>(sw));
-      std::span<float> gb = grads.model ? grads.model->tensor(name("self_attn.q_norm.bias")) : (sb.assign(qsz, 0), std::span<float>(sb));
-      headnorm_backward(dqn, a.q_hat, a.q_rstd, heads, w.tensor(name("self_attn.q_norm.weight")), dq, gw, gb);
-    }
-    {
-      std::vector<float> sw, sb;
-      std::span<float> gw = grads.model ? grads.model->tensor(name("self_attn.k_norm.weight")) : (sw.assign(ksz, 0), std::span<float>(sw));
-      std::span<float> gb = grads.model ? grads.model->tensor(name("self_attn.k_norm.bias")) : (sb.assign(ksz, 0), std::span<float>(sb));
-      headnorm_backward(dkn, a.k_hat, a.k_rstd, kv_heads, w.tensor(name("self_attn.k_norm.weight")), dk, gw, gb);
-    }
+      std::span<float> gw = grads.model ? grads.model->tensor(name(weight)) : (sw.assign(size, 0), std::span<float>(sw));
+      std::span<float> gb = grads.model ? grads.model->tensor(name(bias)) : (sb.assign(size, 0), std::span<float>(sb));
+      headnorm_backward(dy, hat, rstd, norm_heads, w.tensor(name(weight)), din, gw, gb);
+    };
+    norm_backward("self_attn.q_norm.weight", "self_attn.q_norm.bias", dqn, a.q_hat, a.q_rstd, heads, dq);
+    norm_backward("self_attn.k_norm.weight", "self_attn.k_norm.bias", dkn, a.k_hat, a.k_rstd, kv_heads, dk);
     RowMatrix dattn_in = RowMatrix::Zero(T, c.hidden_size);
     project_backward(model, lora, grads, l, 0, dq, a.attn_in, a.ua[0], dattn_in);
     project_backward(model, lora, grads, l, 1, dk, a.attn_in, a.ua[1], dattn_in);

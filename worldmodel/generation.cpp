@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
 #include <numeric>
 
 #include "worldmodel/error.h"
@@ -16,11 +17,17 @@ bool AllowedIds::allows(int id) const {
   return false;
 }
 
+bool AllowedIds::grouped() const {
+  for (int g : groups_)
+    if (g != groups_.front()) return true;
+  return false;
+}
+
 AllowedIds ActionConstraint::allowed(std::span<const int> generated) const {
   AllowedIds a;
   const int i = static_cast<int>(generated.size());
-  a.add(vocab_.action_dim(i));
-  if (i == 0) a.add(vocab_.stop());
+  a.add(vocab_.action_dim(i), 0);
+  if (i == 0) a.add(vocab_.stop(), 1);  // Stop against the total mass of the first dimension's bins
   return a;
 }
 
@@ -48,6 +55,39 @@ bool FreeConstraint::done(std::span<const int> generated) const {
 }
 
 int Sampler::sample(std::span<const float> logits, const AllowedIds& allowed) {
+  if (allowed.grouped()) {
+    // Decide the group by its probability mass (argmax when greedy, else sampled), then the
+    // token within that group.
+    std::map<int, double> mass;
+    double mx = -1e30;
+    for (std::size_t r = 0; r < allowed.ranges().size(); ++r)
+      for (int id = allowed.ranges()[r].offset; id < allowed.ranges()[r].offset + allowed.ranges()[r].size; ++id)
+        if (id >= 0 && id < static_cast<int>(logits.size())) mx = std::max(mx, static_cast<double>(logits[id]));
+    double total = 0;
+    for (std::size_t r = 0; r < allowed.ranges().size(); ++r)
+      for (int id = allowed.ranges()[r].offset; id < allowed.ranges()[r].offset + allowed.ranges()[r].size; ++id)
+        if (id >= 0 && id < static_cast<int>(logits.size())) {
+          const double p = std::exp((logits[id] - mx) / std::max(params_.temperature, 1.0f));
+          mass[allowed.groups()[r]] += p;
+          total += p;
+        }
+    int chosen = mass.begin()->first;
+    if (params_.temperature <= 0.0f) {
+      for (const auto& [g, m] : mass)
+        if (m > mass[chosen]) chosen = g;
+    } else {
+      double u = std::uniform_real_distribution<double>(0.0, total)(rng_), cum = 0;
+      for (const auto& [g, m] : mass)
+        if ((cum += m) >= u) {
+          chosen = g;
+          break;
+        }
+    }
+    AllowedIds inner;
+    for (std::size_t r = 0; r < allowed.ranges().size(); ++r)
+      if (allowed.groups()[r] == chosen) inner.add(allowed.ranges()[r]);
+    return sample(logits, inner);
+  }
   const int V = static_cast<int>(logits.size());
   std::vector<int> candidates;
   if (allowed.unrestricted()) {

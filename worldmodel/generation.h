@@ -18,21 +18,27 @@ struct SamplingParams {
   std::uint64_t seed = 0;
 };
 
-// A union of id ranges; empty means every id.
+// A union of id ranges; empty means every id. Ranges may be put in groups: the sampler then
+// first decides the group by its total probability, then the token inside it. That is how
+// "Stop" (one token) competes fairly with "move" (spread over hundreds of bin tokens).
 class AllowedIds {
  public:
   static AllowedIds any() { return {}; }
-  AllowedIds& add(Segment s) {
+  AllowedIds& add(Segment s, int group = 0) {
     ranges_.push_back(s);
+    groups_.push_back(group);
     return *this;
   }
-  AllowedIds& add(int id) { return add(Segment{id, 1}); }
+  AllowedIds& add(int id, int group = 0) { return add(Segment{id, 1}, group); }
   bool unrestricted() const { return ranges_.empty(); }
   bool allows(int id) const;
+  bool grouped() const;
   const std::vector<Segment>& ranges() const { return ranges_; }
+  const std::vector<int>& groups() const { return groups_; }
 
  private:
   std::vector<Segment> ranges_;
+  std::vector<int> groups_;
 };
 
 // Which ids each generated position admits, and when the output is complete.

@@ -123,6 +123,21 @@ TEST(Generation, ImageSubstepEmitsExactlyNCodesBetweenMarkers) {
   for (int i = 1; i <= 16; ++i) EXPECT_EQ(f.vocab.kind(out[i]), TokenKind::Image) << i;
 }
 
+// Stop (one token) against moving (mass spread over many bins): the group with more mass wins.
+TEST(Generation, GroupedDecisionComparesTotalMass) {
+  std::vector<float> logits(10, 0.0f);
+  logits[9] = 1.0f;  // Stop alone: e^1 = 2.7 against 8 bins of e^0 = 8
+  AllowedIds a;
+  a.add(Segment{0, 8}, 0).add(9, 1);
+  Sampler greedy(SamplingParams{});
+  EXPECT_LT(greedy.sample(logits, a), 8);
+  AllowedIds ungrouped;
+  ungrouped.add(Segment{0, 8}).add(9);
+  EXPECT_EQ(greedy.sample(logits, ungrouped), 9);  // token-level argmax would stop
+  logits[9] = 3.0f;  // e^3 = 20 > 8
+  EXPECT_EQ(greedy.sample(logits, a), 9);
+}
+
 TEST(Generation, EmptyPromptIsAnError) {
   Fixture f;
   const Transformer tf(f.model);
