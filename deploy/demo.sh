@@ -2,11 +2,11 @@
 # The main job on the built-in default: installs, builds, regenerates the built-in benchmark
 # (the same seeds the default model was trained with), and evaluates models/default on its
 # held-out in-domain split, on the held-out offroad style and on ../shared/data/gnm-samples,
-# printing the table. UNIWM_DEMO_EPISODES sets the episodes per dataset (default 4).
+# printing the table. UNIWM_DEMO_EPISODES sets the episodes per dataset (default 2).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${UNIWM_BUILD_DIR:-$root/build}"
-episodes="${UNIWM_DEMO_EPISODES:-4}"
+episodes="${UNIWM_DEMO_EPISODES:-2}"
 
 "$root/deploy/setup.sh"
 cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
