@@ -1,6 +1,7 @@
 #include "planner/evaluation.h"
 
 #include <chrono>
+#include <map>
 #include <fstream>
 #include <iomanip>
 #include <iostream>
@@ -193,11 +194,14 @@ json evaluate(const EvalConfig& c) {
   std::ofstream traj_log(fs::path(c.out) / "trajectories.jsonl");
   json metrics = json::object();
   for (const auto& [name, eps, generator] : datasets) {
+    // Frames are encoded once per model, not once per variant.
+    std::map<const ModelBundle*, CodeCache> caches;
+    auto cache_for = [&](const ModelBundle& b) -> CodeCache& { return caches.try_emplace(&b, *b.images).first->second; };
     for (const auto& v : variants) {
       if (v.closed_loop && !generator) continue;
       LocalBackbone backbone(*v.bundle->model, v.bundle->vocab, v.bundle->images->tokens_per_image());
       LocalMemoryStore store(v.bundle->memory);
-      CodeCache codes(*v.bundle->images);
+      CodeCache& codes = cache_for(*v.bundle);
       const RolloutContext ctx{v.bundle->vocab, v.bundle->text, v.bundle->prompt_template};
       double sr = 0, ate_sum = 0, rpe_t = 0, rpe_r = 0, secs = 0, steps = 0, final_dist = 0, collisions = 0;
       std::vector<std::vector<dataset::Pose2>> gt_all, pred_all;
@@ -270,7 +274,7 @@ json evaluate(const EvalConfig& c) {
     }
     {
       LocalBackbone backbone(*main.model, main.vocab, main.images->tokens_per_image());
-      CodeCache codes(*main.images);
+      CodeCache& codes = cache_for(main);
       metrics[name]["imagination"] = imagination(main, backbone, codes, eps, c.image_episodes, fs::path(c.out) / ("imagination_" + name + ".png"));
     }
     std::cerr << "\n";

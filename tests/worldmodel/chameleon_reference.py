@@ -7,36 +7,22 @@ Prints the max abs difference; exits 1 when it exceeds TOL (default 1e-4).
 """
 import json
 import math
-import struct
+import os
 import sys
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from safetensors_io import read  # noqa: E402
+
 DT = torch.float64
 
 
 def load_safetensors(path):
-    with open(path, "rb") as f:
-        blob = f.read()
-    (n,) = struct.unpack("<Q", blob[:8])
-    header = json.loads(blob[8:8 + n])
-    data = blob[8 + n:]
-    out = {}
-    for name, e in header.items():
-        if name == "__metadata__":
-            continue
-        b, end = e["data_offsets"]
-        raw = bytearray(data[b:end])
-        if e["dtype"] == "BF16":
-            t = torch.frombuffer(raw, dtype=torch.bfloat16).to(DT)
-        elif e["dtype"] == "F16":
-            t = torch.frombuffer(raw, dtype=torch.float16).to(DT)
-        else:
-            t = torch.frombuffer(raw, dtype=torch.float32).to(DT)
-        out[name] = t.reshape(e["shape"])
-    return out
+    _, arrays = read(path)
+    return {name: torch.from_numpy(np.asarray(a, dtype=np.float64)) for name, a in arrays.items()}
 
 
 def rms_norm(x, w, eps):
