@@ -1,2 +1,3 @@
-add_library(uniwm_memory STATIC hierarchical_memory.cpp)
-target_link_libraries(uniwm_memory PUBLIC uniwm_worldmodel)
+find_package(ZLIB REQUIRED)
+add_library(uniwm_memory STATIC hierarchical_memory.cpp memory_log.cpp)
+target_link_libraries(uniwm_memory PUBLIC uniwm_worldmodel PRIVATE ZLIB::ZLIB)

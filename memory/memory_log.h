@@ -1,0 +1,61 @@
+#pragma once
+// The memory store's system of record: an append-only file of cross-step memory entries and
+// episode resets. Every record carries a CRC-32 and is fdatasync'ed before append() returns, so
+// an acknowledged entry survives a kill or power loss. Opening replays the file into per-episode
+// banks; a torn final record (a crash mid-append, never acknowledged) is cut off, while damage
+// followed by more records is an error that names the file and offset and truncates nothing.
+//
+// Record layout (little endian): u32 magic 'UWMR', u32 kind (1 entry, 2 reset), u64 episode,
+// i32 step, u32 payload bytes, payload, u32 CRC-32 of everything before it in the record.
+// Entry payload: u32 layer count, then per layer i32 layer, i32 rows, i32 cols, rows*cols f32
+// keys, rows*cols f32 values.
+#include <cstdint>
+#include <filesystem>
+#include <map>
+#include <string>
+
+#include "memory/hierarchical_memory.h"
+
+namespace uniwm::memory {
+
+struct LogRecovery {
+  std::size_t entries = 0;       // entry records replayed
+  std::size_t resets = 0;        // reset records replayed
+  std::uint64_t torn_bytes = 0;  // bytes of an incomplete final record that were cut off
+};
+
+class MemoryLog {
+ public:
+  // Opens (creating if needed) and replays the log. Throws uniwm::Error on corruption.
+  explicit MemoryLog(std::filesystem::path path);
+  ~MemoryLog();
+  MemoryLog(const MemoryLog&) = delete;
+  MemoryLog& operator=(const MemoryLog&) = delete;
+
+  // Validates (finite values, K/V shapes equal, the same layers and widths as the episode's
+  // earlier entries), writes, syncs, then adds to the bank. Nothing is stored when it throws.
+  void append(std::uint64_t episode, const IntraStepMemory& entry);
+  // Starts the episode's bank afresh (the history stays in the file).
+  void reset(std::uint64_t episode);
+
+  // The episode's bank; an empty one for an unknown episode.
+  const CrossStepBank& bank(std::uint64_t episode) const;
+  bool knows(std::uint64_t episode) const { return banks_.count(episode) != 0; }
+  std::size_t episodes() const { return banks_.size(); }
+  const LogRecovery& recovery() const { return recovery_; }
+  const std::filesystem::path& path() const { return path_; }
+
+  // Rejects what must never enter the log (names the layer and the fault).
+  static void validate(const IntraStepMemory& entry, const CrossStepBank* earlier);
+
+ private:
+  void write_record(std::uint32_t kind, std::uint64_t episode, std::int32_t step, const std::string& payload);
+  void replay();
+
+  std::filesystem::path path_;
+  int fd_ = -1;
+  std::map<std::uint64_t, CrossStepBank> banks_;
+  LogRecovery recovery_;
+};
+
+}  // namespace uniwm::memory

@@ -1,0 +1,142 @@
+#include "memory/memory_log.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+
+#include "../test_util.h"
+#include "worldmodel/error.h"
+
+namespace uniwm::memory {
+namespace {
+
+IntraStepMemory entry(int step, float base, int layers = 2, int rows = 3, int cols = 4) {
+  IntraStepMemory e;
+  e.step = step;
+  for (int l = 0; l < layers; ++l) {
+    LayerKv kv;
+    kv.layer = 2 * l;
+    kv.k = RowMatrix::Constant(rows, cols, base + l);
+    kv.v = RowMatrix::Constant(rows, cols, -base - l);
+    kv.k(0, 0) = base * 1.000001f + 0.1234567f;  // a value that must survive bit for bit
+    e.layers.push_back(std::move(kv));
+  }
+  return e;
+}
+
+void expect_same(const IntraStepMemory& a, const IntraStepMemory& b) {
+  ASSERT_EQ(a.step, b.step);
+  ASSERT_EQ(a.layers.size(), b.layers.size());
+  for (std::size_t i = 0; i < a.layers.size(); ++i) {
+    EXPECT_EQ(a.layers[i].layer, b.layers[i].layer);
+    EXPECT_TRUE(a.layers[i].k.cwiseEqual(b.layers[i].k).all());
+    EXPECT_TRUE(a.layers[i].v.cwiseEqual(b.layers[i].v).all());
+  }
+}
+
+TEST(MemoryLog, ReopenRecoversEveryAppendedEntryBitForBit) {
+  test::TempDir dir;
+  const auto path = dir / "memory.log";
+  {
+    MemoryLog log(path);
+    log.append(7, entry(0, 1.5f));
+    log.append(7, entry(1, 2.5f));
+    log.append(9, entry(0, 3.5f));
+  }
+  MemoryLog log(path);
+  EXPECT_EQ(log.recovery().entries, 3u);
+  EXPECT_EQ(log.recovery().torn_bytes, 0u);
+  ASSERT_EQ(log.bank(7).size(), 2u);
+  expect_same(log.bank(7).entries()[1], entry(1, 2.5f));
+  expect_same(log.bank(9).entries()[0], entry(0, 3.5f));
+  EXPECT_EQ(log.bank(1234).size(), 0u);
+  EXPECT_FALSE(log.knows(1234));
+}
+
+TEST(MemoryLog, ResetStartsTheEpisodeAfreshAndSurvivesReopen) {
+  test::TempDir dir;
+  const auto path = dir / "memory.log";
+  {
+    MemoryLog log(path);
+    log.append(1, entry(0, 1));
+    log.append(2, entry(0, 2));
+    log.reset(1);
+    log.append(1, entry(0, 5));
+  }
+  MemoryLog log(path);
+  EXPECT_EQ(log.recovery().resets, 1u);
+  ASSERT_EQ(log.bank(1).size(), 1u);
+  expect_same(log.bank(1).entries()[0], entry(0, 5));
+  EXPECT_EQ(log.bank(2).size(), 1u);
+}
+
+TEST(MemoryLog, TornFinalRecordIsCutOffAndAppendingContinues) {
+  test::TempDir dir;
+  const auto path = dir / "memory.log";
+  {
+    MemoryLog log(path);
+    log.append(1, entry(0, 1));
+    log.append(1, entry(1, 2));
+  }
+  const std::string full = test::read_bytes(path);
+  for (std::size_t cut : {std::size_t{5}, full.size() / 2 - 3}) {
+    test::write_bytes(path, full.substr(0, full.size() - cut));
+    MemoryLog log(path);
+    EXPECT_EQ(log.bank(1).size(), 1u) << "cut " << cut;
+    EXPECT_GT(log.recovery().torn_bytes, 0u);
+    EXPECT_EQ(std::filesystem::file_size(path), full.size() / 2);  // both records have the same size
+  }
+  {
+    MemoryLog log(path);
+    log.append(1, entry(1, 3));
+  }
+  MemoryLog log(path);
+  ASSERT_EQ(log.bank(1).size(), 2u);
+  expect_same(log.bank(1).entries()[1], entry(1, 3));
+}
+
+TEST(MemoryLog, DamageBeforeTheEndIsAnErrorAndChangesNothing) {
+  test::TempDir dir;
+  const auto path = dir / "memory.log";
+  {
+    MemoryLog log(path);
+    log.append(1, entry(0, 1));
+    log.append(1, entry(1, 2));
+  }
+  std::string bytes = test::read_bytes(path);
+  bytes[40] ^= 0x5A;  // inside the first record's payload
+  test::write_bytes(path, bytes);
+  test::expect_error_containing([&] { MemoryLog log(path); }, {"memory.log", "offset 0", "checksum"});
+  EXPECT_EQ(test::read_bytes(path), bytes);
+}
+
+TEST(MemoryLog, ForeignFileIsRejectedByMagic) {
+  test::TempDir dir;
+  const auto path = dir / "notes.txt";
+  test::write_bytes(path, "this is not a memory log, just some text of some length");
+  test::expect_error_containing([&] { MemoryLog log(path); }, {"notes.txt", "magic"});
+}
+
+TEST(MemoryLog, InvalidEntriesAreRejectedAndNothingIsStored) {
+  test::TempDir dir;
+  const auto path = dir / "memory.log";
+  MemoryLog log(path);
+  log.append(1, entry(0, 1));
+  const auto size = std::filesystem::file_size(path);
+  IntraStepMemory nan = entry(1, 2);
+  nan.layers[1].v(2, 3) = std::numeric_limits<float>::quiet_NaN();
+  test::expect_error_containing([&] { log.append(1, nan); }, {"layer 2", "V", "NaN"});
+  IntraStepMemory shapes = entry(1, 2);
+  shapes.layers[0].v = RowMatrix::Zero(2, 4);
+  test::expect_error_containing([&] { log.append(1, shapes); }, {"layer 0", "shapes"});
+  test::expect_error_containing([&] { log.append(1, entry(1, 2, 1)); }, {"1 layers", "2"});
+  test::expect_error_containing([&] { log.append(1, entry(1, 2, 2, 3, 8)); }, {"width"});
+  EXPECT_EQ(std::filesystem::file_size(path), size);
+  EXPECT_EQ(log.bank(1).size(), 1u);
+  MemoryLog again(dir / "other.log");
+  EXPECT_EQ(again.episodes(), 0u);
+}
+
+}  // namespace
+}  // namespace uniwm::memory
