@@ -1,1 +1,1 @@
-uniwm_idl_library(uniwm_idl IDLS Tokens.idl)
+uniwm_idl_library(uniwm_idl ROS2_IDLS Ros2Msgs.idl IDLS Uniwm.idl)

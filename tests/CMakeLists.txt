@@ -46,7 +46,7 @@ uniwm_test(worldmodel_tests
     worldmodel/optimizer_test.cpp
   LIBS uniwm_worldmodel)
 
-uniwm_test(idl_tests SOURCES idl/tokens_idl_test.cpp LIBS uniwm_idl)
+uniwm_test(idl_tests SOURCES idl/idl_test.cpp LIBS uniwm_idl)
 uniwm_test(cli_tests SOURCES cli/cli_test.cpp LIBS uniwm_worldmodel)
 add_dependencies(cli_tests uniwm)
 add_dependencies(worldmodel_tests uniwm)
