@@ -7,21 +7,25 @@
 
 namespace uniwm::cli {
 
+void add_eval_options(CLI::App& cmd, planner::EvalConfig& c) {
+  cmd.add_option("--model", c.model, "model folder")->required();
+  cmd.add_option("--data", c.data, "dataset folders")->required();
+  cmd.add_option("--out", c.out, "output folder")->required();
+  cmd.add_option("--baseline", c.baseline, "direct-policy model folder (trained with planner_only)");
+  cmd.add_option("--memory", c.memory_modes, "memory variants: none, intra, intra+cross")->capture_default_str();
+  cmd.add_option("--max-steps", c.max_steps, "step limit per episode")->capture_default_str();
+  cmd.add_option("--max-episodes", c.max_episodes, "episodes per dataset")->capture_default_str();
+  cmd.add_option("--image-episodes", c.image_episodes, "episodes per dataset for the imagination metrics")->capture_default_str();
+  cmd.add_option("--test-fraction", c.test_fraction, "test split of generated datasets")->capture_default_str();
+  cmd.add_option("--split-seed", c.split_seed, "seed of the split")->capture_default_str();
+  cmd.add_option("--threads", c.threads, "threads")->capture_default_str();
+  cmd.add_option("--closed-loop", c.closed_loop, "also run the last memory variant closed loop in the simulator")->capture_default_str();
+}
+
 void add_eval_command(CLI::App& app, Action& run) {
   auto* cmd = app.add_subcommand("eval", "Evaluate a model: SR/ATE/RPE per memory variant, SSIM/PSNR of imagination");
   auto c = std::make_shared<planner::EvalConfig>();
-  cmd->add_option("--model", c->model, "model folder")->required();
-  cmd->add_option("--data", c->data, "dataset folders")->required();
-  cmd->add_option("--out", c->out, "output folder")->required();
-  cmd->add_option("--baseline", c->baseline, "direct-policy model folder (trained with planner_only)");
-  cmd->add_option("--memory", c->memory_modes, "memory variants: none, intra, intra+cross")->capture_default_str();
-  cmd->add_option("--max-steps", c->max_steps, "step limit per episode")->capture_default_str();
-  cmd->add_option("--max-episodes", c->max_episodes, "episodes per dataset")->capture_default_str();
-  cmd->add_option("--image-episodes", c->image_episodes, "episodes per dataset for the imagination metrics")->capture_default_str();
-  cmd->add_option("--test-fraction", c->test_fraction, "test split of generated datasets")->capture_default_str();
-  cmd->add_option("--split-seed", c->split_seed, "seed of the split")->capture_default_str();
-  cmd->add_option("--threads", c->threads, "threads")->capture_default_str();
-  cmd->add_option("--closed-loop", c->closed_loop, "also run the last memory variant closed loop in the simulator")->capture_default_str();
+  add_eval_options(*cmd, *c);
   cmd->callback([&run, c] {
     run = [c] {
       planner::evaluate(*c);

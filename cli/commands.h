@@ -3,6 +3,8 @@
 #include <CLI/CLI.hpp>
 #include <functional>
 
+#include "planner/evaluation.h"
+
 namespace uniwm::cli {
 
 using Action = std::function<void()>;
@@ -16,5 +18,8 @@ void add_sim_commands(CLI::App& app, Action& run);
 void add_metrics_commands(CLI::App& app, Action& run);
 void add_train_command(CLI::App& app, Action& run);
 void add_eval_command(CLI::App& app, Action& run);
+void add_navigate_command(CLI::App& app, Action& run);
+// The options eval and navigate share.
+void add_eval_options(CLI::App& cmd, planner::EvalConfig& c);
 
 }  // namespace uniwm::cli

@@ -1,1 +1,28 @@
-# Node executables (one folder per DDS process) arrive with the distributed-system issue.
+# One folder per DDS node process; each node is a thin adapter from DDS to a library.
+# common/: the participant, typed endpoints, request/reply, KV blocks and the remote
+# implementations of the rollout's interfaces (used by the planner and the CLI).
+add_library(uniwm_dds STATIC
+  common/participant.cpp
+  common/kv_blocks.cpp
+  common/service.cpp
+  common/conversions.cpp
+  common/remote_components.cpp
+  common/node_runtime.cpp)
+target_include_directories(uniwm_dds PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(uniwm_dds PUBLIC uniwm_idl uniwm_planner CLI11::CLI11 Threads::Threads)
+
+add_library(uniwm_node_services STATIC
+  backbone/backbone_service.cpp
+  memory/memory_service.cpp
+  tokenizer/tokenizer_service.cpp)
+target_link_libraries(uniwm_node_services PUBLIC uniwm_dds uniwm_memory)
+
+foreach(node backbone memory tokenizer)
+  add_executable(uniwm-${node} ${node}/main.cpp)
+  target_link_libraries(uniwm-${node} PRIVATE uniwm_node_services)
+endforeach()
+
+add_library(uniwm_remote_navigation STATIC planner/remote_navigation.cpp)
+target_link_libraries(uniwm_remote_navigation PUBLIC uniwm_dds)
+add_executable(uniwm-planner planner/main.cpp)
+target_link_libraries(uniwm-planner PRIVATE uniwm_remote_navigation)

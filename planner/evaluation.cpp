@@ -97,7 +97,7 @@ void plot_overlays(const fs::path& path, const std::vector<std::vector<dataset::
 }
 
 // One-step and @5 imagination under ground-truth actions, and the tokenizer's upper bound.
-json imagination(const ModelBundle& m, Backbone& backbone, CodeCache& codes, const std::vector<dataset::Episode>& eps,
+json imagination(const ModelBundle& m, const ImageTokenizer& images, Backbone& backbone, CodeCache& codes, const std::vector<dataset::Episode>& eps,
                  int max_episodes, const fs::path& strip_png) {
   std::vector<cv::Mat> strip_real, strip_one, strip_open;
   double s1 = 0, p1 = 0, s5 = 0, p5 = 0, st = 0, pt = 0;
@@ -117,11 +117,11 @@ json imagination(const ModelBundle& m, Backbone& backbone, CodeCache& codes, con
         for (std::size_t k = 1; k + 1 < img.size(); ++k) out.push_back(m.vocab.image_code(img[k]));
         return out;
       };
-      const cv::Mat truth = m.images->preprocess(read_image(ep.frames[t + 1]));
-      const cv::Mat one = m.images->decode(imagine(gt_current));
+      const cv::Mat truth = images.preprocess(read_image(ep.frames[t + 1]));
+      const cv::Mat one = images.decode(imagine(gt_current));
       s1 += ssim(one, truth);
       p1 += std::min(psnr(one, truth), 100.0);
-      const cv::Mat rec = m.images->decode(codes.codes(ep.frames[t + 1]));
+      const cv::Mat rec = images.decode(codes.codes(ep.frames[t + 1]));
       st += ssim(rec, truth);
       pt += std::min(psnr(rec, truth), 100.0);
       ++n1;
@@ -129,10 +129,10 @@ json imagination(const ModelBundle& m, Backbone& backbone, CodeCache& codes, con
       if (e == 0) {
         strip_real.push_back(truth);
         strip_one.push_back(one);
-        strip_open.push_back(m.images->decode(current));
+        strip_open.push_back(images.decode(current));
       }
       if (t == 4) {
-        const cv::Mat five = m.images->decode(current);
+        const cv::Mat five = images.decode(current);
         s5 += ssim(five, truth);
         p5 += std::min(psnr(five, truth), 100.0);
         ++n5;
@@ -157,7 +157,13 @@ json imagination(const ModelBundle& m, Backbone& backbone, CodeCache& codes, con
 
 }  // namespace
 
-json evaluate(const EvalConfig& c) {
+std::uint64_t episode_id(const std::string& dataset, const std::string& trajectory, const std::string& variant) {
+  std::uint64_t h = 1469598103934665603ull;  // FNV-1a: stable across runs and machines
+  for (char ch : dataset + "\n" + trajectory + "\n" + variant) h = (h ^ static_cast<unsigned char>(ch)) * 1099511628211ull;
+  return h;
+}
+
+json evaluate(const EvalConfig& c, const EvalComponents& remote) {
   set_num_threads(c.threads);
   // Every input is checked before the long work.
   const ModelBundle main = ModelBundle::load(c.model);
@@ -196,11 +202,17 @@ json evaluate(const EvalConfig& c) {
   for (const auto& [name, eps, generator] : datasets) {
     // Frames are encoded once per model, not once per variant.
     std::map<const ModelBundle*, CodeCache> caches;
-    auto cache_for = [&](const ModelBundle& b) -> CodeCache& { return caches.try_emplace(&b, *b.images).first->second; };
+    auto tokenizer_of = [&](const ModelBundle& b) -> const ImageTokenizer& {
+      return (&b == &main && remote.tokenizer) ? *remote.tokenizer : *b.images;
+    };
+    auto cache_for = [&](const ModelBundle& b) -> CodeCache& { return caches.try_emplace(&b, tokenizer_of(b)).first->second; };
     for (const auto& v : variants) {
       if (v.closed_loop && !generator) continue;
-      LocalBackbone backbone(*v.bundle->model, v.bundle->vocab, v.bundle->images->tokens_per_image());
-      LocalMemoryStore store(v.bundle->memory);
+      LocalBackbone local_backbone(*v.bundle->model, v.bundle->vocab, v.bundle->images->tokens_per_image());
+      LocalMemoryStore local_store(v.bundle->memory);
+      const bool is_main = v.bundle == &main;
+      Backbone& backbone = is_main && remote.backbone ? *remote.backbone : local_backbone;
+      MemoryStore& store = is_main && remote.memory ? *remote.memory : local_store;
       CodeCache& codes = cache_for(*v.bundle);
       const RolloutContext ctx{v.bundle->vocab, v.bundle->text, v.bundle->prompt_template};
       double sr = 0, ate_sum = 0, rpe_t = 0, rpe_r = 0, secs = 0, steps = 0, final_dist = 0, collisions = 0;
@@ -211,7 +223,7 @@ json evaluate(const EvalConfig& c) {
         in.start = codes.codes(e.frames.front());
         in.goal = codes.codes(e.frames.back());
         in.start_pose = e.poses.front();
-        in.episode = i;
+        in.episode = episode_id(name, e.trajectory, v.name);
         const double scale = e.step_length;
         std::optional<sim::World> world;
         std::optional<sim::Simulator> simulator;
@@ -225,10 +237,16 @@ json evaluate(const EvalConfig& c) {
             collided += res.collided;
             cv::Mat rgb;
             simulator->observe(rgb);
-            return v.bundle->images->encode(rgb);
+            return tokenizer_of(*v.bundle).encode(rgb);
           };
         }
-        RolloutResult r = rollout(ctx, backbone, store, in, v.config);
+        const json start_record = {{"dataset", name}, {"trajectory", e.trajectory}, {"variant", v.name}, {"episode", in.episode},
+                                   {"start", pose_list({e.poses.front()}, scale)[0]}, {"goal", pose_list({e.poses.back()}, scale)[0]},
+                                   {"step_length", scale}};
+        if (remote.on_episode_start) remote.on_episode_start(start_record);
+        RolloutConfig vc = v.config;
+        if (remote.on_step) vc.on_step = [&](int t, const RolloutStep& s) { remote.on_step(in.episode, t, s); };
+        RolloutResult r = rollout(ctx, backbone, store, in, vc);
         if (simulator) r.poses.back() = {simulator->pose().x / scale, simulator->pose().y / scale, simulator->pose().yaw};
         collisions += collided;
         auto metres = [&](std::vector<dataset::Pose2> p) {
@@ -245,19 +263,21 @@ json evaluate(const EvalConfig& c) {
         rpe_r += rp.rotation;
         final_dist += std::hypot(pred.back().x - gt.back().x, pred.back().y - gt.back().y);
         double ep_secs = 0;
-        json actions = json::array(), per_step = json::array();
+        json actions = json::array(), per_step = json::array(), imagined = json::array();
         for (const auto& s : r.steps) {
           ep_secs += s.seconds;
           per_step.push_back(s.seconds);
           actions.push_back(s.stop ? json("Stop") : json{s.action[0] * scale, s.action[1] * scale, s.action[2]});
+          imagined.push_back(s.imagined);
         }
         secs += ep_secs;
         steps += static_cast<double>(r.steps.size());
-        traj_log << json{{"dataset", name}, {"trajectory", e.trajectory}, {"variant", v.name}, {"success", ok}, {"ate", a},
-                         {"ground_truth", pose_list(e.poses, scale)}, {"predicted", pose_list(r.poses, scale)},
-                         {"actions", actions}, {"step_seconds", per_step}, {"stopped", r.stopped}}
-                         .dump()
-                 << "\n";
+        const json record = {{"dataset", name}, {"trajectory", e.trajectory}, {"variant", v.name}, {"episode", in.episode},
+                             {"success", ok}, {"ate", a}, {"ground_truth", pose_list(e.poses, scale)},
+                             {"predicted", pose_list(r.poses, scale)}, {"actions", actions}, {"imagined", imagined},
+                             {"step_seconds", per_step}, {"stopped", r.stopped}};
+        traj_log << record.dump() << "\n";
+        if (remote.on_episode_end) remote.on_episode_end(record);
         gt_all.push_back(gt);
         pred_all.push_back(pred);
         std::cerr << "\r" << name << " " << v.name << ": " << i + 1 << "/" << eps.size() << " episodes   " << std::flush;
@@ -273,9 +293,10 @@ json evaluate(const EvalConfig& c) {
       plot_overlays(fs::path(c.out) / ("trajectories_" + name + "_" + safe + ".png"), gt_all, pred_all, name + " " + v.name);
     }
     {
-      LocalBackbone backbone(*main.model, main.vocab, main.images->tokens_per_image());
+      LocalBackbone local_backbone(*main.model, main.vocab, main.images->tokens_per_image());
+      Backbone& backbone = remote.backbone ? *remote.backbone : local_backbone;
       CodeCache& codes = cache_for(main);
-      metrics[name]["imagination"] = imagination(main, backbone, codes, eps, c.image_episodes, fs::path(c.out) / ("imagination_" + name + ".png"));
+      metrics[name]["imagination"] = imagination(main, tokenizer_of(main), backbone, codes, eps, c.image_episodes, fs::path(c.out) / ("imagination_" + name + ".png"));
     }
     std::cerr << "\n";
   }

@@ -3,6 +3,7 @@
 // quality (SSIM/PSNR one-step and @5 open loop under ground-truth actions, with the tokenizer's
 // reconstruction as the upper bound). Writes metrics.json, trajectories.jsonl, table.md and PNG
 // trajectory overlays.
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -27,6 +28,21 @@ struct EvalConfig {
   bool closed_loop = true;      // also execute the last memory variant in the simulator (generated datasets)
 };
 
-nlohmann::json evaluate(const EvalConfig& config);
+// Components to run the main model's variants through instead of in-process ones (the
+// distributed system); null members fall back to the local implementations. Observers see every
+// step and episode as it happens (for publishing).
+struct EvalComponents {
+  Backbone* backbone = nullptr;
+  MemoryStore* memory = nullptr;
+  const worldmodel::ImageTokenizer* tokenizer = nullptr;
+  std::function<void(const nlohmann::json& episode_start)> on_episode_start;
+  std::function<void(std::uint64_t episode, int step, const RolloutStep& s)> on_step;
+  std::function<void(const nlohmann::json& episode_record)> on_episode_end;
+};
+
+// A stable id for an episode of a variant on a dataset's trajectory (memory-store key, logs).
+std::uint64_t episode_id(const std::string& dataset, const std::string& trajectory, const std::string& variant);
+
+nlohmann::json evaluate(const EvalConfig& config, const EvalComponents& components = {});
 
 }  // namespace uniwm::planner

@@ -65,6 +65,7 @@ RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore
       step.stop = true;
       step.pose = r.poses.back();
       step.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      if (config.on_step) config.on_step(t, step);
       r.steps.push_back(step);
       r.stopped = true;
       break;
@@ -86,6 +87,7 @@ RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore
     if (in.execute) current = in.execute(step.action);
     else if (config.imagine) current = step.imagined;
     step.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (config.on_step) config.on_step(t, step);
     r.steps.push_back(std::move(step));
   }
   return r;

@@ -26,6 +26,7 @@ struct RolloutConfig {
   bool imagine = true;                  // false: the direct policy (the current observation stays the start)
   bool current_span_only = false;       // memory attention only for the current-observation queries
   std::vector<int> memory_layers;
+  std::function<void(int step, const struct RolloutStep&)> on_step;  // observer, after each step
 };
 
 struct RolloutInputs {

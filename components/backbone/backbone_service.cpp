@@ -1,0 +1,59 @@
+#include "components/backbone/backbone_service.h"
+
+#include "components/common/conversions.h"
+#include "worldmodel/error.h"
+
+namespace uniwm::components {
+
+using namespace worldmodel;
+
+BackboneService::BackboneService(const planner::ModelBundle& b)
+    : bundle_(b), backbone_(*b.model, b.vocab, b.images->tokens_per_image()) {}
+
+BackboneServer::Answer BackboneService::handle(const uniwm::msg::BackboneRequest& rq, std::vector<LayerKv>&& memory) {
+  const ModelConfig& cfg = bundle_.model->config();
+  const auto& prompt = rq.prompt();
+  if (prompt.empty()) throw Error("backbone request: field 'prompt' is empty");
+  for (std::size_t i = 0; i < prompt.size(); ++i)
+    if (prompt[i] < 0 || prompt[i] >= cfg.vocab_size)
+      throw Error("backbone request: prompt token " + std::to_string(prompt[i]) + " at position " + std::to_string(i) +
+                  " is outside the vocabulary of " + std::to_string(cfg.vocab_size));
+  const int room = rq.op() == uniwm::msg::BACKBONE_GENERATE_IMAGE ? bundle_.images->tokens_per_image() + 3 : bundle_.vocab.actions().dims() + 1;
+  if (static_cast<int>(prompt.size()) + room > cfg.max_position_embeddings)
+    throw Error("backbone request: prompt of " + std::to_string(prompt.size()) + " tokens leaves no room within max_position_embeddings " +
+                std::to_string(cfg.max_position_embeddings));
+  BackboneServer::Answer a;
+  if (rq.op() == uniwm::msg::BACKBONE_EXTRACT) {
+    if (rq.span_offset() < 0 || rq.span_size() <= 0 || rq.span_offset() + rq.span_size() > static_cast<int>(prompt.size()))
+      throw Error("backbone request: span [" + std::to_string(rq.span_offset()) + ", +" + std::to_string(rq.span_size()) +
+                  ") is not inside the prompt of " + std::to_string(prompt.size()) + " tokens");
+    if (rq.layers().empty()) throw Error("backbone request: field 'layers' is empty");
+    for (int l : rq.layers())
+      if (l < 0 || l >= cfg.num_hidden_layers)
+        throw Error("backbone request: layer " + std::to_string(l) + " outside the model's " + std::to_string(cfg.num_hidden_layers));
+    const std::vector<int> layers(rq.layers().begin(), rq.layers().end());
+    const auto kv = backbone_.extract(std::vector<int>(prompt.begin(), prompt.end()), Segment{rq.span_offset(), rq.span_size()}, layers);
+    a.blocks = to_blocks(kv, {rq.request_id(), rq.episode(), rq.step(), rq.span_offset(), cfg.num_key_value_heads});
+    return a;
+  }
+  if (rq.op() != uniwm::msg::BACKBONE_GENERATE_ACTION && rq.op() != uniwm::msg::BACKBONE_GENERATE_IMAGE)
+    throw Error("backbone request: unknown op " + std::to_string(rq.op()));
+  AttentionMemory mem;
+  for (auto& l : memory) {
+    if (l.layer < 0 || l.layer >= cfg.num_hidden_layers)
+      throw Error("backbone request: memory layer " + std::to_string(l.layer) + " outside the model");
+    if (l.k.cols() != cfg.kv_dim())
+      throw Error("backbone request: memory layer " + std::to_string(l.layer) + " has width " + std::to_string(l.k.cols()) +
+                  ", the model's K/V width is " + std::to_string(cfg.kv_dim()));
+    mem.layers.push_back(std::move(l));
+  }
+  mem.query_begin = rq.query_begin();
+  mem.query_end = rq.query_end();
+  const auto role = rq.op() == uniwm::msg::BACKBONE_GENERATE_ACTION ? planner::Role::Action : planner::Role::Image;
+  const auto out = backbone_.generate(std::vector<int>(prompt.begin(), prompt.end()), role, from_msg(rq.sampling()),
+                                      mem.layers.empty() ? nullptr : &mem);
+  a.reply.tokens(std::vector<int32_t>(out.begin(), out.end()));
+  return a;
+}
+
+}  // namespace uniwm::components

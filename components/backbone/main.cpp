@@ -1,0 +1,29 @@
+// uniwm-backbone: hosts the UniWM backbone; prefill/extract and generation for both roles.
+#include "components/backbone/backbone_service.h"
+#include "components/common/node_runtime.h"
+#include "worldmodel/transformer.h"
+
+using namespace uniwm;
+using namespace uniwm::components;
+
+int main(int argc, char** argv) {
+  CLI::App app{"uniwm-backbone: serves the UniWM backbone (rq/uniwm/backboneRequest)"};
+  ParticipantOptions po;
+  po.name = "uniwm-backbone";
+  std::string model = "models/default";
+  int threads = 2;
+  app.add_option("--model", model, "model folder")->check(CLI::ExistingDirectory);
+  app.add_option("--threads", threads, "compute threads")->check(CLI::Range(1, 256));
+  add_participant_options(app, po);
+  return run_node("uniwm-backbone", app, argc, argv, [&] {
+    worldmodel::set_num_threads(threads);
+    const auto bundle = planner::ModelBundle::load(model);
+    BackboneService service(bundle);
+    Participant p(po);
+    BackboneServer server(p, kBackboneService, [&](const auto& rq, auto&& kv) { return service.handle(rq, std::move(kv)); });
+    server.on_error = [](const std::string& m) { log_line("uniwm-backbone", "request failed: " + m); };
+    log_line("uniwm-backbone", "serving " + model + " on domain " + std::to_string(po.domain) + " with " + std::to_string(threads) + " threads");
+    server.run(stop_requested());
+    log_line("uniwm-backbone", "stopped");
+  });
+}

@@ -1,0 +1,22 @@
+#pragma once
+// Between library values and DDS messages: images (sensor_msgs/Image, bgr8), poses
+// (geometry_msgs/PoseStamped, yaw as a quaternion about z), times, sampling parameters.
+#include <opencv2/core.hpp>
+
+#include "Ros2MsgsPubSubTypes.h"
+#include "UniwmPubSubTypes.h"
+#include "dataset/preprocess.h"
+#include "worldmodel/generation.h"
+
+namespace uniwm::components {
+
+builtin_interfaces::msg::Time now_stamp();
+sensor_msgs::msg::Image to_image_msg(const cv::Mat& bgr, const std::string& frame_id = "camera");
+// Throws uniwm::Error naming the field when the message is not a consistent 8-bit image.
+cv::Mat from_image_msg(const sensor_msgs::msg::Image& m);
+geometry_msgs::msg::PoseStamped to_pose_msg(const dataset::Pose2& p, const std::string& frame_id = "map");
+dataset::Pose2 from_pose_msg(const geometry_msgs::msg::PoseStamped& m);
+uniwm::msg::SamplingParams to_msg(const worldmodel::SamplingParams& s);
+worldmodel::SamplingParams from_msg(const uniwm::msg::SamplingParams& s);
+
+}  // namespace uniwm::components

@@ -1,0 +1,153 @@
+#pragma once
+// Typed writer and reader over a Participant. The reader queues every sample it takes with its
+// SampleInfo (which carries the DDS sample identities request/reply needs); the writer counts
+// matched readers and can notify when a new one appears (a replacement server).
+#include <chrono>
+#include <condition_variable>
+#include <deque>
+#include <fastdds/dds/publisher/DataWriterListener.hpp>
+#include <fastdds/dds/subscriber/DataReaderListener.hpp>
+#include <fastdds/dds/subscriber/SampleInfo.hpp>
+#include <fastrtps/rtps/common/WriteParams.h>
+#include <functional>
+#include <mutex>
+#include <optional>
+#include <utility>
+
+#include "components/common/participant.h"
+#include "worldmodel/error.h"
+
+namespace uniwm::components {
+
+template <class PubSubType>
+class Writer : private eprosima::fastdds::dds::DataWriterListener {
+ public:
+  using Sample = typename PubSubType::type;
+
+  Writer(Participant& p, const std::string& topic, Channel channel) : participant_(p) {
+    writer_ = p.create_writer(p.template topic<PubSubType>(topic), channel, this);
+  }
+  ~Writer() override { participant_.delete_writer(writer_); }
+
+  // Writes; params (when given) carry related_sample_identity in and the sample identity out.
+  void write(const Sample& s, eprosima::fastrtps::rtps::WriteParams* params = nullptr) {
+    auto* data = const_cast<Sample*>(&s);
+    const bool ok = params ? writer_->write(data, *params) : writer_->write(data);
+    if (!ok) throw Error("DDS: write on '" + writer_->get_topic()->get_name() + "' failed (sample too large, or history full)");
+  }
+  int matched() const {
+    std::lock_guard lock(mutex_);
+    return matched_;
+  }
+  // Blocks until at least `n` readers are matched or the timeout passes.
+  bool wait_for_readers(int n, std::chrono::milliseconds timeout) {
+    std::unique_lock lock(mutex_);
+    return cv_.wait_for(lock, timeout, [&] { return matched_ >= n; });
+  }
+  // Called (from a DDS thread) each time a reader matches.
+  void on_new_reader(std::function<void()> f) {
+    std::lock_guard lock(mutex_);
+    on_new_reader_ = std::move(f);
+  }
+  eprosima::fastdds::dds::DataWriter* get() const { return writer_; }
+
+ private:
+  void on_publication_matched(eprosima::fastdds::dds::DataWriter*,
+                              const eprosima::fastdds::dds::PublicationMatchedStatus& s) override {
+    std::function<void()> notify;
+    {
+      std::lock_guard lock(mutex_);
+      matched_ = s.current_count;
+      if (s.current_count_change > 0) notify = on_new_reader_;
+    }
+    cv_.notify_all();
+    if (notify) notify();
+  }
+
+  Participant& participant_;
+  eprosima::fastdds::dds::DataWriter* writer_ = nullptr;
+  mutable std::mutex mutex_;
+  std::condition_variable cv_;
+  int matched_ = 0;
+  std::function<void()> on_new_reader_;
+};
+
+template <class PubSubType>
+class Reader : private eprosima::fastdds::dds::DataReaderListener {
+ public:
+  using Sample = typename PubSubType::type;
+  struct Received {
+    Sample sample;
+    eprosima::fastdds::dds::SampleInfo info;
+  };
+
+  // With a handler, samples go to it (on a DDS thread) instead of the queue.
+  Reader(Participant& p, const std::string& topic, Channel channel, std::function<void(Received&&)> handler = {})
+      : participant_(p), handler_(std::move(handler)) {
+    reader_ = p.create_reader(p.template topic<PubSubType>(topic), channel, this);
+  }
+  ~Reader() override {
+    participant_.delete_reader(reader_);
+  }
+
+  std::optional<Received> take(std::chrono::milliseconds timeout) {
+    std::unique_lock lock(mutex_);
+    if (!cv_.wait_for(lock, timeout, [&] { return !queue_.empty() || closed_; }) || queue_.empty()) return std::nullopt;
+    Received r = std::move(queue_.front());
+    queue_.pop_front();
+    return r;
+  }
+  void close() {
+    {
+      std::lock_guard lock(mutex_);
+      closed_ = true;
+    }
+    cv_.notify_all();
+  }
+  int matched() const {
+    std::lock_guard lock(mutex_);
+    return matched_;
+  }
+  bool wait_for_writers(int n, std::chrono::milliseconds timeout) {
+    std::unique_lock lock(mutex_);
+    return cv_.wait_for(lock, timeout, [&] { return matched_ >= n; });
+  }
+  eprosima::fastdds::dds::DataReader* get() const { return reader_; }
+
+ private:
+  void on_data_available(eprosima::fastdds::dds::DataReader* r) override {
+    for (;;) {
+      Received got;
+      if (r->take_next_sample(&got.sample, &got.info) != ReturnCode_t::RETCODE_OK) break;
+      if (!got.info.valid_data) continue;
+      if (handler_) {
+        handler_(std::move(got));
+        continue;
+      }
+      {
+        std::lock_guard lock(mutex_);
+        queue_.push_back(std::move(got));
+      }
+      cv_.notify_all();
+    }
+  }
+  void on_subscription_matched(eprosima::fastdds::dds::DataReader*,
+                               const eprosima::fastdds::dds::SubscriptionMatchedStatus& s) override {
+    {
+      std::lock_guard lock(mutex_);
+      matched_ = s.current_count;
+    }
+    cv_.notify_all();
+  }
+
+  Participant& participant_;
+  std::function<void(Received&&)> handler_;
+  eprosima::fastdds::dds::DataReader* reader_ = nullptr;
+  mutable std::mutex mutex_;
+  std::condition_variable cv_;
+  std::deque<Received> queue_;
+  bool closed_ = false;
+  int matched_ = 0;
+};
+
+}  // namespace uniwm::components

@@ -1,0 +1,64 @@
+#include "components/common/node_runtime.h"
+
+#include <chrono>
+#include <csignal>
+#include <ctime>
+#include <iomanip>
+#include <iostream>
+#include <mutex>
+
+#include "worldmodel/error.h"
+
+namespace uniwm::components {
+
+namespace {
+std::atomic<bool> g_stop{false};
+void on_signal(int) { g_stop = true; }
+}  // namespace
+
+void add_participant_options(CLI::App& app, ParticipantOptions& o) {
+  app.add_option("--domain", o.domain, "DDS domain id")->check(CLI::Range(0, 232));
+  app.add_option("--profiles", o.profiles_file, "Fast DDS XML profiles file (participant profile 'uniwm_participant')")
+      ->check(CLI::ExistingFile);
+  app.add_option("--name", o.name, "participant name, shown in replies and logs");
+  app.add_option("--lease", o.lease_seconds, "participant lease in seconds (how fast peers notice this node is gone)")
+      ->check(CLI::Range(0.2, 3600.0));
+  app.add_flag("--loopback", o.loopback_only, "UDP on 127.0.0.1 only");
+}
+
+const std::atomic<bool>& stop_requested() { return g_stop; }
+
+void install_stop_handlers() {
+  std::signal(SIGINT, on_signal);
+  std::signal(SIGTERM, on_signal);
+}
+
+void log_line(const std::string& node, const std::string& message) {
+  static std::mutex m;
+  std::lock_guard lock(m);
+  const auto t = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  std::cerr << std::put_time(&tm, "%H:%M:%S") << " " << node << ": " << message << std::endl;
+}
+
+int run_node(const std::string& node, CLI::App& app, int argc, char** argv, const std::function<void()>& body) {
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  install_stop_handlers();
+  try {
+    body();
+  } catch (const UsageError& e) {
+    log_line(node, std::string("error: ") + e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    log_line(node, std::string("error: ") + e.what());
+    return 1;
+  }
+  return 0;
+}
+
+}  // namespace uniwm::components

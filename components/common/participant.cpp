@@ -1,0 +1,134 @@
+#include "components/common/participant.h"
+
+#include <cstdlib>
+#include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+#include <fastdds/dds/publisher/qos/DataWriterQos.hpp>
+#include <fastdds/dds/subscriber/qos/DataReaderQos.hpp>
+#include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
+#include <fastdds/rtps/transport/shared_mem/SharedMemTransportDescriptor.h>
+
+#include "worldmodel/error.h"
+
+namespace uniwm::components {
+
+using namespace eprosima::fastdds::dds;
+using eprosima::fastdds::rtps::SharedMemTransportDescriptor;
+using eprosima::fastdds::rtps::UDPv4TransportDescriptor;
+
+namespace {
+
+constexpr const char* kProfile = "uniwm_participant";
+
+Duration_t seconds(double s) {
+  const auto whole = static_cast<int32_t>(s);
+  return Duration_t(whole, static_cast<uint32_t>((s - whole) * 1e9));
+}
+
+DomainParticipantQos builtin_qos(const ParticipantOptions& o) {
+  DomainParticipantQos q;
+  auto shm = std::make_shared<SharedMemTransportDescriptor>();
+  shm->max_message_size(kMaxSampleBytes);
+  shm->segment_size(8 * kMaxSampleBytes);
+  auto udp = std::make_shared<UDPv4TransportDescriptor>();
+  udp->sendBufferSize = 4 * 1024 * 1024;
+  udp->receiveBufferSize = 4 * 1024 * 1024;
+  if (o.loopback_only) udp->interfaceWhiteList.emplace_back("127.0.0.1");
+  q.transport().user_transports = {shm, udp};
+  q.transport().use_builtin_transports = false;
+  auto& d = q.wire_protocol().builtin.discovery_config;
+  d.leaseDuration = seconds(o.lease_seconds);
+  d.leaseDuration_announcementperiod = seconds(o.lease_seconds / 4);
+  return q;
+}
+
+}  // namespace
+
+Participant::Participant(const ParticipantOptions& o) : name_(o.name) {
+  auto* factory = DomainParticipantFactory::get_instance();
+  DomainParticipantQos q;
+  if (!o.profiles_file.empty() && factory->load_XML_profiles_file(o.profiles_file) != ReturnCode_t::RETCODE_OK)
+    throw Error(o.profiles_file + ": Fast DDS could not load this XML profiles file");
+  const bool have_profiles = !o.profiles_file.empty() || std::getenv("FASTRTPS_DEFAULT_PROFILES_FILE");
+  if (have_profiles && factory->get_participant_qos_from_profile(kProfile, q) == ReturnCode_t::RETCODE_OK) {
+    from_profiles_ = true;
+  } else {
+    if (!o.profiles_file.empty())
+      throw Error(o.profiles_file + ": no participant profile named '" + std::string(kProfile) + "'");
+    q = builtin_qos(o);
+  }
+  q.name(o.name);
+  participant_ = factory->create_participant(o.domain, q);
+  if (!participant_) throw Error("DDS: cannot create a participant on domain " + std::to_string(o.domain));
+  publisher_ = participant_->create_publisher(PUBLISHER_QOS_DEFAULT);
+  subscriber_ = participant_->create_subscriber(SUBSCRIBER_QOS_DEFAULT);
+  if (!publisher_ || !subscriber_) throw Error("DDS: cannot create a publisher or subscriber");
+}
+
+Participant::~Participant() {
+  if (!participant_) return;
+  participant_->delete_contained_entities();
+  DomainParticipantFactory::get_instance()->delete_participant(participant_);
+}
+
+Topic* Participant::create_topic(const std::string& name, const std::string& type) {
+  Topic* t = participant_->create_topic(name, type, TOPIC_QOS_DEFAULT);
+  if (!t) throw Error("DDS: cannot create topic '" + name + "' of type " + type);
+  return t;
+}
+
+namespace {
+
+template <class Qos>
+void apply(Qos& q, Channel c) {
+  q.reliability().kind = RELIABLE_RELIABILITY_QOS;
+  q.reliability().max_blocking_time = Duration_t(10, 0);
+  q.durability().kind = c == Channel::State ? TRANSIENT_LOCAL_DURABILITY_QOS : VOLATILE_DURABILITY_QOS;
+  if (c == Channel::State) {
+    q.history().kind = KEEP_LAST_HISTORY_QOS;
+    q.history().depth = 1;
+  } else {
+    q.history().kind = KEEP_ALL_HISTORY_QOS;
+  }
+  if (c == Channel::Bulk) {
+    // Data-sharing needs preallocated history; the pool holds max_samples chunks.
+    q.endpoint().history_memory_policy = eprosima::fastrtps::rtps::PREALLOCATED_WITH_REALLOC_MEMORY_MODE;
+    q.resource_limits().max_samples = 32;
+    q.resource_limits().allocated_samples = 4;
+    q.resource_limits().max_instances = 1;
+    q.resource_limits().max_samples_per_instance = 32;
+  }
+}
+
+}  // namespace
+
+DataWriter* Participant::create_writer(Topic* topic, Channel c, DataWriterListener* listener) {
+  DataWriterQos q = publisher_->get_default_datawriter_qos();
+  apply(q, c);
+  if (c == Channel::Bulk) q.data_sharing().automatic();
+  DataWriter* w = publisher_->create_datawriter(topic, q, listener);
+  if (!w) throw Error("DDS: cannot create a writer on '" + topic->get_name() + "'");
+  return w;
+}
+
+DataReader* Participant::create_reader(Topic* topic, Channel c, DataReaderListener* listener) {
+  DataReaderQos q = subscriber_->get_default_datareader_qos();
+  apply(q, c);
+  if (c == Channel::Bulk) {
+    q.data_sharing().automatic();
+    q.resource_limits().max_samples = 64;
+    q.resource_limits().max_samples_per_instance = 64;
+  }
+  DataReader* r = subscriber_->create_datareader(topic, q, listener);
+  if (!r) throw Error("DDS: cannot create a reader on '" + topic->get_name() + "'");
+  return r;
+}
+
+void Participant::delete_writer(DataWriter* w) {
+  if (w) publisher_->delete_datawriter(w);
+}
+
+void Participant::delete_reader(DataReader* r) {
+  if (r) subscriber_->delete_datareader(r);
+}
+
+}  // namespace uniwm::components

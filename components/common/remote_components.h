@@ -1,0 +1,71 @@
+#pragma once
+// DDS-backed implementations of the rollout's interfaces: the same loop that runs in one
+// process drives a remote backbone and a remote memory store. Error replies become uniwm::Error
+// with the server's message; a dead server is replaced transparently (see service.h).
+#include "components/common/service.h"
+#include "planner/interfaces.h"
+#include "worldmodel/image_tokenizer.h"
+
+namespace uniwm::components {
+
+using BackboneClient = ServiceClient<uniwm::msg::BackboneRequestPubSubType, uniwm::msg::BackboneReplyPubSubType>;
+using MemoryClient = ServiceClient<uniwm::msg::MemoryRequestPubSubType, uniwm::msg::MemoryReplyPubSubType>;
+using TokenizerClient = ServiceClient<uniwm::msg::TokenizerRequestPubSubType, uniwm::msg::TokenizerReplyPubSubType>;
+
+inline constexpr const char* kBackboneService = "uniwm/backbone";
+inline constexpr const char* kMemoryService = "uniwm/memory";
+inline constexpr const char* kTokenizerService = "uniwm/tokenizer";
+
+class RemoteBackbone final : public planner::Backbone {
+ public:
+  RemoteBackbone(Participant& p, int kv_heads, CallOptions options = {});
+  std::vector<worldmodel::LayerKv> extract(std::span<const int> prompt, worldmodel::Segment span,
+                                           std::span<const int> layers) override;
+  std::vector<int> generate(std::span<const int> prompt, planner::Role role, const worldmodel::SamplingParams& sampling,
+                            const worldmodel::AttentionMemory* memory) override;
+  BackboneClient& client() { return client_; }
+
+ private:
+  BackboneClient client_;
+  int kv_heads_;
+  CallOptions options_;
+};
+
+class RemoteMemoryStore final : public planner::MemoryStore {
+ public:
+  RemoteMemoryStore(Participant& p, int kv_heads, CallOptions options = {});
+  void reset(std::uint64_t episode) override;
+  worldmodel::AttentionMemory fuse(std::uint64_t episode, const memory::IntraStepMemory& current) override;
+  void append(std::uint64_t episode, const memory::IntraStepMemory& entry) override;
+  // The episode's bank size as the store reports it.
+  std::uint32_t entries(std::uint64_t episode);
+  MemoryClient& client() { return client_; }
+
+ private:
+  MemoryClient::Response call(std::uint8_t op, std::uint64_t episode, int step, const std::vector<worldmodel::LayerKv>& kv);
+  MemoryClient client_;
+  int kv_heads_;
+  CallOptions options_;
+};
+
+// Encodes and decodes through the tokenizer node; the geometry (size, tokens, codebook) is that
+// of the model folder's tokenizer, which the node must serve too (checked on the first call).
+class RemoteImageTokenizer final : public worldmodel::ImageTokenizer {
+ public:
+  RemoteImageTokenizer(Participant& p, std::shared_ptr<const worldmodel::ImageTokenizer> local, CallOptions options = {});
+  std::string kind() const override { return local_->kind(); }
+  int image_size() const override { return local_->image_size(); }
+  int tokens_per_image() const override { return local_->tokens_per_image(); }
+  int codebook_size() const override { return local_->codebook_size(); }
+  const worldmodel::Codebook& codebook() const override { return local_->codebook(); }
+  std::vector<int> encode(const cv::Mat& image) const override;
+  cv::Mat decode(std::span<const int> ids) const override;
+  cv::Mat preprocess(const cv::Mat& image) const override { return local_->preprocess(image); }
+
+ private:
+  std::shared_ptr<const worldmodel::ImageTokenizer> local_;
+  mutable TokenizerClient client_;
+  CallOptions options_;
+};
+
+}  // namespace uniwm::components

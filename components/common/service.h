@@ -1,0 +1,204 @@
+#pragma once
+// Request/reply over DDS the way ROS 2 services do it (Fast DDS 2.9 has no RPC API): topics
+// rq/<service>Request and rr/<service>Reply, the client's reply-reader GUID in the request's
+// related_sample_identity, the request's sample identity in the reply's. K/V tensors that go
+// with a message travel as KvBlocks on rq/<service>Kv and rr/<service>Kv, tagged with the
+// application correlation id (request_id).
+//
+// Failover: the client re-issues an outstanding request (same request_id, same blocks) when a
+// new server matches or no reply came within `resend_after`; servers answer a request id they
+// have already answered from a cache, so re-issuing is idempotent.
+#include <atomic>
+#include <chrono>
+#include <functional>
+#include <list>
+#include <memory>
+#include <string>
+#include <unistd.h>
+#include <utility>
+#include <vector>
+
+#include "components/common/endpoints.h"
+#include "components/common/kv_blocks.h"
+
+namespace uniwm::components {
+
+struct CallOptions {
+  std::chrono::milliseconds timeout{60000};      // give up after this long without a reply
+  std::chrono::milliseconds resend_after{5000};  // re-issue when no reply came this long
+};
+
+// Unique per client process: the high 32 bits identify the client, the low ones count.
+std::uint64_t make_client_tag(const std::string& name);
+
+template <class ReqType, class RepType>
+class ServiceClient {
+ public:
+  using Request = typename ReqType::type;
+  using Reply = typename RepType::type;
+  struct Response {
+    Reply reply;
+    std::vector<worldmodel::LayerKv> kv;
+  };
+
+  ServiceClient(Participant& p, const std::string& service)
+      : service_(service),
+        tag_(make_client_tag(p.name() + "/" + service)),
+        requests_(p, "rq/" + service + "Request", Channel::Control),
+        kv_out_(p, "rq/" + service + "Kv", Channel::Bulk),
+        replies_(p, "rr/" + service + "Reply", Channel::Control),
+        kv_in_(p, "rr/" + service + "Kv", Channel::Bulk, [this](auto&& r) {
+          if ((r.sample.request_id() >> 32) == (tag_ >> 32)) assembler_.add(r.sample);
+        }) {
+    requests_.on_new_reader([this] { new_server_ = true; });
+  }
+
+  std::uint64_t next_request_id() { return tag_ | (++counter_ & 0xffffffffull); }
+  const std::string& service() const { return service_; }
+  bool wait_for_server(std::chrono::milliseconds t) { return requests_.wait_for_readers(1, t) && replies_.wait_for_writers(1, t); }
+
+  // Sends `request` (its request_id set by the caller) with `blocks` and waits for the reply.
+  Response call(const Request& request, const std::vector<uniwm::msg::KvBlock>& blocks, const CallOptions& o = {}) {
+    using clock = std::chrono::steady_clock;
+    const auto deadline = clock::now() + o.timeout;
+    const std::uint64_t id = request.request_id();
+    auto send = [&] {
+      new_server_ = false;
+      for (const auto& b : blocks) kv_out_.write(b);
+      eprosima::fastrtps::rtps::WriteParams wp;
+      wp.related_sample_identity().writer_guid(replies_.get()->guid());
+      requests_.write(request, &wp);
+    };
+    // Wait for a server before the first send (a request written with none matched is lost).
+    while (!requests_.wait_for_readers(1, std::chrono::milliseconds(100)))
+      if (clock::now() > deadline) throw Error("service " + service_ + ": no server found");
+    send();
+    auto last_send = clock::now();
+    for (;;) {
+      auto got = replies_.take(std::chrono::milliseconds(50));
+      if (got && got->sample.request_id() == id) {
+        Response r{std::move(got->sample), {}};
+        if (r.reply.kv_blocks() > 0) {
+          try {
+            r.kv = assembler_.take(id, r.reply.kv_blocks(), std::chrono::milliseconds(10000));
+          } catch (const Error&) {
+            if (clock::now() > deadline) throw;
+            send();  // the server may have died between its blocks and its reply
+            last_send = clock::now();
+            continue;
+          }
+        }
+        return r;
+      }
+      if (clock::now() > deadline)
+        throw Error("service " + service_ + ": no reply to request " + std::to_string(id) + " within " +
+                    std::to_string(o.timeout.count() / 1000) + " s");
+      const bool stale = clock::now() - last_send > o.resend_after;
+      if ((new_server_ || stale) && requests_.matched() > 0) {
+        send();
+        last_send = clock::now();
+      }
+    }
+  }
+
+ private:
+  std::string service_;
+  std::uint64_t tag_;
+  std::uint64_t counter_ = 0;
+  std::atomic<bool> new_server_{false};
+  KvAssembler assembler_;
+  Writer<ReqType> requests_;
+  Writer<uniwm::msg::KvBlockPubSubType> kv_out_;
+  Reader<RepType> replies_;
+  Reader<uniwm::msg::KvBlockPubSubType> kv_in_;
+};
+
+template <class ReqType, class RepType>
+class ServiceServer {
+ public:
+  using Request = typename ReqType::type;
+  using Reply = typename RepType::type;
+  struct Answer {
+    Reply reply;
+    std::vector<uniwm::msg::KvBlock> blocks;
+  };
+  // Turns a request and its K/V into an answer; throwing uniwm::Error becomes an error reply.
+  using Handler = std::function<Answer(const Request&, std::vector<worldmodel::LayerKv>&&)>;
+
+  ServiceServer(Participant& p, const std::string& service, Handler handler)
+      : service_(service),
+        server_(p.name()),
+        handler_(std::move(handler)),
+        requests_(p, "rq/" + service + "Request", Channel::Control),
+        kv_in_(p, "rq/" + service + "Kv", Channel::Bulk, [this](auto&& r) { assembler_.add(r.sample); }),
+        replies_(p, "rr/" + service + "Reply", Channel::Control),
+        kv_out_(p, "rr/" + service + "Kv", Channel::Bulk) {}
+
+  // Serves one request if one arrives within `wait`; returns whether one was served.
+  bool serve_one(std::chrono::milliseconds wait) {
+    auto got = requests_.take(wait);
+    if (!got) return false;
+    const Request& rq = got->sample;
+    Answer a;
+    if (const Answer* cached = find(rq.request_id())) {
+      a = *cached;  // a re-issued request: the same answer again
+    } else {
+      try {
+        auto kv = assembler_.take(rq.request_id(), rq.kv_blocks(), std::chrono::milliseconds(10000));
+        a = handler_(rq, std::move(kv));
+        a.reply.status(uniwm::msg::STATUS_OK);
+      } catch (const std::exception& e) {
+        a = Answer{};
+        a.reply.status(status_of(e));
+        a.reply.error(e.what());
+        if (on_error) on_error(e.what());
+      }
+      a.reply.request_id(rq.request_id());
+      a.reply.server(server_);
+      a.reply.kv_blocks(static_cast<std::uint32_t>(count_blocks(a.blocks)));
+      for (auto& b : a.blocks) b.request_id(rq.request_id());
+      remember(rq.request_id(), a);
+    }
+    for (const auto& b : a.blocks) kv_out_.write(b);
+    eprosima::fastrtps::rtps::WriteParams wp;
+    wp.related_sample_identity(got->info.sample_identity);
+    replies_.write(a.reply, &wp);
+    return true;
+  }
+
+  void run(const std::atomic<bool>& stop) {
+    while (!stop) serve_one(std::chrono::milliseconds(100));
+  }
+
+  std::function<void(const std::string&)> on_error;  // one log line per failed request
+
+ private:
+  static int status_of(const std::exception& e) {
+    const std::string m = e.what();
+    if (m.find("unknown episode") != std::string::npos) return uniwm::msg::STATUS_UNKNOWN_EPISODE;
+    return dynamic_cast<const Error*>(&e) ? uniwm::msg::STATUS_BAD_REQUEST : uniwm::msg::STATUS_INTERNAL;
+  }
+  static std::size_t count_blocks(const std::vector<uniwm::msg::KvBlock>& blocks) {
+    return blocks.empty() ? 0 : blocks.front().block_count();
+  }
+  const Answer* find(std::uint64_t id) const {
+    for (const auto& [k, a] : cache_)
+      if (k == id) return &a;
+    return nullptr;
+  }
+  void remember(std::uint64_t id, const Answer& a) {
+    cache_.emplace_back(id, a);
+    if (cache_.size() > 16) cache_.pop_front();
+  }
+
+  std::string service_, server_;
+  Handler handler_;
+  KvAssembler assembler_;
+  std::list<std::pair<std::uint64_t, Answer>> cache_;
+  Reader<ReqType> requests_;
+  Reader<uniwm::msg::KvBlockPubSubType> kv_in_;
+  Writer<RepType> replies_;
+  Writer<uniwm::msg::KvBlockPubSubType> kv_out_;
+};
+
+}  // namespace uniwm::components

@@ -1,0 +1,34 @@
+// uniwm-memory: the memory-bank store, the system of record for cross-step memory.
+#include "components/common/node_runtime.h"
+#include "components/memory/memory_service.h"
+#include "worldmodel/json_file.h"
+#include "worldmodel/model_config.h"
+
+using namespace uniwm;
+using namespace uniwm::components;
+
+int main(int argc, char** argv) {
+  CLI::App app{"uniwm-memory: serves the durable cross-step memory bank (rq/uniwm/memoryRequest)"};
+  ParticipantOptions po;
+  po.name = "uniwm-memory";
+  std::string model = "models/default", log = "uniwm-memory.log";
+  app.add_option("--model", model, "model folder (memory settings and K/V heads)")->check(CLI::ExistingDirectory);
+  app.add_option("--log", log, "append-only memory log (created if missing, recovered if present)");
+  add_participant_options(app, po);
+  return run_node("uniwm-memory", app, argc, argv, [&] {
+    const std::filesystem::path dir(model);
+    const auto config = worldmodel::ModelConfig::load(dir / "config.json");
+    const auto settings = worldmodel::read_json_file(dir / "uniwm.json", "model settings");
+    const auto memory_config = memory::MemoryConfig::from_json(settings.at("memory"), (dir / "uniwm.json").string());
+    MemoryService service(log, memory_config, config.num_key_value_heads);
+    const auto& r = service.log().recovery();
+    log_line("uniwm-memory", log + ": recovered " + std::to_string(r.entries) + " entries, " + std::to_string(r.resets) + " resets" +
+                                 (r.torn_bytes ? ", cut off a torn final record of " + std::to_string(r.torn_bytes) + " bytes" : ""));
+    Participant p(po);
+    MemoryServer server(p, kMemoryService, [&](const auto& rq, auto&& kv) { return service.handle(rq, std::move(kv)); });
+    server.on_error = [](const std::string& m) { log_line("uniwm-memory", "request failed: " + m); };
+    log_line("uniwm-memory", "serving on domain " + std::to_string(po.domain));
+    server.run(stop_requested());
+    log_line("uniwm-memory", "stopped");
+  });
+}

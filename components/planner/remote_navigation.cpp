@@ -1,0 +1,88 @@
+#include "components/planner/remote_navigation.h"
+
+#include <chrono>
+
+#include "components/common/conversions.h"
+#include "components/common/node_runtime.h"
+#include "components/common/remote_components.h"
+#include "planner/model_bundle.h"
+#include "worldmodel/error.h"
+
+namespace uniwm::components {
+
+using json = nlohmann::json;
+
+void add_remote_options(CLI::App& cmd, RemoteNavigationOptions& o) {
+  add_participant_options(cmd, o.participant);
+  cmd.add_option("--discovery-timeout", o.discovery_seconds, "seconds to wait for each server at the start")->capture_default_str();
+  cmd.add_option("--call-timeout", o.call_timeout_seconds, "seconds before a request without reply fails")->capture_default_str();
+  cmd.add_option("--resend-after", o.resend_seconds, "seconds before an unanswered request is re-issued")->capture_default_str();
+}
+
+json navigate_remote(const planner::EvalConfig& config, const RemoteNavigationOptions& o) {
+  if (!config.baseline.empty()) throw UsageError("--baseline runs in process only (the backbone node hosts one model)");
+  const auto bundle = planner::ModelBundle::load(config.model);
+  const int heads = bundle.model->config().num_key_value_heads;
+  CallOptions call;
+  call.timeout = std::chrono::milliseconds(static_cast<long>(o.call_timeout_seconds * 1000));
+  call.resend_after = std::chrono::milliseconds(static_cast<long>(o.resend_seconds * 1000));
+  Participant p(o.participant);
+  RemoteBackbone backbone(p, heads, call);
+  RemoteMemoryStore memory(p, heads, call);
+  RemoteImageTokenizer tokenizer(p, bundle.images, call);
+  const auto wait = std::chrono::milliseconds(static_cast<long>(o.discovery_seconds * 1000));
+  if (!backbone.client().wait_for_server(wait))
+    throw Error("no uniwm-backbone answered on domain " + std::to_string(o.participant.domain) + " within " +
+                std::to_string(static_cast<int>(o.discovery_seconds)) + " s");
+  if (!memory.client().wait_for_server(wait))
+    throw Error("no uniwm-memory answered on domain " + std::to_string(o.participant.domain) + " within " +
+                std::to_string(static_cast<int>(o.discovery_seconds)) + " s");
+
+  Writer<uniwm::msg::EpisodeControlPubSubType> episodes(p, "uniwm/episode", Channel::Control);
+  Writer<uniwm::msg::TrajectoryRecordPubSubType> records(p, "uniwm/trajectory", Channel::Control);
+  Writer<geometry_msgs::msg::PoseStampedPubSubType> poses(p, "rt/uniwm/pose", Channel::Control);
+  double scale = 1.0;
+  auto control = [&](const json& j, std::uint8_t command) {
+    uniwm::msg::EpisodeControl m;
+    m.header().stamp(now_stamp());
+    m.header().frame_id("map");
+    m.episode(j.at("episode").get<std::uint64_t>());
+    m.command(command);
+    m.dataset(j.at("dataset").get<std::string>());
+    m.trajectory(j.at("trajectory").get<std::string>());
+    m.variant(j.at("variant").get<std::string>());
+    if (j.contains("start")) {
+      const auto s = j["start"], g = j["goal"];
+      m.start_pose(to_pose_msg({s[0], s[1], s[2]}));
+      m.goal_pose(to_pose_msg({g[0], g[1], g[2]}));
+    }
+    episodes.write(m);
+  };
+  planner::EvalComponents comps;
+  comps.backbone = &backbone;
+  comps.memory = &memory;
+  comps.tokenizer = &tokenizer;
+  comps.on_episode_start = [&](const json& j) {
+    scale = j.at("step_length").get<double>();
+    control(j, uniwm::msg::EPISODE_START);
+  };
+  comps.on_step = [&](std::uint64_t episode, int t, const planner::RolloutStep& s) {
+    uniwm::msg::TrajectoryRecord r;
+    r.header().stamp(now_stamp());
+    r.header().frame_id("map");
+    r.episode(episode);
+    r.step(t);
+    r.stop(s.stop);
+    r.action({s.action[0], s.action[1], s.action[2]});
+    const auto pose = to_pose_msg({s.pose.x * scale, s.pose.y * scale, s.pose.yaw});
+    r.pose(pose);
+    r.imagined(std::vector<int32_t>(s.imagined.begin(), s.imagined.end()));
+    r.seconds(s.seconds);
+    records.write(r);
+    poses.write(pose);
+  };
+  comps.on_episode_end = [&](const json& j) { control(j, uniwm::msg::EPISODE_END); };
+  return planner::evaluate(config, comps);
+}
+
+}  // namespace uniwm::components

@@ -1,0 +1,25 @@
+// uniwm-tokenizer: image to code ids and back, text to ids and back, for the model folder's
+// tokenizers.
+#include "components/common/node_runtime.h"
+#include "components/tokenizer/tokenizer_service.h"
+
+using namespace uniwm;
+using namespace uniwm::components;
+
+int main(int argc, char** argv) {
+  CLI::App app{"uniwm-tokenizer: serves the image and text tokenizers (rq/uniwm/tokenizerRequest)"};
+  ParticipantOptions po;
+  po.name = "uniwm-tokenizer";
+  std::string model = "models/default";
+  app.add_option("--model", model, "model folder (image_tokenizer.safetensors, tokenizer.json)")->check(CLI::ExistingDirectory);
+  add_participant_options(app, po);
+  return run_node("uniwm-tokenizer", app, argc, argv, [&] {
+    TokenizerService service(model);
+    Participant p(po);
+    TokenizerServer server(p, kTokenizerService, [&](const auto& rq, auto&&) { return service.handle(rq); });
+    server.on_error = [](const std::string& m) { log_line("uniwm-tokenizer", "request failed: " + m); };
+    log_line("uniwm-tokenizer", "serving " + model + " on domain " + std::to_string(po.domain));
+    server.run(stop_requested());
+    log_line("uniwm-tokenizer", "stopped");
+  });
+}

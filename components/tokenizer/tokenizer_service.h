@@ -1,0 +1,24 @@
+#pragma once
+// The tokenizer node's request handler over the model folder's image and text tokenizers.
+#include <filesystem>
+#include <memory>
+
+#include "components/common/remote_components.h"
+#include "worldmodel/bpe_tokenizer.h"
+#include "worldmodel/image_tokenizer.h"
+
+namespace uniwm::components {
+
+using TokenizerServer = ServiceServer<uniwm::msg::TokenizerRequestPubSubType, uniwm::msg::TokenizerReplyPubSubType>;
+
+class TokenizerService {
+ public:
+  explicit TokenizerService(const std::filesystem::path& model_dir);
+  TokenizerServer::Answer handle(const uniwm::msg::TokenizerRequest& rq);
+
+ private:
+  std::unique_ptr<worldmodel::ImageTokenizer> images_;
+  worldmodel::BpeTokenizer text_;
+};
+
+}  // namespace uniwm::components
