@@ -21,7 +21,7 @@ namespace {
 
 constexpr std::uint32_t kMagic = 0x524D5755;  // "UWMR"
 constexpr std::uint32_t kEntry = 1, kReset = 2;
-constexpr std::size_t kHeader = 4 + 4 + 8 + 4 + 4;
+constexpr std::size_t kHeader = 4 + 4 + 8 + 8 + 4 + 4;
 constexpr std::uint32_t kMaxPayload = 1u << 30;
 
 template <class T>
@@ -129,7 +129,7 @@ void MemoryLog::replay() {
     std::uint32_t payload = 0;
     if (!torn) {
       if (get<std::uint32_t>(p) != kMagic) throw Error(where + ": bad magic (not a UniWM memory log, or damaged)");
-      payload = get<std::uint32_t>(p + 20);
+      payload = get<std::uint32_t>(p + 28);
       if (payload > kMaxPayload) throw Error(where + ": payload size " + std::to_string(payload) + " is implausible");
       torn = left < kHeader + payload + 4;
     }
@@ -152,7 +152,9 @@ void MemoryLog::replay() {
     }
     const auto kind = get<std::uint32_t>(p + 4);
     const auto episode = get<std::uint64_t>(p + 8);
-    const auto step = get<std::int32_t>(p + 16);
+    const auto request = get<std::uint64_t>(p + 16);
+    const auto step = get<std::int32_t>(p + 24);
+    if (request) applied_.insert(request);
     if (kind == kEntry) {
       banks_[episode].append(decode(p + kHeader, payload, step, where));
       ++recovery_.entries;
@@ -185,13 +187,15 @@ void MemoryLog::validate(const IntraStepMemory& e, const CrossStepBank* earlier)
   }
 }
 
-void MemoryLog::write_record(std::uint32_t kind, std::uint64_t episode, std::int32_t step, const std::string& payload) {
+void MemoryLog::write_record(std::uint32_t kind, std::uint64_t episode, std::uint64_t request_id, std::int32_t step,
+                             const std::string& payload) {
   if (payload.size() > kMaxPayload) throw Error(path_.string() + ": memory entry of " + std::to_string(payload.size()) + " bytes is too large");
   std::string r;
   r.reserve(kHeader + payload.size() + 4);
   put<std::uint32_t>(r, kMagic);
   put<std::uint32_t>(r, kind);
   put<std::uint64_t>(r, episode);
+  put<std::uint64_t>(r, request_id);
   put<std::int32_t>(r, step);
   put<std::uint32_t>(r, static_cast<std::uint32_t>(payload.size()));
   r += payload;
@@ -207,16 +211,20 @@ void MemoryLog::write_record(std::uint32_t kind, std::uint64_t episode, std::int
   }
 }
 
-void MemoryLog::append(std::uint64_t episode, const IntraStepMemory& entry) {
+void MemoryLog::append(std::uint64_t episode, const IntraStepMemory& entry, std::uint64_t request_id) {
+  if (applied(request_id)) return;
   auto it = banks_.find(episode);
   validate(entry, it == banks_.end() ? nullptr : &it->second);
-  write_record(kEntry, episode, entry.step, encode(entry));
+  write_record(kEntry, episode, request_id, entry.step, encode(entry));
   banks_[episode].append(entry);
+  if (request_id) applied_.insert(request_id);
 }
 
-void MemoryLog::reset(std::uint64_t episode) {
-  write_record(kReset, episode, 0, {});
+void MemoryLog::reset(std::uint64_t episode, std::uint64_t request_id) {
+  if (applied(request_id)) return;
+  write_record(kReset, episode, request_id, 0, {});
   banks_[episode].reset();
+  if (request_id) applied_.insert(request_id);
 }
 
 const CrossStepBank& MemoryLog::bank(std::uint64_t episode) const {

@@ -6,12 +6,14 @@
 // followed by more records is an error that names the file and offset and truncates nothing.
 //
 // Record layout (little endian): u32 magic 'UWMR', u32 kind (1 entry, 2 reset), u64 episode,
-// i32 step, u32 payload bytes, payload, u32 CRC-32 of everything before it in the record.
+// u64 request id (0: none), i32 step, u32 payload bytes, payload, u32 CRC-32 of everything
+// before it in the record. Request ids make a re-issued append idempotent across restarts.
 // Entry payload: u32 layer count, then per layer i32 layer, i32 rows, i32 cols, rows*cols f32
 // keys, rows*cols f32 values.
 #include <cstdint>
 #include <filesystem>
 #include <map>
+#include <set>
 #include <string>
 
 #include "memory/hierarchical_memory.h"
@@ -34,9 +36,11 @@ class MemoryLog {
 
   // Validates (finite values, K/V shapes equal, the same layers and widths as the episode's
   // earlier entries), writes, syncs, then adds to the bank. Nothing is stored when it throws.
-  void append(std::uint64_t episode, const IntraStepMemory& entry);
+  void append(std::uint64_t episode, const IntraStepMemory& entry, std::uint64_t request_id = 0);
   // Starts the episode's bank afresh (the history stays in the file).
-  void reset(std::uint64_t episode);
+  void reset(std::uint64_t episode, std::uint64_t request_id = 0);
+  // Whether a request with this id (non-zero) is already in the log.
+  bool applied(std::uint64_t request_id) const { return request_id != 0 && applied_.count(request_id) != 0; }
 
   // The episode's bank; an empty one for an unknown episode.
   const CrossStepBank& bank(std::uint64_t episode) const;
@@ -49,12 +53,14 @@ class MemoryLog {
   static void validate(const IntraStepMemory& entry, const CrossStepBank* earlier);
 
  private:
-  void write_record(std::uint32_t kind, std::uint64_t episode, std::int32_t step, const std::string& payload);
+  void write_record(std::uint32_t kind, std::uint64_t episode, std::uint64_t request_id, std::int32_t step,
+                    const std::string& payload);
   void replay();
 
   std::filesystem::path path_;
   int fd_ = -1;
   std::map<std::uint64_t, CrossStepBank> banks_;
+  std::set<std::uint64_t> applied_;
   LogRecovery recovery_;
 };
 

@@ -71,6 +71,26 @@ TEST(MemoryLog, ResetStartsTheEpisodeAfreshAndSurvivesReopen) {
   EXPECT_EQ(log.bank(2).size(), 1u);
 }
 
+TEST(MemoryLog, ReissuedRequestIdsAreAppliedOnceEvenAfterReopen) {
+  test::TempDir dir;
+  const auto path = dir / "memory.log";
+  {
+    MemoryLog log(path);
+    log.reset(4, 100);
+    log.append(4, entry(0, 1), 101);
+    log.append(4, entry(0, 1), 101);  // the same request again: no second entry
+    EXPECT_EQ(log.bank(4).size(), 1u);
+  }
+  MemoryLog log(path);
+  EXPECT_TRUE(log.applied(101));
+  EXPECT_FALSE(log.applied(0));
+  log.append(4, entry(0, 1), 101);  // re-issued after a restart
+  log.reset(4, 100);                // a stale reset must not wipe the bank
+  EXPECT_EQ(log.bank(4).size(), 1u);
+  log.append(4, entry(1, 2), 102);
+  EXPECT_EQ(log.bank(4).size(), 2u);
+}
+
 TEST(MemoryLog, TornFinalRecordIsCutOffAndAppendingContinues) {
   test::TempDir dir;
   const auto path = dir / "memory.log";
