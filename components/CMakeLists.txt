@@ -7,17 +7,19 @@ add_library(uniwm_dds STATIC
   common/service.cpp
   common/conversions.cpp
   common/remote_components.cpp
-  common/node_runtime.cpp)
+  common/node_runtime.cpp
+  common/raw_type.cpp)
 target_include_directories(uniwm_dds PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(uniwm_dds PUBLIC uniwm_idl uniwm_planner CLI11::CLI11 Threads::Threads)
 
 add_library(uniwm_node_services STATIC
   backbone/backbone_service.cpp
   memory/memory_service.cpp
-  tokenizer/tokenizer_service.cpp)
-target_link_libraries(uniwm_node_services PUBLIC uniwm_dds uniwm_memory)
+  tokenizer/tokenizer_service.cpp
+  logger/recorder.cpp)
+target_link_libraries(uniwm_node_services PUBLIC uniwm_dds uniwm_memory uniwm_recording)
 
-foreach(node backbone memory tokenizer)
+foreach(node backbone memory tokenizer logger)
   add_executable(uniwm-${node} ${node}/main.cpp)
   target_link_libraries(uniwm-${node} PRIVATE uniwm_node_services)
 endforeach()

@@ -56,3 +56,8 @@ uniwm_test(sim_tests SOURCES sim/sim_test.cpp LIBS uniwm_sim)
 uniwm_test(memory_tests SOURCES memory/memory_test.cpp memory/memory_log_test.cpp LIBS uniwm_memory)
 uniwm_test(planner_tests SOURCES planner/metrics_test.cpp planner/rollout_test.cpp planner/trainer_test.cpp LIBS uniwm_planner uniwm_sim)
 add_dependencies(planner_tests uniwm)
+
+# The distributed system: real node processes on loopback (a domain id per test).
+uniwm_test(components_tests SOURCES components/kv_blocks_test.cpp components/distributed_test.cpp LIBS uniwm_dds uniwm_memory)
+target_compile_definitions(components_tests PRIVATE UNIWM_NODE_DIR="$<TARGET_FILE_DIR:uniwm-backbone>")
+add_dependencies(components_tests uniwm uniwm-backbone uniwm-memory uniwm-tokenizer)

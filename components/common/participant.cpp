@@ -7,6 +7,7 @@
 #include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 #include <fastdds/rtps/transport/shared_mem/SharedMemTransportDescriptor.h>
 
+#include "components/common/raw_type.h"
 #include "worldmodel/error.h"
 
 namespace uniwm::components {
@@ -68,6 +69,14 @@ Participant::~Participant() {
   if (!participant_) return;
   participant_->delete_contained_entities();
   DomainParticipantFactory::get_instance()->delete_participant(participant_);
+}
+
+Topic* Participant::raw_topic(const std::string& name, const std::string& type_name) {
+  std::lock_guard lock(mutex_);
+  if (auto it = topics_.find(name); it != topics_.end()) return it->second;
+  TypeSupport type(new RawPubSubType(type_name));
+  type.register_type(participant_);
+  return topics_[name] = create_topic(name, type_name);
 }
 
 Topic* Participant::create_topic(const std::string& name, const std::string& type) {

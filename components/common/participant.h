@@ -49,6 +49,9 @@ class Participant {
     return topics_[name] = create_topic(name, type.get_type_name());
   }
 
+  // A topic whose samples stay serialized bytes (recorders, replay), under the given type name.
+  eprosima::fastdds::dds::Topic* raw_topic(const std::string& name, const std::string& type_name);
+
   eprosima::fastdds::dds::DataWriter* create_writer(eprosima::fastdds::dds::Topic* topic, Channel channel,
                                                     eprosima::fastdds::dds::DataWriterListener* listener);
   eprosima::fastdds::dds::DataReader* create_reader(eprosima::fastdds::dds::Topic* topic, Channel channel,

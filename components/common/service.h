@@ -55,6 +55,7 @@ class ServiceClient {
 
   std::uint64_t next_request_id() { return tag_ | (++counter_ & 0xffffffffull); }
   const std::string& service() const { return service_; }
+  std::function<void(const std::string&)> on_event;  // re-issued requests, for the log
   bool wait_for_server(std::chrono::milliseconds t) { return requests_.wait_for_readers(1, t) && replies_.wait_for_writers(1, t); }
 
   // Sends `request` (its request_id set by the caller) with `blocks` and waits for the reply.
@@ -62,7 +63,9 @@ class ServiceClient {
     using clock = std::chrono::steady_clock;
     const auto deadline = clock::now() + o.timeout;
     const std::uint64_t id = request.request_id();
-    auto send = [&] {
+    int sends = 0;
+    auto send = [&](const char* why) {
+      if (sends++ && on_event) on_event("re-issuing request " + std::to_string(id) + " (" + why + ")");
       new_server_ = false;
       for (const auto& b : blocks) kv_out_.write(b);
       eprosima::fastrtps::rtps::WriteParams wp;
@@ -72,7 +75,7 @@ class ServiceClient {
     // Wait for a server before the first send (a request written with none matched is lost).
     while (!requests_.wait_for_readers(1, std::chrono::milliseconds(100)))
       if (clock::now() > deadline) throw Error("service " + service_ + ": no server found");
-    send();
+    send("first");
     auto last_send = clock::now();
     for (;;) {
       auto got = replies_.take(std::chrono::milliseconds(50));
@@ -83,7 +86,7 @@ class ServiceClient {
             r.kv = assembler_.take(id, r.reply.kv_blocks(), std::chrono::milliseconds(10000));
           } catch (const Error&) {
             if (clock::now() > deadline) throw;
-            send();  // the server may have died between its blocks and its reply
+            send("its K/V blocks did not arrive");  // the server may have died between its blocks and its reply
             last_send = clock::now();
             continue;
           }
@@ -95,7 +98,7 @@ class ServiceClient {
                     std::to_string(o.timeout.count() / 1000) + " s");
       const bool stale = clock::now() - last_send > o.resend_after;
       if ((new_server_ || stale) && requests_.matched() > 0) {
-        send();
+        send(new_server_ ? "a new server appeared" : "no reply yet");
         last_send = clock::now();
       }
     }

@@ -30,6 +30,9 @@ json navigate_remote(const planner::EvalConfig& config, const RemoteNavigationOp
   RemoteBackbone backbone(p, heads, call);
   RemoteMemoryStore memory(p, heads, call);
   RemoteImageTokenizer tokenizer(p, bundle.images, call);
+  auto log = [](const std::string& m) { log_line("uniwm-planner", m); };
+  backbone.client().on_event = [log](const std::string& m) { log("backbone: " + m); };
+  memory.client().on_event = [log](const std::string& m) { log("memory: " + m); };
   const auto wait = std::chrono::milliseconds(static_cast<long>(o.discovery_seconds * 1000));
   if (!backbone.client().wait_for_server(wait))
     throw Error("no uniwm-backbone answered on domain " + std::to_string(o.participant.domain) + " within " +

@@ -1,0 +1,224 @@
+// The distributed system end to end: real node processes (uniwm-backbone, uniwm-memory,
+// uniwm-tokenizer) on loopback with a domain id of their own, driven by `uniwm navigate
+// --remote`. Results must be bit-identical to the in-process rollout, also when the backbone
+// or the memory store is killed mid-episode and replaced; bad requests get error replies and
+// leave the nodes serving.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <nlohmann/json.hpp>
+
+#include "../test_util.h"
+#include "components/common/remote_components.h"
+#include "memory/memory_log.h"
+#include "node_process.h"
+#include "planner/action_prompt.h"
+#include "planner/model_bundle.h"
+
+namespace uniwm::test {
+namespace {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+const std::string kModel = std::string(UNIWM_SOURCE_DIR) + "/models/default";
+const std::string kNodes = UNIWM_NODE_DIR;
+const std::string kProfiles = std::string(UNIWM_SOURCE_DIR) + "/deploy/fastdds/loopback.xml";
+
+// Episodes without timings: what must match between runs.
+std::vector<json> episodes_of(const fs::path& out) {
+  std::vector<json> v;
+  std::ifstream in(out / "trajectories.jsonl");
+  for (std::string line; std::getline(in, line);) {
+    json j = json::parse(line);
+    j.erase("step_seconds");
+    v.push_back(j);
+  }
+  return v;
+}
+
+class Distributed : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new TempDir();
+    data_ = (dir_->path() / "office").string();
+    const auto r = run_command(std::string(UNIWM_CLI) + " sim generate --style office --trajectories 3 --seed 5 --out " + data_ + " 2>&1");
+    ASSERT_EQ(r.exit_code, 0) << r.out;
+    reference_ = dir_->path() / "reference";
+    const auto ref = run_command(std::string(UNIWM_CLI) + " navigate " + common_args(reference_) + " --threads 1 2>&1");
+    ASSERT_EQ(ref.exit_code, 0) << ref.out;
+  }
+  static void TearDownTestSuite() { delete dir_; }
+
+  void SetUp() override {
+    static int index = 0;
+    domain_ = unique_domain(index++);
+    work_ = std::make_unique<TempDir>();
+  }
+  void TearDown() override {
+    nodes_.clear();
+    run_command("/usr/bin/fastdds shm clean > /dev/null 2>&1");
+  }
+
+  static std::string common_args(const fs::path& out) {
+    return "--model " + kModel + " --data " + data_ + " --out " + out.string() +
+           " --max-episodes 2 --max-steps 8 --memory intra+cross --closed-loop false --image-episodes 1 --test-fraction 1";
+  }
+  std::vector<std::string> dds_args() const {
+    return {"--domain", std::to_string(domain_), "--profiles", kProfiles};
+  }
+  NodeProcess& start(const std::string& node, std::vector<std::string> extra, const std::string& log) {
+    std::vector<std::string> argv = {kNodes + "/uniwm-" + node, "--model", kModel};
+    for (auto& a : dds_args()) argv.push_back(a);
+    for (auto& a : extra) argv.push_back(a);
+    nodes_.push_back(std::make_unique<NodeProcess>(argv, work_->path() / log));
+    NodeProcess& p = *nodes_.back();
+    EXPECT_TRUE(p.started());
+    EXPECT_TRUE(p.wait_for_output("serving", std::chrono::seconds(20))) << p.output();
+    return p;
+  }
+  NodeProcess& navigate(const fs::path& out) {
+    std::vector<std::string> argv = {UNIWM_CLI, "navigate", "--remote", "--discovery-timeout", "20", "--resend-after", "3"};
+    std::istringstream words(common_args(out));
+    for (std::string w; words >> w;) argv.push_back(w);
+    for (auto& a : dds_args()) argv.push_back(a);
+    nodes_.push_back(std::make_unique<NodeProcess>(argv, work_->path() / "navigate.log"));
+    return *nodes_.back();
+  }
+  // Waits until the memory log holds at least `records` appends (file grew that many times).
+  bool wait_for_appends(const fs::path& log, int records, std::chrono::seconds timeout) {
+    const auto end = std::chrono::steady_clock::now() + timeout;
+    std::uintmax_t last = 0;
+    int grew = 0;
+    while (std::chrono::steady_clock::now() < end) {
+      std::error_code ec;
+      const auto size = fs::file_size(log, ec);
+      if (!ec && size > last) {
+        // The first record is the episode's reset (small); appends follow.
+        ++grew;
+        last = size;
+        if (grew > records) return true;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    return false;
+  }
+  void expect_same_as_reference(const fs::path& out) {
+    const auto got = episodes_of(out), want = episodes_of(reference_);
+    ASSERT_EQ(got.size(), want.size());
+    for (std::size_t i = 0; i < got.size(); ++i) EXPECT_EQ(got[i], want[i]) << "episode " << i;
+    EXPECT_EQ(read_bytes(out / ("imagination_office.png")), read_bytes(reference_ / "imagination_office.png"));
+  }
+
+  static TempDir* dir_;
+  static std::string data_;
+  static fs::path reference_;
+  int domain_ = 0;
+  std::unique_ptr<TempDir> work_;
+  std::vector<std::unique_ptr<NodeProcess>> nodes_;
+};
+
+TempDir* Distributed::dir_ = nullptr;
+std::string Distributed::data_;
+fs::path Distributed::reference_;
+
+TEST_F(Distributed, RolloutIsBitIdenticalToInProcess) {
+  start("backbone", {"--threads", "1"}, "backbone.log");
+  start("memory", {"--log", (work_->path() / "memory.log").string()}, "memory.log.txt");
+  start("tokenizer", {}, "tokenizer.log");
+  const fs::path out = work_->path() / "remote";
+  NodeProcess& nav = navigate(out);
+  ASSERT_TRUE(nav.wait_exit(std::chrono::seconds(90)));
+  ASSERT_EQ(nav.exit_code(), 0) << nav.output();
+  expect_same_as_reference(out);
+  const auto eps = episodes_of(out);
+  ASSERT_FALSE(eps.empty());
+  EXPECT_FALSE(eps[0]["imagined"].empty());
+}
+
+TEST_F(Distributed, BackboneKilledMidEpisodeIsReplacedAndTheResultIsUnchanged) {
+  NodeProcess& backbone = start("backbone", {"--threads", "1"}, "backbone.log");
+  const fs::path log = work_->path() / "memory.log";
+  start("memory", {"--log", log.string()}, "memory.log.txt");
+  start("tokenizer", {}, "tokenizer.log");
+  const fs::path out = work_->path() / "remote";
+  NodeProcess& nav = navigate(out);
+  ASSERT_TRUE(wait_for_appends(log, 2, std::chrono::seconds(60))) << nav.output();
+  backbone.kill_hard();
+  ASSERT_FALSE(nav.wait_exit(std::chrono::milliseconds(300))) << "the episode ended before the backbone was replaced";
+  start("backbone", {"--threads", "2"}, "backbone2.log");  // another thread count on purpose
+  ASSERT_TRUE(nav.wait_exit(std::chrono::seconds(90)));
+  ASSERT_EQ(nav.exit_code(), 0) << nav.output();
+  expect_same_as_reference(out);
+}
+
+TEST_F(Distributed, MemoryStoreKilledAndRestartedRecoversEveryAcknowledgedEntry) {
+  start("backbone", {"--threads", "1"}, "backbone.log");
+  const fs::path log = work_->path() / "memory.log";
+  NodeProcess& store = start("memory", {"--log", log.string()}, "memory.log.txt");
+  start("tokenizer", {}, "tokenizer.log");
+  const fs::path out = work_->path() / "remote";
+  NodeProcess& nav = navigate(out);
+  ASSERT_TRUE(wait_for_appends(log, 2, std::chrono::seconds(60))) << nav.output();
+  store.kill_hard();
+  ASSERT_FALSE(nav.wait_exit(std::chrono::milliseconds(300))) << "the episode ended before the store was restarted";
+  NodeProcess& again = start("memory", {"--log", log.string()}, "memory2.log.txt");
+  EXPECT_NE(again.output().find("recovered"), std::string::npos);
+  EXPECT_EQ(again.output().find("recovered 0 entries"), std::string::npos) << again.output();
+  ASSERT_TRUE(nav.wait_exit(std::chrono::seconds(90)));
+  ASSERT_EQ(nav.exit_code(), 0) << nav.output();
+  expect_same_as_reference(out);
+}
+
+TEST_F(Distributed, BadRequestsGetErrorRepliesAndTheNodesKeepServing) {
+  start("backbone", {"--threads", "1"}, "backbone.log");
+  const fs::path log = work_->path() / "memory.log";
+  start("memory", {"--log", log.string()}, "memory.log.txt");
+  components::ParticipantOptions po;
+  po.domain = domain_;
+  po.profiles_file = kProfiles;
+  po.name = "bad-client";
+  components::Participant p(po);
+  const auto bundle = planner::ModelBundle::load(kModel);
+  const auto& cfg = bundle.model->config();
+  components::CallOptions call;
+  call.timeout = std::chrono::seconds(30);
+  components::RemoteMemoryStore store(p, cfg.num_key_value_heads, call);
+  components::RemoteBackbone backbone(p, cfg.num_key_value_heads, call);
+  ASSERT_TRUE(store.client().wait_for_server(std::chrono::seconds(20)));
+  ASSERT_TRUE(backbone.client().wait_for_server(std::chrono::seconds(20)));
+
+  memory::IntraStepMemory entry;
+  entry.layers.push_back({0, worldmodel::RowMatrix::Constant(4, cfg.kv_dim(), 0.5f), worldmodel::RowMatrix::Constant(4, cfg.kv_dim(), 0.25f)});
+  expect_error_containing([&] { store.fuse(987654321, entry); }, {"unknown episode 987654321"});
+  store.reset(7);
+  store.append(7, entry);
+  memory::IntraStepMemory nan = entry;
+  nan.step = 1;
+  nan.layers[0].v(2, 3) = std::numeric_limits<float>::quiet_NaN();
+  expect_error_containing([&] { store.append(7, nan); }, {"NaN"});
+  memory::IntraStepMemory narrow = entry;
+  narrow.layers[0].k = worldmodel::RowMatrix::Zero(4, cfg.kv_dim() / 2);
+  narrow.layers[0].v = worldmodel::RowMatrix::Zero(4, cfg.kv_dim() / 2);
+  expect_error_containing([&] { store.append(7, narrow); }, {"width"});
+  EXPECT_EQ(store.entries(7), 1u);  // nothing bad was stored, nothing good was lost
+
+  const std::vector<int> bad_prompt = {1, 2, cfg.vocab_size + 5};
+  expect_error_containing([&] { backbone.generate(bad_prompt, planner::Role::Action, {}, nullptr); }, {"outside the vocabulary", "position 2"});
+  worldmodel::AttentionMemory wrong;
+  wrong.layers.push_back({0, worldmodel::RowMatrix::Zero(3, cfg.kv_dim() + 8), worldmodel::RowMatrix::Zero(3, cfg.kv_dim() + 8)});
+  const std::vector<int> prompt = {bundle.vocab.bos(), 10, 11, 12};
+  expect_error_containing([&] { backbone.generate(prompt, planner::Role::Action, {}, &wrong); }, {"width"});
+  const std::vector<int> layers = {cfg.num_hidden_layers + 3};
+  expect_error_containing([&] { backbone.extract(prompt, {1, 2}, layers); }, {"layer"});
+  // Still serving, and the stored entry is intact.
+  const auto tokens = backbone.generate(prompt, planner::Role::Action, {}, nullptr);
+  EXPECT_FALSE(tokens.empty());
+  EXPECT_EQ(store.entries(7), 1u);
+  memory::MemoryLog reread(log);
+  EXPECT_EQ(reread.bank(7).size(), 1u);
+}
+
+}  // namespace
+}  // namespace uniwm::test

@@ -1,0 +1,98 @@
+#include "components/common/kv_blocks.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <limits>
+#include <random>
+
+#include "../test_util.h"
+#include "worldmodel/error.h"
+
+namespace uniwm::components {
+namespace {
+
+using worldmodel::LayerKv;
+using worldmodel::RowMatrix;
+
+std::vector<LayerKv> layers(int tokens, int width) {
+  std::mt19937 rng(3);
+  std::normal_distribution<float> n;
+  std::vector<LayerKv> out;
+  for (int l : {0, 3, 5}) {
+    LayerKv kv{l, RowMatrix(tokens, width), RowMatrix(tokens, width)};
+    for (Eigen::Index i = 0; i < kv.k.size(); ++i) kv.k.data()[i] = n(rng), kv.v.data()[i] = n(rng);
+    out.push_back(std::move(kv));
+  }
+  return out;
+}
+
+TEST(KvBlocks, ChunkedBlocksReassembleBitForBitInAnyOrder) {
+  const auto in = layers(7, 16);
+  auto blocks = to_blocks(in, {42, 9, 3, 100, 4}, 100);  // 7*16*4*2 = 896 bytes: 9 chunks per layer
+  ASSERT_EQ(blocks.size(), 27u);
+  EXPECT_EQ(blocks[0].chunks(), 9u);
+  EXPECT_EQ(blocks[0].heads(), 4);
+  EXPECT_EQ(blocks[0].head_dim(), 4);
+  EXPECT_EQ(blocks[0].span_offset(), 100);
+  std::reverse(blocks.begin(), blocks.end());
+  std::shuffle(blocks.begin(), blocks.end(), std::mt19937(1));
+  KvAssembler a;
+  for (const auto& b : blocks) a.add(b);
+  const auto out = a.take(42, 3, std::chrono::milliseconds(100));
+  ASSERT_EQ(out.size(), 3u);
+  for (std::size_t i = 0; i < 3; ++i) {
+    EXPECT_EQ(out[i].layer, in[i].layer);
+    EXPECT_TRUE(out[i].k.cwiseEqual(in[i].k).all());
+    EXPECT_TRUE(out[i].v.cwiseEqual(in[i].v).all());
+  }
+}
+
+TEST(KvBlocks, HalfPrecisionHalvesTheBytesWithinRounding) {
+  const auto in = layers(5, 8);
+  KvBlockInfo info{1, 0, 0, 0, 2, uniwm::msg::DTYPE_F16};
+  const auto blocks = to_blocks(in, info);
+  EXPECT_EQ(blocks[0].total_bytes(), 5u * 8 * 2 * 2);
+  KvAssembler a;
+  for (const auto& b : blocks) a.add(b);
+  const auto out = a.take(1, 3, std::chrono::milliseconds(100));
+  EXPECT_LT((out[1].k - in[1].k).cwiseAbs().maxCoeff(), 4e-3f);
+}
+
+TEST(KvBlocks, InconsistentOrMissingBlocksAreErrorsNamingTheBlock) {
+  auto blocks = to_blocks(layers(4, 8), {7, 0, 0, 0, 2}, 64);
+  {
+    KvAssembler a;
+    auto bad = blocks;
+    bad[1].total_bytes(bad[1].total_bytes() + 4);
+    for (const auto& b : bad) a.add(b);
+    test::expect_error_containing([&] { a.take(7, 3, std::chrono::milliseconds(100)); }, {"KV block 0", "request 7", "total_bytes"});
+  }
+  {
+    KvAssembler a;
+    for (std::size_t i = 1; i < blocks.size(); ++i) a.add(blocks[i]);
+    test::expect_error_containing([&] { a.take(7, 3, std::chrono::milliseconds(50)); }, {"request 7", "in time"});
+  }
+  {
+    KvAssembler a;
+    auto nan = to_blocks([] {
+      auto l = layers(4, 8);
+      l[2].v(1, 1) = std::numeric_limits<float>::quiet_NaN();
+      return l;
+    }(), {8, 0, 0, 0, 2});
+    for (const auto& b : nan) a.add(b);
+    test::expect_error_containing([&] { a.take(8, 3, std::chrono::milliseconds(100)); }, {"layer 5", "NaN"});
+  }
+  test::expect_error_containing([&] { to_blocks(layers(4, 8), {9, 0, 0, 0, 3}); }, {"layer 0", "not a multiple of 3 heads"});
+}
+
+TEST(KvBlocks, AbandonedRequestsAreEvictedSoMemoryStaysBounded) {
+  KvAssembler a(4);
+  for (std::uint64_t id = 1; id <= 10; ++id)
+    for (const auto& b : to_blocks(layers(2, 4), {id, 0, 0, 0, 1})) a.add(b);
+  EXPECT_THROW(a.take(1, 3, std::chrono::milliseconds(10)), uniwm::Error);  // evicted long ago
+  EXPECT_EQ(a.take(10, 3, std::chrono::milliseconds(10)).size(), 3u);
+}
+
+}  // namespace
+}  // namespace uniwm::components
