@@ -53,6 +53,7 @@ add_subdirectory(sim)
 add_subdirectory(planner)
 add_subdirectory(memory)
 add_subdirectory(gateway)
+add_subdirectory(recording)
 add_subdirectory(components)
 add_subdirectory(cli)
 

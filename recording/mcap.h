@@ -1,0 +1,70 @@
+#pragma once
+// MCAP recordings (https://mcap.dev): the file format of ROS 2 bags and eProsima DDS Record &
+// Replay. Written by hand because no MCAP library is packaged for Debian 12. The writer emits
+// an unchunked, unindexed file (magic, Header, Schema/Channel/Message records, DataEnd, Footer,
+// magic), which every MCAP reader accepts; the reader validates every record and names the
+// offset of the first bad one.
+#include <cstdint>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <string>
+#include <vector>
+
+namespace uniwm::recording {
+
+struct McapSchema {
+  std::uint16_t id = 0;
+  std::string name;      // e.g. uniwm::msg::KvBlock
+  std::string encoding;  // "omgidl"
+  std::string data;      // the IDL text
+};
+
+struct McapChannel {
+  std::uint16_t id = 0;
+  std::uint16_t schema_id = 0;
+  std::string topic;
+  std::string message_encoding;  // "cdr"
+  std::map<std::string, std::string> metadata;
+};
+
+struct McapMessage {
+  std::uint16_t channel_id = 0;
+  std::uint32_t sequence = 0;
+  std::uint64_t log_time = 0;      // ns since the epoch, when recorded
+  std::uint64_t publish_time = 0;  // ns since the epoch, the writer's source timestamp
+  std::vector<std::uint8_t> data;  // the serialized payload as received
+};
+
+class McapWriter {
+ public:
+  explicit McapWriter(const std::filesystem::path& path, const std::string& library = "uniwm");
+  ~McapWriter();  // finishes the file if close() was not called
+  std::uint16_t add_schema(const std::string& name, const std::string& encoding, const std::string& data);
+  std::uint16_t add_channel(std::uint16_t schema_id, const std::string& topic, const std::string& message_encoding,
+                            const std::map<std::string, std::string>& metadata = {});
+  void write(const McapMessage& m);
+  void flush();
+  void close();  // DataEnd, Footer, magic
+  std::uint64_t messages() const { return messages_; }
+
+ private:
+  void record(std::uint8_t op, const std::string& body);
+  std::filesystem::path path_;
+  std::ofstream out_;
+  std::uint16_t next_schema_ = 1, next_channel_ = 0;
+  std::uint64_t messages_ = 0;
+  bool closed_ = false;
+};
+
+struct McapFile {
+  std::string profile, library;
+  std::map<std::uint16_t, McapSchema> schemas;
+  std::map<std::uint16_t, McapChannel> channels;
+  std::vector<McapMessage> messages;
+};
+
+// Reads and validates a whole file; throws uniwm::Error naming the file and offset.
+McapFile read_mcap(const std::filesystem::path& path);
+
+}  // namespace uniwm::recording
