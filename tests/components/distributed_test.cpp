@@ -12,6 +12,11 @@
 #include "../test_util.h"
 #include "components/common/remote_components.h"
 #include "memory/memory_log.h"
+#include "recording/mcap.h"
+#include <fastdds/rtps/common/SerializedPayload.h>
+#include "UniwmPubSubTypes.h"
+#include <cstring>
+#include <map>
 #include "node_process.h"
 #include "planner/action_prompt.h"
 #include "planner/model_bundle.h"
@@ -69,7 +74,8 @@ class Distributed : public ::testing::Test {
     return {"--domain", std::to_string(domain_), "--profiles", kProfiles};
   }
   NodeProcess& start(const std::string& node, std::vector<std::string> extra, const std::string& log) {
-    std::vector<std::string> argv = {kNodes + "/uniwm-" + node, "--model", kModel};
+    std::vector<std::string> argv = {kNodes + "/uniwm-" + node};
+    if (node != "logger") argv.insert(argv.end(), {"--model", kModel});
     for (auto& a : dds_args()) argv.push_back(a);
     for (auto& a : extra) argv.push_back(a);
     nodes_.push_back(std::make_unique<NodeProcess>(argv, work_->path() / log));
@@ -123,7 +129,9 @@ TempDir* Distributed::dir_ = nullptr;
 std::string Distributed::data_;
 fs::path Distributed::reference_;
 
-TEST_F(Distributed, RolloutIsBitIdenticalToInProcess) {
+TEST_F(Distributed, RolloutIsBitIdenticalToInProcessAndTheLoggerRecordsAValidMcap) {
+  const fs::path rec = work_->path() / "recording";
+  NodeProcess& logger = start("logger", {"--out", rec.string()}, "logger.log");
   start("backbone", {"--threads", "1"}, "backbone.log");
   start("memory", {"--log", (work_->path() / "memory.log").string()}, "memory.log.txt");
   start("tokenizer", {}, "tokenizer.log");
@@ -135,6 +143,52 @@ TEST_F(Distributed, RolloutIsBitIdenticalToInProcess) {
   const auto eps = episodes_of(out);
   ASSERT_FALSE(eps.empty());
   EXPECT_FALSE(eps[0]["imagined"].empty());
+
+  // The recording: stop the logger cleanly, then read the file back twice.
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  logger.stop();
+  EXPECT_EQ(logger.exit_code(), 0) << logger.output();
+  const auto mcap = recording::read_mcap(rec / "uniwm.mcap");
+  std::map<std::string, int> per_topic;
+  std::size_t steps = 0;
+  for (const auto& e : eps) steps += e["actions"].size();
+  for (const auto& m : mcap.messages) ++per_topic[mcap.channels.at(m.channel_id).topic];
+  EXPECT_EQ(per_topic["uniwm/trajectory"], static_cast<int>(steps));
+  EXPECT_EQ(per_topic["rt/uniwm/pose"], static_cast<int>(steps));
+  EXPECT_EQ(per_topic["uniwm/episode"], static_cast<int>(2 * eps.size()));
+  EXPECT_GT(per_topic["rq/uniwm/backboneKv"], 0);
+  EXPECT_GT(per_topic["rr/uniwm/memoryKv"], 0);
+  for (const auto& [id, ch] : mcap.channels) {
+    EXPECT_EQ(ch.message_encoding, "cdr");
+    EXPECT_EQ(mcap.schemas.at(ch.schema_id).encoding, "omgidl");
+  }
+  // The first trajectory record, deserialized from the recorded bytes, is the first step.
+  for (const auto& m : mcap.messages) {
+    if (mcap.channels.at(m.channel_id).topic != "uniwm/trajectory") continue;
+    eprosima::fastrtps::rtps::SerializedPayload_t payload(static_cast<uint32_t>(m.data.size()));
+    std::memcpy(payload.data, m.data.data(), m.data.size());
+    payload.length = static_cast<uint32_t>(m.data.size());
+    uniwm::msg::TrajectoryRecord r;
+    ASSERT_TRUE(uniwm::msg::TrajectoryRecordPubSubType().deserialize(&payload, &r));
+    EXPECT_EQ(r.step(), 0);
+    EXPECT_EQ(r.episode(), eps[0]["episode"].get<std::uint64_t>());
+    break;
+  }
+  const std::string text = read_bytes(rec / "trajectory.log");
+  EXPECT_NE(text.find("episode"), std::string::npos);
+  EXPECT_NE(text.find("step 0"), std::string::npos);
+
+  // Foxglove's own reader agrees.
+  const std::string modules = UNIWM_NODE_MODULES;
+  if (!fs::exists(modules + "/@mcap/core")) GTEST_SKIP() << "@mcap/core is not installed in " << modules;
+  const auto js = run_command("NODE_PATH=" + modules + " node " + std::string(UNIWM_SOURCE_DIR) + "/tests/components/mcap_read.js " +
+                              (rec / "uniwm.mcap").string() + " 2>&1");
+  ASSERT_EQ(js.exit_code, 0) << js.out;
+  const json summary = json::parse(js.out);
+  EXPECT_TRUE(summary["dataEnd"].get<bool>());
+  EXPECT_TRUE(summary["footer"].get<bool>());
+  EXPECT_EQ(summary["messages"]["uniwm/trajectory"].get<int>(), static_cast<int>(steps));
+  EXPECT_EQ(summary["channels"].size(), mcap.channels.size());
 }
 
 TEST_F(Distributed, BackboneKilledMidEpisodeIsReplacedAndTheResultIsUnchanged) {

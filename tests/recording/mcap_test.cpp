@@ -1,0 +1,51 @@
+#include "recording/mcap.h"
+
+#include <gtest/gtest.h>
+
+#include "../test_util.h"
+
+namespace uniwm::recording {
+namespace {
+
+void write_sample(const std::filesystem::path& p) {
+  McapWriter w(p, "test");
+  const auto s = w.add_schema("uniwm::msg::KvBlock", "omgidl", "module uniwm { };");
+  const auto c = w.add_channel(s, "rq/uniwm/backboneKv", "cdr", {{"dds_type", "uniwm::msg::KvBlock"}});
+  for (std::uint32_t i = 0; i < 3; ++i) w.write({c, i + 1, 1000 + i, 900 + i, {0, 1, 0, 0, static_cast<std::uint8_t>(i)}});
+  w.close();
+}
+
+TEST(Mcap, WrittenFileReadsBackRecordForRecord) {
+  test::TempDir dir;
+  const auto p = dir / "a.mcap";
+  write_sample(p);
+  const std::string bytes = test::read_bytes(p);
+  EXPECT_EQ(bytes.substr(0, 8), std::string("\x89MCAP0\r\n", 8));
+  EXPECT_EQ(bytes.substr(bytes.size() - 8), std::string("\x89MCAP0\r\n", 8));
+  const McapFile f = read_mcap(p);
+  EXPECT_EQ(f.library, "test");
+  ASSERT_EQ(f.schemas.size(), 1u);
+  EXPECT_EQ(f.schemas.begin()->second.encoding, "omgidl");
+  ASSERT_EQ(f.channels.size(), 1u);
+  EXPECT_EQ(f.channels.begin()->second.metadata.at("dds_type"), "uniwm::msg::KvBlock");
+  ASSERT_EQ(f.messages.size(), 3u);
+  EXPECT_EQ(f.messages[2].log_time, 1002u);
+  EXPECT_EQ(f.messages[2].publish_time, 902u);
+  EXPECT_EQ(f.messages[2].data.back(), 2);
+}
+
+TEST(Mcap, TruncatedOrForeignFilesAreErrorsNamingTheOffset) {
+  test::TempDir dir;
+  const auto p = dir / "a.mcap";
+  write_sample(p);
+  const std::string bytes = test::read_bytes(p);
+  test::write_bytes(dir / "cut.mcap", bytes.substr(0, bytes.size() - 40));
+  test::expect_error_containing([&] { read_mcap(dir / "cut.mcap"); }, {"cut.mcap", "truncated"});
+  test::write_bytes(dir / "mid.mcap", bytes.substr(0, 60));
+  test::expect_error_containing([&] { read_mcap(dir / "mid.mcap"); }, {"mid.mcap", "offset"});
+  test::write_bytes(dir / "x.mcap", "not an mcap file at all, just text");
+  test::expect_error_containing([&] { read_mcap(dir / "x.mcap"); }, {"x.mcap", "magic"});
+}
+
+}  // namespace
+}  // namespace uniwm::recording
