@@ -28,3 +28,6 @@ add_library(uniwm_remote_navigation STATIC planner/remote_navigation.cpp)
 target_link_libraries(uniwm_remote_navigation PUBLIC uniwm_dds)
 add_executable(uniwm-planner planner/main.cpp)
 target_link_libraries(uniwm-planner PRIVATE uniwm_remote_navigation)
+
+add_executable(uniwm-gateway gateway/main.cpp)
+target_link_libraries(uniwm-gateway PRIVATE uniwm_dds uniwm_gateway)

@@ -1,3 +1,5 @@
-# The gateway library arrives with its issue; the target exists so the layout and link graph are fixed.
-add_library(uniwm_gateway INTERFACE)
-target_link_libraries(uniwm_gateway INTERFACE uniwm_worldmodel)
+# OctoMap visited-space recorder (DDS-free); the uniwm-gateway node adapts it to DDS.
+find_package(octomap REQUIRED)
+add_library(uniwm_gateway STATIC visited_space.cpp)
+target_include_directories(uniwm_gateway PUBLIC ${PROJECT_SOURCE_DIR} ${OCTOMAP_INCLUDE_DIRS})
+target_link_libraries(uniwm_gateway PUBLIC uniwm_worldmodel ${OCTOMAP_LIBRARIES})

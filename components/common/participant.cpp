@@ -91,10 +91,11 @@ template <class Qos>
 void apply(Qos& q, Channel c) {
   q.reliability().kind = RELIABLE_RELIABILITY_QOS;
   q.reliability().max_blocking_time = Duration_t(10, 0);
-  q.durability().kind = c == Channel::State ? TRANSIENT_LOCAL_DURABILITY_QOS : VOLATILE_DURABILITY_QOS;
-  if (c == Channel::State) {
+  const bool durable = c == Channel::State || c == Channel::Record;
+  q.durability().kind = durable ? TRANSIENT_LOCAL_DURABILITY_QOS : VOLATILE_DURABILITY_QOS;
+  if (durable) {
     q.history().kind = KEEP_LAST_HISTORY_QOS;
-    q.history().depth = 1;
+    q.history().depth = c == Channel::State ? 1 : 1000;
   } else {
     q.history().kind = KEEP_ALL_HISTORY_QOS;
   }

@@ -31,6 +31,8 @@ enum class Channel {
   Control,  // reliable, volatile, keep all: requests, replies, records
   Bulk,     // reliable, volatile, preallocated history: KV blocks (data-sharing applies)
   State,    // reliable, transient local, keep last 1: latest status for late joiners
+  Record,   // reliable, transient local, keep last 1000: episode and trajectory records, so a
+            // logger or gateway that joins late still gets the episode so far
 };
 
 class Participant {

@@ -27,10 +27,10 @@ inline const std::vector<TopicInfo>& all_topics() {
       t.push_back({"rq/" + base + "Kv", "uniwm::msg::KvBlock", "uniwm::msg::KvBlock", Channel::Bulk});
       t.push_back({"rr/" + base + "Kv", "uniwm::msg::KvBlock", "uniwm::msg::KvBlock", Channel::Bulk});
     }
-    t.push_back({"uniwm/episode", "uniwm::msg::EpisodeControl", "uniwm::msg::EpisodeControl", Channel::Control});
-    t.push_back({"uniwm/trajectory", "uniwm::msg::TrajectoryRecord", "uniwm::msg::TrajectoryRecord", Channel::Control});
+    t.push_back({"uniwm/episode", "uniwm::msg::EpisodeControl", "uniwm::msg::EpisodeControl", Channel::Record});
+    t.push_back({"uniwm/trajectory", "uniwm::msg::TrajectoryRecord", "uniwm::msg::TrajectoryRecord", Channel::Record});
     t.push_back({"uniwm/diagnostics", "uniwm::msg::Diagnostic", "uniwm::msg::Diagnostic", Channel::Control});
-    t.push_back({"rt/uniwm/pose", "geometry_msgs::msg::dds_::PoseStamped_", "geometry_msgs::msg::PoseStamped", Channel::Control});
+    t.push_back({"rt/uniwm/pose", "geometry_msgs::msg::dds_::PoseStamped_", "geometry_msgs::msg::PoseStamped", Channel::Record});
     return t;
   }();
   return topics;

@@ -30,6 +30,10 @@ json navigate_remote(const planner::EvalConfig& config, const RemoteNavigationOp
   RemoteBackbone backbone(p, heads, call);
   RemoteMemoryStore memory(p, heads, call);
   RemoteImageTokenizer tokenizer(p, bundle.images, call);
+  // Durable records: a logger or gateway that matches late still receives the episode so far.
+  Writer<uniwm::msg::EpisodeControlPubSubType> episodes(p, "uniwm/episode", Channel::Record);
+  Writer<uniwm::msg::TrajectoryRecordPubSubType> records(p, "uniwm/trajectory", Channel::Record);
+  Writer<geometry_msgs::msg::PoseStampedPubSubType> poses(p, "rt/uniwm/pose", Channel::Record);
   auto log = [](const std::string& m) { log_line("uniwm-planner", m); };
   backbone.client().on_event = [log](const std::string& m) { log("backbone: " + m); };
   memory.client().on_event = [log](const std::string& m) { log("memory: " + m); };
@@ -41,9 +45,6 @@ json navigate_remote(const planner::EvalConfig& config, const RemoteNavigationOp
     throw Error("no uniwm-memory answered on domain " + std::to_string(o.participant.domain) + " within " +
                 std::to_string(static_cast<int>(o.discovery_seconds)) + " s");
 
-  Writer<uniwm::msg::EpisodeControlPubSubType> episodes(p, "uniwm/episode", Channel::Control);
-  Writer<uniwm::msg::TrajectoryRecordPubSubType> records(p, "uniwm/trajectory", Channel::Control);
-  Writer<geometry_msgs::msg::PoseStampedPubSubType> poses(p, "rt/uniwm/pose", Channel::Control);
   double scale = 1.0;
   auto control = [&](const json& j, std::uint8_t command) {
     uniwm::msg::EpisodeControl m;

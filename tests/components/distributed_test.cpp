@@ -75,7 +75,7 @@ class Distributed : public ::testing::Test {
   }
   NodeProcess& start(const std::string& node, std::vector<std::string> extra, const std::string& log) {
     std::vector<std::string> argv = {kNodes + "/uniwm-" + node};
-    if (node != "logger") argv.insert(argv.end(), {"--model", kModel});
+    if (node != "logger" && node != "gateway") argv.insert(argv.end(), {"--model", kModel});
     for (auto& a : dds_args()) argv.push_back(a);
     for (auto& a : extra) argv.push_back(a);
     nodes_.push_back(std::make_unique<NodeProcess>(argv, work_->path() / log));
@@ -132,6 +132,8 @@ fs::path Distributed::reference_;
 TEST_F(Distributed, RolloutIsBitIdenticalToInProcessAndTheLoggerRecordsAValidMcap) {
   const fs::path rec = work_->path() / "recording";
   NodeProcess& logger = start("logger", {"--out", rec.string()}, "logger.log");
+  const fs::path octomaps = work_->path() / "octomaps";
+  start("gateway", {"--out", octomaps.string()}, "gateway.log");
   start("backbone", {"--threads", "1"}, "backbone.log");
   start("memory", {"--log", (work_->path() / "memory.log").string()}, "memory.log.txt");
   start("tokenizer", {}, "tokenizer.log");
@@ -177,6 +179,11 @@ TEST_F(Distributed, RolloutIsBitIdenticalToInProcessAndTheLoggerRecordsAValidMca
   const std::string text = read_bytes(rec / "trajectory.log");
   EXPECT_NE(text.find("episode"), std::string::npos);
   EXPECT_NE(text.find("step 0"), std::string::npos);
+
+  // The gateway wrote one OctoMap per episode and published its statistics.
+  for (const auto& e : eps)
+    EXPECT_TRUE(fs::exists(octomaps / (std::to_string(e["episode"].get<std::uint64_t>()) + ".bt"))) << e["episode"];
+  EXPECT_GE(per_topic["uniwm/diagnostics"], static_cast<int>(eps.size()));
 
   // Foxglove's own reader agrees.
   const std::string modules = UNIWM_NODE_MODULES;
