@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # The main job on the built-in default: installs, builds, regenerates the built-in benchmark
-# (the same seeds the default model was trained with), and evaluates models/default on its
-# held-out in-domain split, on the held-out offroad style and on ../shared/data/gnm-samples,
-# printing the table. UNIWM_DEMO_EPISODES sets the episodes per dataset (default 2).
+# (the same seeds the default model was trained with), starts the distributed system on this
+# host (deploy/launch.sh: tokenizer, backbone, memory store, logger, gateway as separate
+# processes on Fast DDS) and runs models/default through it on the held-out in-domain split,
+# the held-out offroad style and ../shared/data/gnm-samples, printing the table; the recording
+# (MCAP), the OctoMaps and the memory log stay in build/run. UNIWM_DEMO_EPISODES sets the
+# episodes per dataset (default 2).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${UNIWM_BUILD_DIR:-$root/build}"
@@ -10,7 +13,7 @@ episodes="${UNIWM_DEMO_EPISODES:-2}"
 
 "$root/deploy/setup.sh"
 cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
-cmake --build "$build" -j "$(nproc)" --target uniwm
+cmake --build "$build" -j "$(nproc)" --target uniwm uniwm-tokenizer uniwm-backbone uniwm-memory uniwm-logger uniwm-gateway
 uniwm="$build/cli/uniwm"
 "$uniwm" --version
 
@@ -28,6 +31,11 @@ for samples in "$root/../shared/data/gnm-samples" /work/shared/data/gnm-samples;
   fi
 done
 
-"$uniwm" eval --model "$root/models/default" --data "${sets[@]}" --out "$build/demo-eval" \
+domain=$((100 + $$ % 100))
+"$root/deploy/launch.sh" start --model "$root/models/default" --domain "$domain" --run-dir "$build/run"
+trap '"$root/deploy/launch.sh" stop --run-dir "$build/run"' EXIT
+"$uniwm" navigate --remote --domain "$domain" --profiles "$root/deploy/fastdds/one_host.xml" \
+  --model "$root/models/default" --data "${sets[@]}" --out "$build/demo-eval" \
   --max-episodes "$episodes" --max-steps 20 --image-episodes 1 --test-fraction 0.1 --split-seed 0
 echo "reports: $build/demo-eval (metrics.json, trajectories.jsonl, table.md, PNG plots)"
+echo "recording: $build/run/recording/uniwm.mcap; OctoMaps: $build/run/octomaps; memory log: $build/run/memory.log"

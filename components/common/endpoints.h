@@ -12,6 +12,7 @@
 #include <functional>
 #include <mutex>
 #include <optional>
+#include <thread>
 #include <utility>
 
 #include "components/common/participant.h"
@@ -32,7 +33,12 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
   // Writes; params (when given) carry related_sample_identity in and the sample identity out.
   void write(const Sample& s, eprosima::fastrtps::rtps::WriteParams* params = nullptr) {
     auto* data = const_cast<Sample*>(&s);
-    const bool ok = params ? writer_->write(data, *params) : writer_->write(data);
+    // A full history (readers have not acknowledged yet, or a dead reader awaits its lease
+    // expiry) makes write fail at once with data-sharing: retry for a while before giving up.
+    const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+    bool ok = false;
+    while (!(ok = params ? writer_->write(data, *params) : writer_->write(data)) && std::chrono::steady_clock::now() < end)
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
     if (!ok) throw Error("DDS: write on '" + writer_->get_topic()->get_name() + "' failed (sample too large, or history full)");
   }
   int matched() const {

@@ -114,15 +114,20 @@ void apply(Qos& q, Channel c) {
 DataWriter* Participant::create_writer(Topic* topic, Channel c, DataWriterListener* listener) {
   DataWriterQos q = publisher_->get_default_datawriter_qos();
   apply(q, c);
-  if (c == Channel::Bulk) q.data_sharing().automatic();
+  if (c == Channel::Bulk) {
+    q.data_sharing().automatic();
+    // Frequent heartbeats so readers acknowledge soon and the bounded history drains.
+    q.reliable_writer_qos().times.heartbeatPeriod = Duration_t(0, 50000000);
+  }
   DataWriter* w = publisher_->create_datawriter(topic, q, listener);
   if (!w) throw Error("DDS: cannot create a writer on '" + topic->get_name() + "'");
   return w;
 }
 
-DataReader* Participant::create_reader(Topic* topic, Channel c, DataReaderListener* listener) {
+DataReader* Participant::create_reader(Topic* topic, Channel c, DataReaderListener* listener, bool best_effort) {
   DataReaderQos q = subscriber_->get_default_datareader_qos();
   apply(q, c);
+  if (best_effort) q.reliability().kind = BEST_EFFORT_RELIABILITY_QOS;
   if (c == Channel::Bulk) {
     q.data_sharing().automatic();
     q.resource_limits().max_samples = 64;

@@ -56,8 +56,9 @@ class Participant {
 
   eprosima::fastdds::dds::DataWriter* create_writer(eprosima::fastdds::dds::Topic* topic, Channel channel,
                                                     eprosima::fastdds::dds::DataWriterListener* listener);
+  // best_effort: a reader that never holds writers back (recorders of bulk topics).
   eprosima::fastdds::dds::DataReader* create_reader(eprosima::fastdds::dds::Topic* topic, Channel channel,
-                                                    eprosima::fastdds::dds::DataReaderListener* listener);
+                                                    eprosima::fastdds::dds::DataReaderListener* listener, bool best_effort = false);
   void delete_writer(eprosima::fastdds::dds::DataWriter* writer);
   void delete_reader(eprosima::fastdds::dds::DataReader* reader);
 

@@ -162,10 +162,15 @@ class ServiceServer {
       for (auto& b : a.blocks) b.request_id(rq.request_id());
       remember(rq.request_id(), a);
     }
-    for (const auto& b : a.blocks) kv_out_.write(b);
-    eprosima::fastrtps::rtps::WriteParams wp;
-    wp.related_sample_identity(got->info.sample_identity);
-    replies_.write(a.reply, &wp);
+    try {
+      for (const auto& b : a.blocks) kv_out_.write(b);
+      eprosima::fastrtps::rtps::WriteParams wp;
+      wp.related_sample_identity(got->info.sample_identity);
+      replies_.write(a.reply, &wp);
+    } catch (const std::exception& e) {
+      // The client re-issues the request and gets the cached answer; keep serving.
+      if (on_error) on_error(std::string("reply not sent: ") + e.what());
+    }
     return true;
   }
 

@@ -49,7 +49,8 @@ Recorder::Recorder(Participant& p, const std::filesystem::path& dir) : participa
   // Readers only once every channel exists: samples may arrive at once.
   for (std::size_t i = 0; i < subs_.size(); ++i) {
     const auto& t = all_topics()[i];
-    subs_[i]->reader = p.create_reader(p.raw_topic(t.topic, t.dds_type), t.channel, subs_[i].get());
+    // Bulk (K/V) topics best effort: a slow recorder must never hold the system back.
+    subs_[i]->reader = p.create_reader(p.raw_topic(t.topic, t.dds_type), t.channel, subs_[i].get(), t.channel == Channel::Bulk);
   }
 }
 
