@@ -129,7 +129,7 @@ TempDir* Distributed::dir_ = nullptr;
 std::string Distributed::data_;
 fs::path Distributed::reference_;
 
-TEST_F(Distributed, RolloutIsBitIdenticalToInProcessAndTheLoggerRecordsAValidMcap) {
+TEST_F(Distributed, RolloutIsBitIdenticalToInProcessRecordedToMcapAndReplayed) {
   const fs::path rec = work_->path() / "recording";
   NodeProcess& logger = start("logger", {"--out", rec.string()}, "logger.log");
   const fs::path octomaps = work_->path() / "octomaps";
@@ -184,6 +184,33 @@ TEST_F(Distributed, RolloutIsBitIdenticalToInProcessAndTheLoggerRecordsAValidMca
   for (const auto& e : eps)
     EXPECT_TRUE(fs::exists(octomaps / (std::to_string(e["episode"].get<std::uint64_t>()) + ".bt"))) << e["episode"];
   EXPECT_GE(per_topic["uniwm/diagnostics"], static_cast<int>(eps.size()));
+
+  // Replay republishes the recorded samples byte for byte with their types: record the replay.
+  {
+    const fs::path rec2 = work_->path() / "replayed";
+    NodeProcess& logger2 = start("logger", {"--out", rec2.string()}, "logger2.log");
+    const auto r = run_command(std::string(UNIWM_CLI) + " replay " + (rec / "uniwm.mcap").string() +
+                               " --rate 0 --wait 1.5 --topics uniwm/trajectory uniwm/episode rt/uniwm/pose --domain " +
+                               std::to_string(domain_) + " --profiles " + kProfiles + " 2>&1");
+    ASSERT_EQ(r.exit_code, 0) << r.out;
+    std::this_thread::sleep_for(std::chrono::milliseconds(800));
+    logger2.stop();
+    const auto again = recording::read_mcap(rec2 / "uniwm.mcap");
+    auto payloads = [](const recording::McapFile& f, const std::string& topic) {
+      std::vector<std::vector<std::uint8_t>> v;
+      for (const auto& m : f.messages)
+        if (f.channels.at(m.channel_id).topic == topic) v.push_back(m.data);
+      return v;
+    };
+    for (const char* t : {"uniwm/trajectory", "uniwm/episode", "rt/uniwm/pose"})
+      EXPECT_EQ(payloads(again, t), payloads(mcap, t)) << t;
+    const std::string bytes = read_bytes(rec / "uniwm.mcap");
+    write_bytes(work_->path() / "cut.mcap", bytes.substr(0, bytes.size() / 2));
+    const auto bad = run_command(std::string(UNIWM_CLI) + " replay " + (work_->path() / "cut.mcap").string() + " --domain " +
+                                 std::to_string(domain_) + " --profiles " + kProfiles + " 2>&1");
+    EXPECT_EQ(bad.exit_code, 1) << bad.out;
+    EXPECT_NE(bad.out.find("cut.mcap"), std::string::npos) << bad.out;
+  }
 
   // Foxglove's own reader agrees.
   const std::string modules = UNIWM_NODE_MODULES;
