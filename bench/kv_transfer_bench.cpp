@@ -70,6 +70,17 @@ struct Link {
                                                                      [this](auto&& r) { assembler.add(r.sample); });
     ping->wait_for_readers(1, std::chrono::seconds(20));
     pong->wait_for_writers(1, std::chrono::seconds(20));
+    // Both directions matched on both sides: a small block makes the round trip.
+    const std::vector<worldmodel::LayerKv> tiny{{0, worldmodel::RowMatrix::Zero(1, 8), worldmodel::RowMatrix::Zero(1, 8)}};
+    for (std::uint64_t id = 1ull << 40;; ++id) {
+      for (const auto& b : to_blocks(tiny, {id, 0, 0, 0, 1})) ping->write(b);
+      try {
+        assembler.take(id, 1, std::chrono::milliseconds(200));
+        break;
+      } catch (const Error&) {
+        if (id > (1ull << 40) + 100) throw;
+      }
+    }
   }
   ~Link() {
     pong.reset();
