@@ -18,7 +18,7 @@ void add_replay_command(CLI::App& app, Action& run) {
   cmd->add_option("file", *file, "recording (uniwm-logger's uniwm.mcap)")->required()->check(CLI::ExistingFile);
   cmd->add_option("--rate", o->rate, "speed factor (0: as fast as possible)")->capture_default_str();
   cmd->add_option("--topics", *topics, "only these topics");
-  cmd->add_option("--wait", o->wait_for_readers_s, "seconds to let subscribers match first")->capture_default_str();
+  cmd->add_option("--wait", o->wait_for_readers_s, "up to this many seconds for each topic to find a subscriber first")->capture_default_str();
   components::add_participant_options(*cmd, *po);
   cmd->callback([&run, file, o, po, topics] {
     run = [file, o, po, topics] {

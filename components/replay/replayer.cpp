@@ -30,7 +30,13 @@ ReplayStats replay_mcap(Participant& p, const std::filesystem::path& file, const
     for (const auto& [id, ch] : f.channels) found |= ch.topic == t;
     if (!found) throw UsageError("replay: topic '" + t + "' is not in " + file.string());
   }
-  std::this_thread::sleep_for(std::chrono::milliseconds(static_cast<long>(o.wait_for_readers_s * 1000)));
+  // Up to wait_for_readers_s for every topic to have a subscriber (none may ever come).
+  const auto wait_end = std::chrono::steady_clock::now() + std::chrono::milliseconds(static_cast<long>(o.wait_for_readers_s * 1000));
+  for (auto& [id, w] : writers) {
+    eprosima::fastdds::dds::PublicationMatchedStatus st;
+    while (std::chrono::steady_clock::now() < wait_end && (w->get_publication_matched_status(st), st.current_count == 0))
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
   ReplayStats s;
   s.channels = writers.size();
   const auto t0 = std::chrono::steady_clock::now();
@@ -48,7 +54,10 @@ ReplayStats replay_mcap(Participant& p, const std::filesystem::path& file, const
     ++s.messages;
   }
   s.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  for (auto& [id, w] : writers) p.delete_writer(w);
+  for (auto& [id, w] : writers) {
+    w->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(5, 0));  // delivered before the writer goes
+    p.delete_writer(w);
+  }
   return s;
 }
 

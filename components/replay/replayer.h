@@ -12,7 +12,7 @@ namespace uniwm::components {
 struct ReplayOptions {
   double rate = 1.0;                 // 2: twice as fast; 0: as fast as possible
   std::set<std::string> topics;      // empty: all
-  double wait_for_readers_s = 2.0;   // let subscribers match before the first sample
+  double wait_for_readers_s = 2.0;   // up to this long for each topic to have a subscriber
 };
 
 struct ReplayStats {

@@ -190,7 +190,7 @@ TEST_F(Distributed, RolloutIsBitIdenticalToInProcessRecordedToMcapAndReplayed) {
     const fs::path rec2 = work_->path() / "replayed";
     NodeProcess& logger2 = start("logger", {"--out", rec2.string()}, "logger2.log");
     const auto r = run_command(std::string(UNIWM_CLI) + " replay " + (rec / "uniwm.mcap").string() +
-                               " --rate 0 --wait 1.5 --topics uniwm/trajectory uniwm/episode rt/uniwm/pose --domain " +
+                               " --rate 0 --wait 15 --topics uniwm/trajectory uniwm/episode rt/uniwm/pose --domain " +
                                std::to_string(domain_) + " --profiles " + kProfiles + " 2>&1");
     ASSERT_EQ(r.exit_code, 0) << r.out;
     std::this_thread::sleep_for(std::chrono::milliseconds(800));
