@@ -32,5 +32,5 @@ target_link_libraries(uniwm-planner PRIVATE uniwm_remote_navigation)
 add_executable(uniwm-gateway gateway/main.cpp)
 target_link_libraries(uniwm-gateway PRIVATE uniwm_dds uniwm_gateway)
 
-add_library(uniwm_replay STATIC replay/replayer.cpp)
+add_library(uniwm_replay STATIC replay/replayer.cpp replay/verifier.cpp)
 target_link_libraries(uniwm_replay PUBLIC uniwm_dds uniwm_recording)

@@ -48,7 +48,8 @@ class ServiceClient {
         kv_out_(p, "rq/" + service + "Kv", Channel::Bulk),
         replies_(p, "rr/" + service + "Reply", Channel::Control),
         kv_in_(p, "rr/" + service + "Kv", Channel::Bulk, [this](auto&& r) {
-          if ((r.sample.request_id() >> 32) == (tag_ >> 32)) assembler_.add(r.sample);
+          // Ours: this client's ids, or the one being awaited (replayed requests keep theirs).
+          if ((r.sample.request_id() >> 32) == (tag_ >> 32) || r.sample.request_id() == awaiting_) assembler_.add(r.sample);
         }) {
     requests_.on_new_reader([this] { new_server_ = true; });
   }
@@ -63,6 +64,7 @@ class ServiceClient {
     using clock = std::chrono::steady_clock;
     const auto deadline = clock::now() + o.timeout;
     const std::uint64_t id = request.request_id();
+    awaiting_ = id;
     int sends = 0;
     auto send = [&](const char* why) {
       if (sends++ && on_event) on_event("re-issuing request " + std::to_string(id) + " (" + why + ")");
@@ -109,6 +111,7 @@ class ServiceClient {
   std::uint64_t tag_;
   std::uint64_t counter_ = 0;
   std::atomic<bool> new_server_{false};
+  std::atomic<std::uint64_t> awaiting_{0};
   KvAssembler assembler_;
   Writer<ReqType> requests_;
   Writer<uniwm::msg::KvBlockPubSubType> kv_out_;

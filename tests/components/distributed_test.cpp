@@ -134,8 +134,8 @@ TEST_F(Distributed, RolloutIsBitIdenticalToInProcessRecordedToMcapAndReplayed) {
   NodeProcess& logger = start("logger", {"--out", rec.string()}, "logger.log");
   const fs::path octomaps = work_->path() / "octomaps";
   start("gateway", {"--out", octomaps.string()}, "gateway.log");
-  start("backbone", {"--threads", "1"}, "backbone.log");
-  start("memory", {"--log", (work_->path() / "memory.log").string()}, "memory.log.txt");
+  NodeProcess& backbone = start("backbone", {"--threads", "1"}, "backbone.log");
+  NodeProcess& store = start("memory", {"--log", (work_->path() / "memory.log").string()}, "memory.log.txt");
   start("tokenizer", {}, "tokenizer.log");
   const fs::path out = work_->path() / "remote";
   NodeProcess& nav = navigate(out);
@@ -210,6 +210,20 @@ TEST_F(Distributed, RolloutIsBitIdenticalToInProcessRecordedToMcapAndReplayed) {
                                  std::to_string(domain_) + " --profiles " + kProfiles + " 2>&1");
     EXPECT_EQ(bad.exit_code, 1) << bad.out;
     EXPECT_NE(bad.out.find("cut.mcap"), std::string::npos) << bad.out;
+  }
+
+  // --verify: the recorded requests into fresh backbone and memory nodes give the recorded replies.
+  backbone.stop();
+  store.stop();
+  start("backbone", {"--threads", "1"}, "backbone-fresh.log");  // K/V bits may depend on the thread count
+  start("memory", {"--log", (work_->path() / "fresh-memory.log").string()}, "memory-fresh.log.txt");
+  {
+    const auto v = run_command(std::string(UNIWM_CLI) + " replay " + (rec / "uniwm.mcap").string() + " --verify --timeout 30 --domain " +
+                               std::to_string(domain_) + " --profiles " + kProfiles + " 2>&1");
+    EXPECT_EQ(v.exit_code, 0) << v.out;
+    std::cout << v.out;
+    EXPECT_NE(v.out.find(" 0 different"), std::string::npos) << v.out;
+    EXPECT_EQ(v.out.find("verified 0 requests"), std::string::npos) << v.out;
   }
 
   // Foxglove's own reader agrees.
