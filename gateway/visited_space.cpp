@@ -15,29 +15,32 @@ VisitedSpace::~VisitedSpace() = default;
 VisitedSpace::VisitedSpace(VisitedSpace&&) noexcept = default;
 VisitedSpace& VisitedSpace::operator=(VisitedSpace&&) noexcept = default;
 
+void VisitedSpace::visit(const octomap::OcTreeKey& key) {
+  tree_->updateNode(key, true);
+  visited_.insert(key);
+}
+
 void VisitedSpace::add_pose(double x, double y) {
   if (!std::isfinite(x) || !std::isfinite(y)) throw Error("visited space: pose is not finite");
   const octomap::point3d p(static_cast<float>(x), static_cast<float>(y), static_cast<float>(height_));
-  const octomap::OcTreeNode* before = tree_->search(p);
-  if (before && tree_->isNodeOccupied(before)) ++stats_.revisits;
+  octomap::OcTreeKey key;
+  if (!tree_->coordToKeyChecked(p, key)) throw Error("visited space: pose outside the map's range");
+  if (visited_.count(key)) ++stats_.revisits;
   if (has_last_) {
     octomap::KeyRay ray;
     const octomap::point3d from(static_cast<float>(last_x_), static_cast<float>(last_y_), static_cast<float>(height_));
     if (tree_->computeRayKeys(from, p, ray))
-      for (const auto& k : ray) tree_->updateNode(k, true);
+      for (const auto& k : ray) visit(k);
     stats_.path_length_m += std::hypot(x - last_x_, y - last_y_);
   }
-  tree_->updateNode(p, true);
+  visit(key);
   has_last_ = true;
   last_x_ = x;
   last_y_ = y;
   ++stats_.poses;
-  std::size_t occupied = 0;
-  for (auto it = tree_->begin_leafs(); it != tree_->end_leafs(); ++it)
-    if (tree_->isNodeOccupied(*it)) ++occupied;
-  stats_.visited_voxels = occupied;
+  stats_.visited_voxels = visited_.size();
   const double r = tree_->getResolution();
-  stats_.coverage_m2 = static_cast<double>(occupied) * r * r;
+  stats_.coverage_m2 = static_cast<double>(visited_.size()) * r * r;
 }
 
 void VisitedSpace::add_depth_row(double x, double y, double yaw, const std::vector<float>& ranges, double fov, double max_range) {

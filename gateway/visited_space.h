@@ -5,7 +5,9 @@
 // files for octovis.
 #include <filesystem>
 #include <memory>
-#include <vector>
+#include <vector>  // before OcTreeKey.h, which uses std::vector without including it
+
+#include <octomap/OcTreeKey.h>
 
 namespace octomap {
 class OcTree;
@@ -37,7 +39,10 @@ class VisitedSpace {
   const octomap::OcTree& tree() const { return *tree_; }
 
  private:
+  void visit(const octomap::OcTreeKey& key);
+
   std::unique_ptr<octomap::OcTree> tree_;
+  octomap::KeySet visited_;  // voxels the robot passed through (depth hits are not visits)
   double height_;
   bool has_last_ = false;
   double last_x_ = 0, last_y_ = 0;

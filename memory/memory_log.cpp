@@ -121,6 +121,12 @@ void MemoryLog::replay() {
   if (size > 0 && ::pread(fd_, buf.data(), size, 0) != static_cast<ssize_t>(size))
     throw Error(path_.string() + ": cannot read the memory log");
   std::uint64_t at = 0;
+  // A crash mid-append leaves a final record that was never acknowledged: cut it off.
+  auto cut_torn_tail = [&](std::uint64_t bytes, const std::string& where) {
+    recovery_.torn_bytes = bytes;
+    if (::ftruncate(fd_, static_cast<off_t>(at)) != 0 || ::fdatasync(fd_) != 0)
+      throw Error(where + ": cannot cut off the torn final record");
+  };
   while (at < size) {
     const std::string where = path_.string() + ": record at offset " + std::to_string(at);
     const std::uint64_t left = size - at;
@@ -133,19 +139,15 @@ void MemoryLog::replay() {
       if (payload > kMaxPayload) throw Error(where + ": payload size " + std::to_string(payload) + " is implausible");
       torn = left < kHeader + payload + 4;
     }
-    if (torn) {  // a crash mid-append: this record was never acknowledged
-      recovery_.torn_bytes = left;
-      if (::ftruncate(fd_, static_cast<off_t>(at)) != 0 || ::fdatasync(fd_) != 0)
-        throw Error(where + ": cannot cut off the torn final record");
+    if (torn) {
+      cut_torn_tail(left, where);
       break;
     }
     const std::uint64_t length = kHeader + payload + 4;
     const std::uint32_t stored = get<std::uint32_t>(p + kHeader + payload);
     if (crc(p, kHeader + payload) != stored) {
       if (at + length == size) {  // the final record, partly written
-        recovery_.torn_bytes = length;
-        if (::ftruncate(fd_, static_cast<off_t>(at)) != 0 || ::fdatasync(fd_) != 0)
-          throw Error(where + ": cannot cut off the torn final record");
+        cut_torn_tail(length, where);
         break;
       }
       throw Error(where + ": checksum mismatch with more records after it; the log is damaged and was left as it is");

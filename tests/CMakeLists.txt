@@ -1,8 +1,9 @@
 include(GoogleTest)
 
-# uniwm_test(<name> SOURCES ... LIBS ...): one GoogleTest binary, each test case its own CTest test.
+# uniwm_test(<name> SOURCES ... LIBS ... [LOCK name]): one GoogleTest binary, each test case its
+# own CTest test; test cases sharing a LOCK never run at the same time.
 function(uniwm_test name)
-  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(ARG "" "LOCK" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE
@@ -11,7 +12,11 @@ function(uniwm_test name)
     UNIWM_CLI="$<TARGET_FILE:uniwm>"
     UNIWM_PYTHON="${UNIWM_PYTHON}"
     UNIWM_NODE_MODULES="${UNIWM_NODE_MODULES}")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+  set(lock)
+  if(ARG_LOCK)
+    set(lock RESOURCE_LOCK ${ARG_LOCK})
+  endif()
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 ${lock})
 endfunction()
 
 # Debian's interpreter, which has python3-numpy, python3-torch and python3-skimage (a pyenv
@@ -58,7 +63,9 @@ uniwm_test(planner_tests SOURCES planner/metrics_test.cpp planner/rollout_test.c
 add_dependencies(planner_tests uniwm)
 
 # The distributed system: real node processes on loopback (a domain id per test).
-uniwm_test(components_tests SOURCES components/kv_blocks_test.cpp components/distributed_test.cpp LIBS uniwm_dds uniwm_memory uniwm_recording)
+# Each distributed test runs five node processes: one at a time, so two never share the cores.
+uniwm_test(components_tests SOURCES components/kv_blocks_test.cpp components/distributed_test.cpp LIBS uniwm_dds uniwm_memory uniwm_recording
+  LOCK dds_nodes)
 target_compile_definitions(components_tests PRIVATE UNIWM_NODE_DIR="$<TARGET_FILE_DIR:uniwm-backbone>")
 add_dependencies(components_tests uniwm uniwm-backbone uniwm-memory uniwm-tokenizer uniwm-logger uniwm-gateway)
 uniwm_test(recording_tests SOURCES recording/mcap_test.cpp LIBS uniwm_recording)

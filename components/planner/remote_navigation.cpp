@@ -38,12 +38,13 @@ json navigate_remote(const planner::EvalConfig& config, const RemoteNavigationOp
   backbone.client().on_event = [log](const std::string& m) { log("backbone: " + m); };
   memory.client().on_event = [log](const std::string& m) { log("memory: " + m); };
   const auto wait = std::chrono::milliseconds(static_cast<long>(o.discovery_seconds * 1000));
-  if (!backbone.client().wait_for_server(wait))
-    throw Error("no uniwm-backbone answered on domain " + std::to_string(o.participant.domain) + " within " +
-                std::to_string(static_cast<int>(o.discovery_seconds)) + " s");
-  if (!memory.client().wait_for_server(wait))
-    throw Error("no uniwm-memory answered on domain " + std::to_string(o.participant.domain) + " within " +
-                std::to_string(static_cast<int>(o.discovery_seconds)) + " s");
+  auto require = [&](bool found, const char* node) {
+    if (!found)
+      throw Error(std::string("no ") + node + " answered on domain " + std::to_string(o.participant.domain) + " within " +
+                  std::to_string(static_cast<int>(o.discovery_seconds)) + " s");
+  };
+  require(backbone.client().wait_for_server(wait), "uniwm-backbone");
+  require(memory.client().wait_for_server(wait), "uniwm-memory");
 
   double scale = 1.0;
   auto control = [&](const json& j, std::uint8_t command) {
