@@ -46,6 +46,9 @@ std::vector<json> episodes_of(const fs::path& out) {
 class Distributed : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
+    // Nodes share two cores with the planner and other tests: OpenMP threads that spin while
+    // waiting make an oversubscribed backbone crawl (tens of seconds per step), so they sleep.
+    ::setenv("OMP_WAIT_POLICY", "PASSIVE", 0);
     dir_ = new TempDir();
     data_ = (dir_->path() / "office").string();
     const auto r = run_command(std::string(UNIWM_CLI) + " sim generate --style office --trajectories 3 --seed 5 --out " + data_ + " 2>&1");
