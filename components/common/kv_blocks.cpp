@@ -3,6 +3,7 @@
 #include <Eigen/Core>
 #include <algorithm>
 #include <cstring>
+#include <sys/mman.h>
 
 #include "worldmodel/error.h"
 
@@ -19,35 +20,61 @@ std::size_t element_bytes(std::uint8_t dtype) {
   throw Error("KV block: unknown dtype " + std::to_string(dtype));
 }
 
-void put(const RowMatrix& m, std::uint8_t dtype, std::uint8_t* out) {
+// The block's bytes are K then V, each row-major; a chunk is the element range [first, first + n)
+// of that concatenation, so chunks are encoded from and decoded into the matrices directly.
+template <class Visit>
+void for_each_part(std::size_t first, std::size_t n, std::size_t half_elements, Visit&& visit) {
+  if (first < half_elements) {
+    const std::size_t in_k = std::min(n, half_elements - first);
+    visit(false, first, in_k, 0);
+    if (in_k < n) visit(true, 0, n - in_k, in_k);
+  } else {
+    visit(true, first - half_elements, n, 0);
+  }
+}
+
+void encode(const float* in, std::size_t n, std::uint8_t dtype, std::uint8_t* out) {
   if (dtype == uniwm::msg::DTYPE_F32) {
-    std::memcpy(out, m.data(), sizeof(float) * m.size());
+    std::memcpy(out, in, sizeof(float) * n);
     return;
   }
-  for (Eigen::Index i = 0; i < m.size(); ++i) {
-    const Eigen::half h(m.data()[i]);
+  for (std::size_t i = 0; i < n; ++i) {
+    const Eigen::half h(in[i]);
     std::memcpy(out + 2 * i, &h, 2);
   }
 }
 
-void get(RowMatrix& m, std::uint8_t dtype, const std::uint8_t* in) {
+// Decodes and reports whether every value is finite (checked while the range is in cache).
+bool decode(const std::uint8_t* in, std::size_t n, std::uint8_t dtype, float* out) {
   if (dtype == uniwm::msg::DTYPE_F32) {
-    std::memcpy(m.data(), in, sizeof(float) * m.size());
-    return;
+    std::memcpy(out, in, sizeof(float) * n);
+  } else {
+    for (std::size_t i = 0; i < n; ++i) {
+      Eigen::half h;
+      std::memcpy(&h, in + 2 * i, 2);
+      out[i] = static_cast<float>(h);
+    }
   }
-  for (Eigen::Index i = 0; i < m.size(); ++i) {
-    Eigen::half h;
-    std::memcpy(&h, in + 2 * i, 2);
-    m.data()[i] = static_cast<float>(h);
-  }
+  return Eigen::Map<const Eigen::ArrayXf>(out, static_cast<Eigen::Index>(n)).allFinite();
+}
+
+// Large receive buffers are touched for the first time by the copy: asking for transparent huge
+// pages turns thousands of page faults per block into a few.
+void prefer_huge_pages(float* data, std::size_t bytes) {
+  constexpr std::uintptr_t kHuge = 2u << 20;
+  if (bytes < 2 * kHuge) return;
+  const auto begin = (reinterpret_cast<std::uintptr_t>(data) + kHuge - 1) & ~(kHuge - 1);
+  const auto end = (reinterpret_cast<std::uintptr_t>(data) + bytes) & ~(kHuge - 1);
+  if (end > begin) madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
 }
 
 }  // namespace
 
 std::vector<uniwm::msg::KvBlock> to_blocks(const std::vector<LayerKv>& layers, const KvBlockInfo& info, std::size_t chunk_bytes) {
   if (chunk_bytes == 0 || chunk_bytes > uniwm::msg::KV_CHUNK_BYTES) throw Error("KV block: chunk size out of range");
-  std::vector<uniwm::msg::KvBlock> out;
   const std::size_t eb = element_bytes(info.dtype);
+  if (chunk_bytes % sizeof(float) != 0) throw Error("KV block: chunk size must be a multiple of 4 bytes");
+  std::vector<uniwm::msg::KvBlock> out;
   for (std::size_t i = 0; i < layers.size(); ++i) {
     const LayerKv& l = layers[i];
     if (l.k.rows() != l.v.rows() || l.k.cols() != l.v.cols())
@@ -55,11 +82,9 @@ std::vector<uniwm::msg::KvBlock> to_blocks(const std::vector<LayerKv>& layers, c
     if (info.heads <= 0 || l.k.cols() % info.heads != 0)
       throw Error("KV block: layer " + std::to_string(l.layer) + " width " + std::to_string(l.k.cols()) +
                   " is not a multiple of " + std::to_string(info.heads) + " heads");
-    const std::size_t half = eb * static_cast<std::size_t>(l.k.size());
-    std::vector<std::uint8_t> bytes(2 * half);
-    put(l.k, info.dtype, bytes.data());
-    put(l.v, info.dtype, bytes.data() + half);
-    const std::uint32_t chunks = static_cast<std::uint32_t>(std::max<std::size_t>(1, (bytes.size() + chunk_bytes - 1) / chunk_bytes));
+    const std::size_t half = static_cast<std::size_t>(l.k.size());
+    const std::size_t total = 2 * half * eb;
+    const std::uint32_t chunks = static_cast<std::uint32_t>(std::max<std::size_t>(1, (total + chunk_bytes - 1) / chunk_bytes));
     for (std::uint32_t c = 0; c < chunks; ++c) {
       uniwm::msg::KvBlock b;
       b.request_id(info.request_id);
@@ -75,11 +100,15 @@ std::vector<uniwm::msg::KvBlock> to_blocks(const std::vector<LayerKv>& layers, c
       b.dtype(info.dtype);
       b.chunk(c);
       b.chunks(chunks);
-      b.total_bytes(bytes.size());
+      b.total_bytes(total);
       const std::size_t from = static_cast<std::size_t>(c) * chunk_bytes;
-      const std::size_t to = std::min(bytes.size(), from + chunk_bytes);
+      const std::size_t to = std::min(total, from + chunk_bytes);
       b.chunk_offset(from);
-      b.payload(std::vector<std::uint8_t>(bytes.begin() + static_cast<std::ptrdiff_t>(from), bytes.begin() + static_cast<std::ptrdiff_t>(to)));
+      b.payload().resize(to - from);
+      std::uint8_t* dst = b.payload().data();
+      for_each_part(from / eb, (to - from) / eb, half, [&](bool is_v, std::size_t at, std::size_t n, std::size_t done) {
+        encode((is_v ? l.v.data() : l.k.data()) + at, n, info.dtype, dst + done * eb);
+      });
       out.push_back(std::move(b));
     }
   }
@@ -113,22 +142,33 @@ void KvAssembler::add(const uniwm::msg::KvBlock& b) {
       fail("chunk " + std::to_string(b.chunk()) + " of " + std::to_string(b.chunks()));
     } else if (b.chunk_offset() + b.payload().size() > b.total_bytes()) {
       fail("chunk payload runs past total_bytes");
+    } else if (b.chunk_offset() % eb != 0 || b.payload().size() % eb != 0) {
+      fail("chunk does not hold whole elements");
     } else if (b.block_index() >= b.block_count()) {
       fail("block_index beyond block_count");
     } else {
       Block& blk = p.blocks[b.block_index()];
       if (blk.have.empty()) {
-        blk.first = b;
-        blk.first.payload().clear();
-        blk.bytes.assign(b.total_bytes(), 0);
+        blk.shape = {b.total_bytes(), b.chunks(), b.layer(), b.tokens(), b.heads(), b.head_dim(), b.dtype(), b.block_count()};
+        blk.kv.layer = b.layer();
+        const int width = b.heads() * b.head_dim();
+        blk.kv.k.resize(b.tokens(), width);
+        blk.kv.v.resize(b.tokens(), width);
+        prefer_huge_pages(blk.kv.k.data(), sizeof(float) * static_cast<std::size_t>(blk.kv.k.size()));
+        prefer_huge_pages(blk.kv.v.data(), sizeof(float) * static_cast<std::size_t>(blk.kv.v.size()));
         blk.have.assign(b.chunks(), false);
       }
-      const auto& f = blk.first;
-      if (f.total_bytes() != b.total_bytes() || f.chunks() != b.chunks() || f.layer() != b.layer() || f.tokens() != b.tokens() ||
-          f.heads() != b.heads() || f.head_dim() != b.head_dim() || f.dtype() != b.dtype() || f.block_count() != b.block_count()) {
+      const BlockShape seen{b.total_bytes(), b.chunks(), b.layer(), b.tokens(), b.heads(), b.head_dim(), b.dtype(), b.block_count()};
+      if (!(seen == blk.shape)) {
         fail("chunks disagree on the block's shape");
       } else if (!blk.have[b.chunk()]) {
-        std::copy(b.payload().begin(), b.payload().end(), blk.bytes.begin() + static_cast<std::ptrdiff_t>(b.chunk_offset()));
+        bool finite = true;
+        const std::uint8_t* src = b.payload().data();
+        for_each_part(b.chunk_offset() / eb, b.payload().size() / eb, static_cast<std::size_t>(blk.kv.k.size()),
+                      [&](bool is_v, std::size_t at, std::size_t n, std::size_t done) {
+                        finite &= decode(src + done * eb, n, b.dtype(), (is_v ? blk.kv.v.data() : blk.kv.k.data()) + at);
+                      });
+        if (!finite) fail("holds NaN or Inf");
         blk.have[b.chunk()] = true;
         ++blk.received;
       }
@@ -167,21 +207,8 @@ std::vector<LayerKv> KvAssembler::take(std::uint64_t id, std::uint32_t count, st
   lock.unlock();
   if (!p.error.empty()) throw Error(p.error);
   std::vector<LayerKv> out;
-  for (auto& [i, b] : p.blocks) {
-    const auto& f = b.first;
-    LayerKv l;
-    l.layer = f.layer();
-    const int width = f.heads() * f.head_dim();
-    l.k.resize(f.tokens(), width);
-    l.v.resize(f.tokens(), width);
-    const std::size_t half = b.bytes.size() / 2;
-    get(l.k, f.dtype(), b.bytes.data());
-    get(l.v, f.dtype(), b.bytes.data() + half);
-    if (!l.k.allFinite() || !l.v.allFinite())
-      throw Error("KV block " + std::to_string(i) + " (layer " + std::to_string(l.layer) + ") of request " + std::to_string(id) +
-                  ": holds NaN or Inf");
-    out.push_back(std::move(l));
-  }
+  out.reserve(p.blocks.size());
+  for (auto& [i, b] : p.blocks) out.push_back(std::move(b.kv));
   return out;
 }
 

@@ -38,9 +38,17 @@ class KvAssembler {
   void forget(std::uint64_t request_id);
 
  private:
+  struct BlockShape {
+    std::uint64_t total_bytes = 0;
+    std::uint32_t chunks = 0;
+    std::int32_t layer = 0, tokens = 0, heads = 0, head_dim = 0;
+    std::uint8_t dtype = 0;
+    std::uint32_t block_count = 0;
+    bool operator==(const BlockShape&) const = default;
+  };
   struct Block {
-    uniwm::msg::KvBlock first;           // fields of the first chunk seen (payload emptied)
-    std::vector<std::uint8_t> bytes;
+    BlockShape shape;                    // of the first chunk seen; later chunks must agree
+    worldmodel::LayerKv kv;              // chunks are decoded straight into place
     std::vector<bool> have;
     std::uint32_t received = 0;
   };
