@@ -82,14 +82,19 @@ double cosine_similarity(const RowMatrix& a, const RowMatrix& b) {
   return (na > 0 && nb > 0) ? dot / std::sqrt(na * nb) : 0.0;
 }
 
-worldmodel::AttentionMemory fuse(const IntraStepMemory& current, const CrossStepBank& bank, const MemoryConfig& config,
-                                 FusionTrace* trace) {
-  worldmodel::AttentionMemory out;
+const IntraStepMemory* CrossStepBank::find_step(int step) const {
+  // Steps increase along the bank.
+  auto it = std::lower_bound(entries_.begin(), entries_.end(), step, [](const IntraStepMemory& e, int s) { return e.step < s; });
+  return it != entries_.end() && it->step == step ? &*it : nullptr;
+}
+
+FusionPlan plan_fusion(const IntraStepMemory& current, const CrossStepBank& bank, const MemoryConfig& config, FusionTrace* trace) {
+  FusionPlan plan;
   if (trace) trace->per_layer.assign(current.layers.size(), {});
+  bool any = false;
   for (std::size_t li = 0; li < current.layers.size(); ++li) {
     const LayerKv& cur = current.layers[li];
     struct Candidate {
-      const LayerKv* kv;
       int step;
       double sim;
     };
@@ -98,7 +103,10 @@ worldmodel::AttentionMemory fuse(const IntraStepMemory& current, const CrossStep
       if (past.step >= current.step) continue;  // only the past
       const LayerKv* kv = past.find(cur.layer);
       if (!kv) throw Error("cross-step bank: step " + std::to_string(past.step) + " has no entry for layer " + std::to_string(cur.layer));
-      candidates.push_back({kv, past.step, cosine_similarity(cur.k, kv->k)});
+      const double sim = cosine_similarity(cur.k, kv->k);  // names both shapes when the keys differ
+      if (kv->v.rows() != cur.v.rows() || kv->v.cols() != cur.v.cols())
+        throw Error("cross-step bank: step " + std::to_string(past.step) + " layer " + std::to_string(cur.layer) + " values have another shape");
+      candidates.push_back({past.step, sim});
     }
     // Highest similarity first; ties go to the more recent step.
     std::stable_sort(candidates.begin(), candidates.end(), [](const Candidate& a, const Candidate& b) {
@@ -110,23 +118,61 @@ worldmodel::AttentionMemory fuse(const IntraStepMemory& current, const CrossStep
     double z = 0;
     for (std::size_t m = 0; m < candidates.size(); ++m) z += (alpha[m] = std::exp(-config.gamma * (current.step - candidates[m].step)));
     for (auto& a : alpha) a /= z;
-    const Eigen::Index rows = cur.k.rows() * static_cast<Eigen::Index>(1 + candidates.size());
-    LayerKv fused{cur.layer, RowMatrix(rows, cur.k.cols()), RowMatrix(rows, cur.v.cols())};
-    const float cur_scale = candidates.empty() ? 1.0f : config.current_scale;
-    fused.k.topRows(cur.k.rows()) = cur.k * cur_scale;
-    fused.v.topRows(cur.v.rows()) = cur.v * cur_scale;
+    auto& picks = plan.per_layer.emplace_back();
     for (std::size_t m = 0; m < candidates.size(); ++m) {
-      const LayerKv& kv = *candidates[m].kv;
-      if (kv.v.rows() != cur.v.rows() || kv.v.cols() != cur.v.cols())
-        throw Error("cross-step bank: step " + std::to_string(candidates[m].step) + " layer " + std::to_string(cur.layer) + " values have another shape");
-      const float w = static_cast<float>(alpha[m]) * config.history_scale;
-      fused.k.middleRows(cur.k.rows() * static_cast<Eigen::Index>(m + 1), cur.k.rows()) = kv.k * w;
-      fused.v.middleRows(cur.v.rows() * static_cast<Eigen::Index>(m + 1), cur.v.rows()) = kv.v * w;
+      picks.push_back({candidates[m].step, static_cast<float>(alpha[m]) * config.history_scale});
       if (trace) trace->per_layer[li].push_back({candidates[m].step, candidates[m].sim, alpha[m]});
     }
-    out.layers.push_back(std::move(fused));
+    any |= !candidates.empty();
   }
+  // The current entry keeps factor 1 until history exists (the published code's 0.1 scaling).
+  plan.current_factor = any ? config.current_scale : 1.0f;
+  return plan;
+}
+
+bool has_entries_for(const CrossStepBank& bank, const FusionPlan& plan) {
+  for (const auto& picks : plan.per_layer)
+    for (const auto& p : picks)
+      if (!bank.find_step(p.step)) return false;
+  return true;
+}
+
+worldmodel::AttentionMemory apply_fusion(const IntraStepMemory& current, const CrossStepBank& bank, const FusionPlan& plan) {
+  if (plan.per_layer.size() != current.layers.size())
+    throw Error("fusion plan: " + std::to_string(plan.per_layer.size()) + " layers for a current entry of " +
+                std::to_string(current.layers.size()));
+  worldmodel::AttentionMemory out;
+  bool traced = true;  // every block has an origin: record the composition
+  for (std::size_t li = 0; li < current.layers.size(); ++li) {
+    const LayerKv& cur = current.layers[li];
+    const auto& picks = plan.per_layer[li];
+    std::vector<worldmodel::MemoryPart> parts{{cur.origin, plan.current_factor}};
+    traced &= cur.origin != 0;
+    const Eigen::Index rows = cur.k.rows() * static_cast<Eigen::Index>(1 + picks.size());
+    LayerKv fused{cur.layer, RowMatrix(rows, cur.k.cols()), RowMatrix(rows, cur.v.cols())};
+    fused.k.topRows(cur.k.rows()) = cur.k * plan.current_factor;
+    fused.v.topRows(cur.v.rows()) = cur.v * plan.current_factor;
+    for (std::size_t m = 0; m < picks.size(); ++m) {
+      const IntraStepMemory* past = bank.find_step(picks[m].step);
+      const LayerKv* kv = past ? past->find(cur.layer) : nullptr;
+      if (!kv) throw Error("fusion plan: step " + std::to_string(picks[m].step) + " layer " + std::to_string(cur.layer) + " is not in the bank");
+      if (kv->k.rows() != cur.k.rows() || kv->k.cols() != cur.k.cols() || kv->v.rows() != cur.v.rows() || kv->v.cols() != cur.v.cols())
+        throw Error("cross-step bank: step " + std::to_string(picks[m].step) + " layer " + std::to_string(cur.layer) + " has another shape");
+      fused.k.middleRows(cur.k.rows() * static_cast<Eigen::Index>(m + 1), cur.k.rows()) = kv->k * picks[m].factor;
+      fused.v.middleRows(cur.v.rows() * static_cast<Eigen::Index>(m + 1), cur.v.rows()) = kv->v * picks[m].factor;
+      parts.push_back({kv->origin, picks[m].factor});
+      traced &= kv->origin != 0;
+    }
+    out.layers.push_back(std::move(fused));
+    out.parts.push_back(std::move(parts));
+  }
+  if (!traced) out.parts.clear();
   return out;
+}
+
+worldmodel::AttentionMemory fuse(const IntraStepMemory& current, const CrossStepBank& bank, const MemoryConfig& config,
+                                 FusionTrace* trace) {
+  return apply_fusion(current, bank, plan_fusion(current, bank, config, trace));
 }
 
 }  // namespace uniwm::memory

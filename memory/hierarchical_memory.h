@@ -46,6 +46,7 @@ class CrossStepBank {
   void reset() { entries_.clear(); }
   const std::vector<IntraStepMemory>& entries() const { return entries_; }
   std::size_t size() const { return entries_.size(); }
+  const IntraStepMemory* find_step(int step) const;
 
  private:
   std::vector<IntraStepMemory> entries_;
@@ -62,6 +63,26 @@ struct FusionTrace {
 };
 
 double cosine_similarity(const RowMatrix& a, const RowMatrix& b);  // of the flattened matrices
+
+// What fusion decided: per layer of `current`, the past steps selected and the factor each one's
+// K/V is multiplied by (alpha times history_scale); the current entry's factor. Applying a plan
+// to the same entries gives the same bits wherever it runs (a remote store can send the plan to a
+// client that holds the entries instead of the fused tensors).
+struct FusionPlan {
+  struct Pick {
+    int step;
+    float factor;
+  };
+  float current_factor = 1.0f;
+  std::vector<std::vector<Pick>> per_layer;
+};
+
+FusionPlan plan_fusion(const IntraStepMemory& current, const CrossStepBank& bank, const MemoryConfig& config,
+                       FusionTrace* trace = nullptr);
+// Throws uniwm::Error naming the step and layer when `bank` lacks an entry the plan picks.
+worldmodel::AttentionMemory apply_fusion(const IntraStepMemory& current, const CrossStepBank& bank, const FusionPlan& plan);
+// Whether `bank` holds every entry the plan picks.
+bool has_entries_for(const CrossStepBank& bank, const FusionPlan& plan);
 
 // Fused memory for step `current.step`. With an empty bank, the current entry alone.
 worldmodel::AttentionMemory fuse(const IntraStepMemory& current, const CrossStepBank& bank, const MemoryConfig& config,

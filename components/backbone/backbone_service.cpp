@@ -1,5 +1,7 @@
 #include "components/backbone/backbone_service.h"
 
+#include <algorithm>
+
 #include "components/common/conversions.h"
 #include "worldmodel/error.h"
 
@@ -34,6 +36,8 @@ BackboneServer::Answer BackboneService::handle(const uniwm::msg::BackboneRequest
     const std::vector<int> layers(rq.layers().begin(), rq.layers().end());
     const auto kv = backbone_.extract(std::vector<int>(prompt.begin(), prompt.end()), Segment{rq.span_offset(), rq.span_size()}, layers);
     a.blocks = to_blocks(kv, {rq.request_id(), rq.episode(), rq.step(), rq.span_offset(), cfg.num_key_value_heads});
+    extracted_.emplace_front(rq.request_id(), kv);
+    if (extracted_.size() > 64) extracted_.pop_back();
     return a;
   }
   if (rq.op() != uniwm::msg::BACKBONE_GENERATE_ACTION && rq.op() != uniwm::msg::BACKBONE_GENERATE_IMAGE)
@@ -49,11 +53,57 @@ BackboneServer::Answer BackboneService::handle(const uniwm::msg::BackboneRequest
   }
   mem.query_begin = rq.query_begin();
   mem.query_end = rq.query_end();
+  if (!mem.layers.empty()) {
+    memories_.emplace_front(rq.request_id(), mem);
+    if (memories_.size() > 4) memories_.pop_back();
+  } else if (!rq.memory_parts().empty()) {
+    mem.layers = compose(rq).layers;
+  } else if (rq.memory_ref() != 0) {
+    auto it = std::find_if(memories_.begin(), memories_.end(), [&](const auto& m) { return m.first == rq.memory_ref(); });
+    if (it == memories_.end())
+      throw MissingReference("backbone request: memory_ref " + std::to_string(rq.memory_ref()) + " is not held by this backbone");
+    mem.layers = it->second.layers;
+  }
   const auto role = rq.op() == uniwm::msg::BACKBONE_GENERATE_ACTION ? planner::Role::Action : planner::Role::Image;
   const auto out = backbone_.generate(std::vector<int>(prompt.begin(), prompt.end()), role, from_msg(rq.sampling()),
                                       mem.layers.empty() ? nullptr : &mem);
   a.reply.tokens(std::vector<int32_t>(out.begin(), out.end()));
   return a;
+}
+
+AttentionMemory BackboneService::compose(const uniwm::msg::BackboneRequest& rq) const {
+  AttentionMemory mem;
+  mem.layers.resize(rq.memory_layers());
+  std::vector<int> blocks(rq.memory_layers(), 0);
+  for (const auto& part : rq.memory_parts()) {
+    if (part.layer_index() >= rq.memory_layers())
+      throw Error("backbone request: memory part for layer index " + std::to_string(part.layer_index()) + " of " +
+                  std::to_string(rq.memory_layers()) + " memory layers");
+    auto it = std::find_if(extracted_.begin(), extracted_.end(), [&](const auto& e) { return e.first == part.origin(); });
+    if (it == extracted_.end())
+      throw MissingReference("backbone request: memory part names extract " + std::to_string(part.origin()) + ", not held by this backbone");
+    const auto src = std::find_if(it->second.begin(), it->second.end(), [&](const LayerKv& l) { return l.layer == part.layer(); });
+    if (src == it->second.end())
+      throw Error("backbone request: extract " + std::to_string(part.origin()) + " has no layer " + std::to_string(part.layer()));
+    LayerKv& dst = mem.layers[part.layer_index()];
+    if (blocks[part.layer_index()]++ == 0) {
+      dst.layer = part.layer();
+      dst.k = src->k * part.factor();
+      dst.v = src->v * part.factor();
+      continue;
+    }
+    if (dst.layer != part.layer() || dst.k.cols() != src->k.cols())
+      throw Error("backbone request: memory parts of layer index " + std::to_string(part.layer_index()) + " disagree on the layer");
+    // The same float products the client's fusion computed, row block after row block.
+    const Eigen::Index rows = dst.k.rows(), add = src->k.rows();
+    dst.k.conservativeResize(rows + add, Eigen::NoChange);
+    dst.v.conservativeResize(rows + add, Eigen::NoChange);
+    dst.k.bottomRows(add) = src->k * part.factor();
+    dst.v.bottomRows(add) = src->v * part.factor();
+  }
+  for (std::size_t i = 0; i < blocks.size(); ++i)
+    if (blocks[i] == 0) throw Error("backbone request: memory layer index " + std::to_string(i) + " has no parts");
+  return mem;
 }
 
 }  // namespace uniwm::components

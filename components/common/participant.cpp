@@ -71,10 +71,10 @@ Participant::~Participant() {
   DomainParticipantFactory::get_instance()->delete_participant(participant_);
 }
 
-Topic* Participant::raw_topic(const std::string& name, const std::string& type_name) {
+Topic* Participant::raw_topic(const std::string& name, const std::string& type_name, std::uint32_t max_bytes) {
   std::lock_guard lock(mutex_);
   if (auto it = topics_.find(name); it != topics_.end()) return it->second;
-  TypeSupport type(new RawPubSubType(type_name));
+  TypeSupport type(new RawPubSubType(type_name, max_bytes));
   type.register_type(participant_);
   return topics_[name] = create_topic(name, type_name);
 }

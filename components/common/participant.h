@@ -52,7 +52,8 @@ class Participant {
   }
 
   // A topic whose samples stay serialized bytes (recorders, replay), under the given type name.
-  eprosima::fastdds::dds::Topic* raw_topic(const std::string& name, const std::string& type_name);
+  // max_bytes > 0: the type is bounded (see RawPubSubType).
+  eprosima::fastdds::dds::Topic* raw_topic(const std::string& name, const std::string& type_name, std::uint32_t max_bytes = 0);
 
   eprosima::fastdds::dds::DataWriter* create_writer(eprosima::fastdds::dds::Topic* topic, Channel channel,
                                                     eprosima::fastdds::dds::DataWriterListener* listener);

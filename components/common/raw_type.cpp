@@ -5,9 +5,9 @@
 
 namespace uniwm::components {
 
-RawPubSubType::RawPubSubType(const std::string& type_name) {
+RawPubSubType::RawPubSubType(const std::string& type_name, std::uint32_t max_bytes) : bounded_(max_bytes > 0) {
   setName(type_name.c_str());
-  m_typeSize = 64 * 1024;  // a starting size; larger samples reallocate
+  m_typeSize = bounded_ ? max_bytes : 64 * 1024;  // unbounded: a starting size; larger samples reallocate
   m_isGetKeyDefined = false;
 }
 

@@ -1,5 +1,7 @@
 #include "components/common/remote_components.h"
 
+#include <cstring>
+
 #include "components/common/conversions.h"
 #include "worldmodel/error.h"
 
@@ -13,6 +15,21 @@ template <class Reply>
 void check(const Reply& r, const std::string& service) {
   if (r.status() != uniwm::msg::STATUS_OK)
     throw Error(service + " (" + r.server() + ") answered status " + std::to_string(r.status()) + ": " + r.error());
+}
+
+bool same_kv(const std::vector<LayerKv>& a, const std::vector<LayerKv>& b) {
+  if (a.size() != b.size()) return false;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    const auto& x = a[i];
+    const auto& y = b[i];
+    if (x.layer != y.layer || x.k.rows() != y.k.rows() || x.k.cols() != y.k.cols() || x.v.rows() != y.v.rows() ||
+        x.v.cols() != y.v.cols())
+      return false;
+    if (std::memcmp(x.k.data(), y.k.data(), sizeof(float) * x.k.size()) != 0 ||
+        std::memcmp(x.v.data(), y.v.data(), sizeof(float) * x.v.size()) != 0)
+      return false;
+  }
+  return true;
 }
 
 }  // namespace
@@ -32,54 +49,139 @@ std::vector<LayerKv> RemoteBackbone::extract(std::span<const int> prompt, Segmen
   check(r.reply, "backbone");
   if (r.kv.size() != layers.size())
     throw Error("backbone returned K/V of " + std::to_string(r.kv.size()) + " layers, " + std::to_string(layers.size()) + " requested");
+  for (auto& l : r.kv) l.origin = rq.request_id();  // the backbone keeps them under this id
   return std::move(r.kv);
 }
 
 std::vector<int> RemoteBackbone::generate(std::span<const int> prompt, planner::Role role, const SamplingParams& sampling,
                                           const AttentionMemory* memory) {
-  uniwm::msg::BackboneRequest rq;
-  rq.request_id(client_.next_request_id());
-  rq.op(role == planner::Role::Action ? uniwm::msg::BACKBONE_GENERATE_ACTION : uniwm::msg::BACKBONE_GENERATE_IMAGE);
-  rq.prompt(std::vector<int32_t>(prompt.begin(), prompt.end()));
-  rq.sampling(to_msg(sampling));
-  std::vector<uniwm::msg::KvBlock> blocks;
-  if (memory) {
-    blocks = to_blocks(memory->layers, {rq.request_id(), 0, 0, 0, kv_heads_});
-    rq.kv_blocks(static_cast<uint32_t>(memory->layers.size()));
-    rq.query_begin(memory->query_begin);
-    rq.query_end(memory->query_end);
+  // Cheapest first: a memory composed of K/V the backbone extracted goes as parts; the memory of
+  // the previous request by its id; anything else (or after a restart of the backbone) in full.
+  const bool composed = memory && !memory->parts.empty() && memory->parts.size() == memory->layers.size();
+  const bool repeat = memory && sent_memory_id_ != 0 && memory->query_begin == sent_memory_.query_begin &&
+                      memory->query_end == sent_memory_.query_end && same_kv(memory->layers, sent_memory_.layers);
+  for (int attempt = composed ? 0 : repeat ? 1 : 2;; ++attempt) {
+    const bool as_parts = attempt == 0, by_reference = attempt == 1 && repeat;
+    if (attempt == 1 && !repeat) continue;
+    uniwm::msg::BackboneRequest rq;
+    rq.request_id(client_.next_request_id());
+    rq.op(role == planner::Role::Action ? uniwm::msg::BACKBONE_GENERATE_ACTION : uniwm::msg::BACKBONE_GENERATE_IMAGE);
+    rq.prompt(std::vector<int32_t>(prompt.begin(), prompt.end()));
+    rq.sampling(to_msg(sampling));
+    std::vector<uniwm::msg::KvBlock> blocks;
+    if (memory) {
+      if (as_parts) {
+        rq.memory_layers(static_cast<uint32_t>(memory->layers.size()));
+        for (std::size_t i = 0; i < memory->parts.size(); ++i)
+          for (const auto& part : memory->parts[i]) {
+            uniwm::msg::MemoryPart p;
+            p.layer_index(static_cast<uint32_t>(i));
+            p.layer(memory->layers[i].layer);
+            p.origin(part.origin);
+            p.factor(part.factor);
+            rq.memory_parts().push_back(p);
+          }
+      } else if (by_reference) {
+        rq.memory_ref(sent_memory_id_);
+      } else {
+        blocks = to_blocks(memory->layers, {rq.request_id(), 0, 0, 0, kv_heads_});
+        rq.kv_blocks(static_cast<uint32_t>(memory->layers.size()));
+      }
+      rq.query_begin(memory->query_begin);
+      rq.query_end(memory->query_end);
+    }
+    auto r = client_.call(rq, blocks, options_);
+    // A backbone that restarted since holds no memory of ours: send it in full.
+    if ((as_parts || by_reference) && r.reply.status() == uniwm::msg::STATUS_MISSING_REFERENCE) {
+      if (client_.on_event) client_.on_event(r.reply.server() + " lacks the K/V referenced (a new backbone): sending the memory in full");
+      continue;
+    }
+    check(r.reply, "backbone");
+    if (memory && !by_reference && !as_parts) {
+      sent_memory_ = *memory;
+      sent_memory_id_ = rq.request_id();
+    }
+    return {r.reply.tokens().begin(), r.reply.tokens().end()};
   }
-  auto r = client_.call(rq, blocks, options_);
-  check(r.reply, "backbone");
-  return {r.reply.tokens().begin(), r.reply.tokens().end()};
 }
 
 RemoteMemoryStore::RemoteMemoryStore(Participant& p, int kv_heads, CallOptions o)
     : client_(p, kMemoryService), kv_heads_(kv_heads), options_(o) {}
 
-MemoryClient::Response RemoteMemoryStore::call(std::uint8_t op, std::uint64_t episode, int step, const std::vector<LayerKv>& kv) {
+MemoryClient::Response RemoteMemoryStore::call(std::uint8_t op, std::uint64_t episode, int step, const std::vector<LayerKv>& kv,
+                                               bool want_kv, bool by_reference) {
   uniwm::msg::MemoryRequest rq;
   rq.request_id(client_.next_request_id());
   rq.op(op);
   rq.episode(episode);
   rq.step(step);
   rq.kv_blocks(static_cast<uint32_t>(kv.size()));
+  rq.want_kv(want_kv);
+  rq.by_reference(by_reference);
   auto r = client_.call(rq, to_blocks(kv, {rq.request_id(), episode, step, 0, kv_heads_}), options_);
-  check(r.reply, "memory store");
+  if (!(by_reference && r.reply.status() == uniwm::msg::STATUS_MISSING_REFERENCE)) check(r.reply, "memory store");
   return r;
 }
 
-void RemoteMemoryStore::reset(std::uint64_t episode) { call(uniwm::msg::MEMORY_RESET, episode, 0, {}); }
+void RemoteMemoryStore::reset(std::uint64_t episode) {
+  call(uniwm::msg::MEMORY_RESET, episode, 0, {});
+  mirror_.reset();
+  mirror_episode_ = episode;
+  mirror_valid_ = true;
+  fused_current_.reset();
+}
 
 AttentionMemory RemoteMemoryStore::fuse(std::uint64_t episode, const memory::IntraStepMemory& current) {
-  auto r = call(uniwm::msg::MEMORY_FUSE, episode, current.step, current.layers);
+  const bool have_copy = mirror_valid_ && mirror_episode_ == episode;
+  auto r = call(uniwm::msg::MEMORY_FUSE, episode, current.step, current.layers, !have_copy);
+  fused_episode_ = episode;
+  fused_current_ = current;
   AttentionMemory m;
-  m.layers = std::move(r.kv);
-  return m;
+  if (r.reply.kv_blocks() > 0) {
+    m.layers = std::move(r.kv);
+    return m;
+  }
+  memory::FusionPlan plan;
+  plan.current_factor = r.reply.current_factor();
+  plan.per_layer.resize(r.reply.fused_layers());
+  if (plan.per_layer.size() != current.layers.size())
+    throw Error("memory store (" + r.reply.server() + ") sent a fusion plan of " + std::to_string(plan.per_layer.size()) +
+                " layers for a current entry of " + std::to_string(current.layers.size()));
+  for (const auto& p : r.reply.picks()) {
+    if (p.layer_index() >= plan.per_layer.size())
+      throw Error("memory store (" + r.reply.server() + ") sent a fusion pick for layer index " + std::to_string(p.layer_index()));
+    plan.per_layer[p.layer_index()].push_back({p.step(), p.factor()});
+  }
+  // Our copy must be the store's bank: same size and every picked step present; else ask for
+  // the fused tensors.
+  if (r.reply.entries() != mirror_.size() || !memory::has_entries_for(mirror_, plan)) {
+    mirror_valid_ = false;
+    if (client_.on_event) client_.on_event("the store's bank differs from this client's copy: asking for the fused K/V");
+    m.layers = call(uniwm::msg::MEMORY_FUSE, episode, current.step, current.layers, true).kv;
+    return m;
+  }
+  return memory::apply_fusion(current, mirror_, plan);
 }
 
 void RemoteMemoryStore::append(std::uint64_t episode, const memory::IntraStepMemory& entry) {
-  call(uniwm::msg::MEMORY_APPEND, episode, entry.step, entry.layers);
+  const bool fused_this = fused_current_ && fused_episode_ == episode && fused_current_->step == entry.step &&
+                          same_kv(fused_current_->layers, entry.layers);
+  bool done = false;
+  if (fused_this) {  // the store holds this entry from the fuse request
+    done = call(uniwm::msg::MEMORY_APPEND, episode, entry.step, {}, false, true).reply.status() == uniwm::msg::STATUS_OK;
+  }
+  if (!done) {
+    if (fused_this && client_.on_event) client_.on_event("the store lacks the entry of its last fuse (a restart): sending it in full");
+    call(uniwm::msg::MEMORY_APPEND, episode, entry.step, entry.layers);
+  }
+  fused_current_.reset();
+  if (mirror_valid_ && mirror_episode_ == episode) {
+    try {
+      mirror_.append(entry);
+    } catch (const Error&) {
+      mirror_valid_ = false;  // out of order for our copy: fall back to fused tensors
+    }
+  }
 }
 
 std::uint32_t RemoteMemoryStore::entries(std::uint64_t episode) {

@@ -2,6 +2,8 @@
 // DDS-backed implementations of the rollout's interfaces: the same loop that runs in one
 // process drives a remote backbone and a remote memory store. Error replies become uniwm::Error
 // with the server's message; a dead server is replaced transparently (see service.h).
+#include <optional>
+
 #include "components/common/service.h"
 #include "planner/interfaces.h"
 #include "worldmodel/image_tokenizer.h"
@@ -29,6 +31,9 @@ class RemoteBackbone final : public planner::Backbone {
   BackboneClient client_;
   int kv_heads_;
   CallOptions options_;
+  // The memory sent with the last generate request: the same memory again goes by reference.
+  worldmodel::AttentionMemory sent_memory_;
+  std::uint64_t sent_memory_id_ = 0;
 };
 
 class RemoteMemoryStore final : public planner::MemoryStore {
@@ -42,10 +47,20 @@ class RemoteMemoryStore final : public planner::MemoryStore {
   MemoryClient& client() { return client_; }
 
  private:
-  MemoryClient::Response call(std::uint8_t op, std::uint64_t episode, int step, const std::vector<worldmodel::LayerKv>& kv);
+  MemoryClient::Response call(std::uint8_t op, std::uint64_t episode, int step, const std::vector<worldmodel::LayerKv>& kv,
+                              bool want_kv = false, bool by_reference = false);
   MemoryClient client_;
   int kv_heads_;
   CallOptions options_;
+  // This client's copy of the entries the store acknowledged for its current episode: a fusion
+  // plan is applied to it instead of receiving the fused tensors. The store stays the system of
+  // record; a copy that disagrees with it (another size) is not used.
+  std::uint64_t mirror_episode_ = 0;
+  bool mirror_valid_ = false;
+  memory::CrossStepBank mirror_;
+  // The current entry of the last fuse: appending that same entry goes by reference.
+  std::uint64_t fused_episode_ = 0;
+  std::optional<memory::IntraStepMemory> fused_current_;
 };
 
 // Encodes and decodes through the tokenizer node; the geometry (size, tokens, codebook) is that

@@ -28,6 +28,13 @@ struct CallOptions {
   std::chrono::milliseconds resend_after{5000};  // re-issue when no reply came this long
 };
 
+// Thrown by a handler when a request names K/V (by reference) that the server does not hold,
+// e.g. after a restart: the reply says STATUS_MISSING_REFERENCE and the client sends it in full.
+class MissingReference : public Error {
+ public:
+  using Error::Error;
+};
+
 // Unique per client process: the high 32 bits identify the client, the low ones count.
 std::uint64_t make_client_tag(const std::string& name);
 
@@ -187,6 +194,7 @@ class ServiceServer {
   static int status_of(const std::exception& e) {
     const std::string m = e.what();
     if (m.find("unknown episode") != std::string::npos) return uniwm::msg::STATUS_UNKNOWN_EPISODE;
+    if (dynamic_cast<const MissingReference*>(&e)) return uniwm::msg::STATUS_MISSING_REFERENCE;
     return dynamic_cast<const Error*>(&e) ? uniwm::msg::STATUS_BAD_REQUEST : uniwm::msg::STATUS_INTERNAL;
   }
   static std::size_t count_blocks(const std::vector<uniwm::msg::KvBlock>& blocks) {

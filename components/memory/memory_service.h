@@ -2,6 +2,8 @@
 // The memory node's request handler: the durable cross-step bank (memory/memory_log.h) and
 // fusion (top-k cosine, temporal decay). An append is on disk before it is acknowledged.
 #include "components/common/remote_components.h"
+#include <map>
+
 #include "memory/memory_log.h"
 
 namespace uniwm::components {
@@ -16,6 +18,8 @@ class MemoryService {
 
  private:
   memory::MemoryLog log_;
+  // Per episode, the current entry of the last FUSE: what an APPEND by reference stores.
+  std::map<std::uint64_t, memory::IntraStepMemory> fused_current_;
   memory::MemoryConfig config_;
   int kv_heads_;
 };

@@ -161,8 +161,12 @@ TEST_F(Distributed, RolloutIsBitIdenticalToInProcessRecordedToMcapAndReplayed) {
   EXPECT_EQ(per_topic["uniwm/trajectory"], static_cast<int>(steps));
   EXPECT_EQ(per_topic["rt/uniwm/pose"], static_cast<int>(steps));
   EXPECT_EQ(per_topic["uniwm/episode"], static_cast<int>(2 * eps.size()));
-  EXPECT_GT(per_topic["rq/uniwm/backboneKv"], 0);
-  EXPECT_GT(per_topic["rr/uniwm/memoryKv"], 0);
+  // K/V on the wire: extract replies and fuse requests only. The store answers with fusion plans
+  // and the backbone gets each fused memory as parts of K/V it extracted itself.
+  EXPECT_GT(per_topic["rr/uniwm/backboneKv"], 0);
+  EXPECT_GT(per_topic["rq/uniwm/memoryKv"], 0);
+  EXPECT_EQ(per_topic["rr/uniwm/memoryKv"], 0);
+  EXPECT_EQ(per_topic["rq/uniwm/backboneKv"], 0);
   for (const auto& [id, ch] : mcap.channels) {
     EXPECT_EQ(ch.message_encoding, "cdr");
     EXPECT_EQ(mcap.schemas.at(ch.schema_id).encoding, "omgidl");
@@ -255,6 +259,8 @@ TEST_F(Distributed, BackboneKilledMidEpisodeIsReplacedAndTheResultIsUnchanged) {
   start("backbone", {"--threads", "2"}, "backbone2.log");  // another thread count on purpose
   ASSERT_TRUE(nav.wait_exit(std::chrono::seconds(90)));
   ASSERT_EQ(nav.exit_code(), 0) << nav.output();
+  // The new backbone holds none of the K/V the fused memory refers to: it came in full.
+  EXPECT_NE(nav.output().find("sending the memory in full"), std::string::npos) << nav.output();
   expect_same_as_reference(out);
 }
 
@@ -317,6 +323,33 @@ TEST_F(Distributed, BadRequestsGetErrorRepliesAndTheNodesKeepServing) {
   expect_error_containing([&] { backbone.generate(prompt, planner::Role::Action, {}, &wrong); }, {"width"});
   const std::vector<int> layers = {cfg.num_hidden_layers + 3};
   expect_error_containing([&] { backbone.extract(prompt, {1, 2}, layers); }, {"layer"});
+  // K/V named by reference that the server does not hold: MISSING_REFERENCE, nothing stored.
+  auto status_of = [](const auto& response) { return response.reply.status(); };
+  uniwm::msg::BackboneRequest by_ref;
+  by_ref.request_id(backbone.client().next_request_id());
+  by_ref.op(uniwm::msg::BACKBONE_GENERATE_ACTION);
+  by_ref.prompt(std::vector<int32_t>(prompt.begin(), prompt.end()));
+  by_ref.memory_ref(123456789);
+  EXPECT_EQ(status_of(backbone.client().call(by_ref, {}, call)), uniwm::msg::STATUS_MISSING_REFERENCE);
+  uniwm::msg::BackboneRequest parts = by_ref;
+  parts.request_id(backbone.client().next_request_id());
+  parts.memory_ref(0);
+  parts.memory_layers(1);
+  uniwm::msg::MemoryPart part;
+  part.origin(424242);
+  parts.memory_parts().push_back(part);
+  const auto missing = backbone.client().call(parts, {}, call);
+  EXPECT_EQ(status_of(missing), uniwm::msg::STATUS_MISSING_REFERENCE);
+  EXPECT_NE(missing.reply.error().find("extract 424242"), std::string::npos) << missing.reply.error();
+  uniwm::msg::MemoryRequest append_ref;
+  append_ref.request_id(store.client().next_request_id());
+  append_ref.op(uniwm::msg::MEMORY_APPEND);
+  append_ref.episode(7);
+  append_ref.step(5);
+  append_ref.by_reference(true);
+  const auto no_fuse = store.client().call(append_ref, {}, call);
+  EXPECT_EQ(status_of(no_fuse), uniwm::msg::STATUS_MISSING_REFERENCE);
+  EXPECT_NE(no_fuse.reply.error().find("step 5"), std::string::npos) << no_fuse.reply.error();
   // Still serving, and the stored entry is intact.
   const auto tokens = backbone.generate(prompt, planner::Role::Action, {}, nullptr);
   EXPECT_FALSE(tokens.empty());

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <nlohmann/json.hpp>
 
 #include "../test_util.h"
@@ -96,6 +97,34 @@ TEST(Memory, TopKAndOnlyThePast) {
   EXPECT_EQ(fuse(entry(4, m2(1, 4, 0, 1), m2(0, 0, 0, 0)), bank, c).layers[0].k.rows(), 2);
   bank.reset();
   EXPECT_EQ(bank.size(), 0u);
+}
+
+TEST(Memory, APlanAppliedToACopyOfTheBankGivesTheSameBits) {
+  CrossStepBank bank, copy;
+  for (int s = 0; s < 5; ++s) {
+    auto e = entry(s, m2(1, float(s) * 0.37f, 0.5f, 1), m2(float(s), 1.3f, -0.7f, 2));
+    bank.append(e);
+    copy.append(std::move(e));
+  }
+  MemoryConfig c = MemoryConfig::published_code();
+  const auto current = entry(5, m2(1, 1.1f, 0.5f, 1), m2(3, 2, 1, 0));
+  const FusionPlan plan = plan_fusion(current, bank, c);
+  ASSERT_EQ(plan.per_layer.size(), 1u);
+  EXPECT_EQ(plan.per_layer[0].size(), 3u);
+  EXPECT_FLOAT_EQ(plan.current_factor, 0.1f);
+  ASSERT_TRUE(has_entries_for(copy, plan));
+  const auto here = fuse(current, bank, c);
+  const auto there = apply_fusion(current, copy, plan);
+  ASSERT_EQ(there.layers.size(), 1u);
+  EXPECT_EQ(std::memcmp(here.layers[0].k.data(), there.layers[0].k.data(), sizeof(float) * here.layers[0].k.size()), 0);
+  EXPECT_EQ(std::memcmp(here.layers[0].v.data(), there.layers[0].v.data(), sizeof(float) * here.layers[0].v.size()), 0);
+  // A holder that lacks a picked entry finds out before applying, and applying names the step.
+  CrossStepBank partial;
+  partial.append(entry(0, m2(1, 0, 0.5f, 1), m2(0, 1.3f, -0.7f, 2)));
+  EXPECT_FALSE(has_entries_for(partial, plan));
+  EXPECT_THROW_WITH(apply_fusion(current, partial, plan), Error, "is not in the bank");
+  EXPECT_EQ(bank.find_step(3)->step, 3);
+  EXPECT_EQ(bank.find_step(9), nullptr);
 }
 
 TEST(Memory, BadInputIsAnError) {
