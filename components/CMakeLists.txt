@@ -24,7 +24,7 @@ foreach(node backbone memory tokenizer logger)
   target_link_libraries(uniwm-${node} PRIVATE uniwm_node_services)
 endforeach()
 
-add_library(uniwm_remote_navigation STATIC planner/remote_navigation.cpp)
+add_library(uniwm_remote_navigation STATIC planner/remote_navigation.cpp planner/navigation_service.cpp)
 target_link_libraries(uniwm_remote_navigation PUBLIC uniwm_dds)
 add_executable(uniwm-planner planner/main.cpp)
 target_link_libraries(uniwm-planner PRIVATE uniwm_remote_navigation)

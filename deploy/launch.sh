@@ -3,7 +3,8 @@
 #   deploy/launch.sh start [--model DIR] [--domain N] [--profiles FILE] [--run-dir DIR] [--threads N]
 #   deploy/launch.sh stop  [--run-dir DIR]
 # start launches uniwm-tokenizer, uniwm-backbone, uniwm-memory (its durable log in RUN_DIR),
-# uniwm-logger (RUN_DIR/recording/uniwm.mcap) and uniwm-gateway (RUN_DIR/octomaps), waits until
+# uniwm-logger (RUN_DIR/recording/uniwm.mcap), uniwm-gateway (RUN_DIR/octomaps; navigation
+# requests from outside clients, `uniwm request`) and uniwm-planner --serve, waits until
 # each one serves, and records their pids in RUN_DIR/pids. stop sends SIGTERM, waits, and
 # removes shared-memory files that killed processes may have left.
 # On several machines run the same nodes by hand with deploy/fastdds/multi_host.xml (see README).
@@ -71,7 +72,8 @@ case "$command" in
     start_node uniwm-tokenizer --model "$model"
     start_node uniwm-backbone --model "$model" --threads "$threads"
     start_node uniwm-memory --model "$model" --log "$run_dir/memory.log"
-    echo "launch.sh: 5 nodes serving on domain $domain (logs and pids in $run_dir)"
+    start_node uniwm-planner --serve --model "$model"
+    echo "launch.sh: 6 nodes serving on domain $domain (logs and pids in $run_dir)"
     ;;
   stop) stop_all ;;
   *) echo "usage: deploy/launch.sh start|stop [options]" >&2; exit 2 ;;

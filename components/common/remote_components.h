@@ -17,6 +17,11 @@ using TokenizerClient = ServiceClient<uniwm::msg::TokenizerRequestPubSubType, un
 inline constexpr const char* kBackboneService = "uniwm/backbone";
 inline constexpr const char* kMemoryService = "uniwm/memory";
 inline constexpr const char* kTokenizerService = "uniwm/tokenizer";
+// Navigation requests: outside clients call the gateway, the gateway calls a planner.
+inline constexpr const char* kNavigateService = "uniwm/navigate";
+inline constexpr const char* kPlannerService = "uniwm/planner";
+using NavigationClient = ServiceClient<uniwm::msg::NavigationRequestPubSubType, uniwm::msg::NavigationReplyPubSubType>;
+using NavigationServer = ServiceServer<uniwm::msg::NavigationRequestPubSubType, uniwm::msg::NavigationReplyPubSubType>;
 
 class RemoteBackbone final : public planner::Backbone {
  public:

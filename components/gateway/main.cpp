@@ -1,5 +1,8 @@
-// uniwm-gateway: an OctoMap OcTree per episode from the planner's poses; visited space,
-// coverage and revisit statistics published on uniwm/diagnostics; .bt files for octovis.
+// uniwm-gateway: the system's entry point for outside clients and its record of visited space.
+// Navigation requests (rq/uniwm/navigateRequest: start view, goal view, start pose) are passed
+// to a planner (uniwm-planner --serve) and its reply returned. An OctoMap OcTree per episode
+// from the planner's poses; visited space, coverage and revisit statistics published on
+// uniwm/diagnostics; .bt files for octovis.
 #include <map>
 #include <mutex>
 #include <sstream>
@@ -7,6 +10,7 @@
 
 #include "components/common/conversions.h"
 #include "components/common/endpoints.h"
+#include "components/common/remote_components.h"
 #include "components/common/node_runtime.h"
 #include "gateway/visited_space.h"
 
@@ -44,7 +48,11 @@ int main(int argc, char** argv) {
   po.name = "uniwm-gateway";
   std::string out = "uniwm-octomaps";
   double resolution = 0.25;
+  double navigate_timeout = 600;
   app.add_option("--out", out, "folder for the .bt files");
+  app.add_option("--navigate-timeout", navigate_timeout, "seconds a planner may take for one navigation request")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
   app.add_option("--resolution", resolution, "voxel size in metres")->check(CLI::PositiveNumber);
   add_participant_options(app, po);
   return run_node("uniwm-gateway", app, argc, argv, [&] {
@@ -85,8 +93,25 @@ int main(int argc, char** argv) {
         log_line("uniwm-gateway", std::string("bad trajectory record: ") + e.what());
       }
     });
-    log_line("uniwm-gateway", "serving: OctoMaps to " + out);
-    while (!stop_requested()) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    NavigationClient planners(p, kPlannerService);
+    CallOptions relay;
+    relay.timeout = std::chrono::milliseconds(static_cast<long>(navigate_timeout * 1000));
+    relay.resend_after = relay.timeout / 4;  // an episode takes a while; re-issue only to a replacement
+    NavigationServer navigate(p, kNavigateService, [&](const uniwm::msg::NavigationRequest& rq, auto&&) {
+      if (!planners.wait_for_server(std::chrono::seconds(5)))
+        throw Error("gateway: no planner serves navigation requests on domain " + std::to_string(po.domain) +
+                    " (start uniwm-planner --serve)");
+      uniwm::msg::NavigationRequest forward = rq;
+      forward.request_id(planners.next_request_id());
+      const auto r = planners.call(forward, {}, relay);
+      if (r.reply.status() != uniwm::msg::STATUS_OK) throw Error("planner (" + r.reply.server() + "): " + r.reply.error());
+      NavigationServer::Answer a;
+      a.reply = r.reply;
+      return a;
+    });
+    navigate.on_error = [](const std::string& m) { log_line("uniwm-gateway", "navigation request failed: " + m); };
+    log_line("uniwm-gateway", "serving: navigation requests, OctoMaps to " + out);
+    navigate.run(stop_requested());
     log_line("uniwm-gateway", "stopped");
   });
 }

@@ -4,8 +4,6 @@
 
 #include "components/common/conversions.h"
 #include "components/common/node_runtime.h"
-#include "components/common/remote_components.h"
-#include "planner/model_bundle.h"
 #include "worldmodel/error.h"
 
 namespace uniwm::components {
@@ -19,75 +17,89 @@ void add_remote_options(CLI::App& cmd, RemoteNavigationOptions& o) {
   cmd.add_option("--resend-after", o.resend_seconds, "seconds before an unanswered request is re-issued")->capture_default_str();
 }
 
-json navigate_remote(const planner::EvalConfig& config, const RemoteNavigationOptions& o) {
-  if (!config.baseline.empty()) throw UsageError("--baseline runs in process only (the backbone node hosts one model)");
-  const auto bundle = planner::ModelBundle::load(config.model);
+RemoteSystem::RemoteSystem(const planner::ModelBundle& bundle, const RemoteNavigationOptions& o) {
   const int heads = bundle.model->config().num_key_value_heads;
   CallOptions call;
   call.timeout = std::chrono::milliseconds(static_cast<long>(o.call_timeout_seconds * 1000));
   call.resend_after = std::chrono::milliseconds(static_cast<long>(o.resend_seconds * 1000));
-  Participant p(o.participant);
-  RemoteBackbone backbone(p, heads, call);
-  RemoteMemoryStore memory(p, heads, call);
-  RemoteImageTokenizer tokenizer(p, bundle.images, call);
+  participant_ = std::make_unique<Participant>(o.participant);
+  Participant& p = *participant_;
+  backbone_ = std::make_unique<RemoteBackbone>(p, heads, call);
+  memory_ = std::make_unique<RemoteMemoryStore>(p, heads, call);
+  tokenizer_ = std::make_unique<RemoteImageTokenizer>(p, bundle.images, call);
   // Durable records: a logger or gateway that matches late still receives the episode so far.
-  Writer<uniwm::msg::EpisodeControlPubSubType> episodes(p, "uniwm/episode", Channel::Record);
-  Writer<uniwm::msg::TrajectoryRecordPubSubType> records(p, "uniwm/trajectory", Channel::Record);
-  Writer<geometry_msgs::msg::PoseStampedPubSubType> poses(p, "rt/uniwm/pose", Channel::Record);
+  episodes_ = std::make_unique<Writer<uniwm::msg::EpisodeControlPubSubType>>(p, "uniwm/episode", Channel::Record);
+  records_ = std::make_unique<Writer<uniwm::msg::TrajectoryRecordPubSubType>>(p, "uniwm/trajectory", Channel::Record);
+  poses_ = std::make_unique<Writer<geometry_msgs::msg::PoseStampedPubSubType>>(p, "rt/uniwm/pose", Channel::Record);
   auto log = [](const std::string& m) { log_line("uniwm-planner", m); };
-  backbone.client().on_event = [log](const std::string& m) { log("backbone: " + m); };
-  memory.client().on_event = [log](const std::string& m) { log("memory: " + m); };
+  backbone_->client().on_event = [log](const std::string& m) { log("backbone: " + m); };
+  memory_->client().on_event = [log](const std::string& m) { log("memory: " + m); };
   const auto wait = std::chrono::milliseconds(static_cast<long>(o.discovery_seconds * 1000));
   auto require = [&](bool found, const char* node) {
     if (!found)
       throw Error(std::string("no ") + node + " answered on domain " + std::to_string(o.participant.domain) + " within " +
                   std::to_string(static_cast<int>(o.discovery_seconds)) + " s");
   };
-  require(backbone.client().wait_for_server(wait), "uniwm-backbone");
-  require(memory.client().wait_for_server(wait), "uniwm-memory");
+  require(backbone_->client().wait_for_server(wait), "uniwm-backbone");
+  require(memory_->client().wait_for_server(wait), "uniwm-memory");
+}
 
-  double scale = 1.0;
-  auto control = [&](const json& j, std::uint8_t command) {
-    uniwm::msg::EpisodeControl m;
-    m.header().stamp(now_stamp());
-    m.header().frame_id("map");
-    m.episode(j.at("episode").get<std::uint64_t>());
-    m.command(command);
-    m.dataset(j.at("dataset").get<std::string>());
-    m.trajectory(j.at("trajectory").get<std::string>());
-    m.variant(j.at("variant").get<std::string>());
-    if (j.contains("start")) {
-      const auto s = j["start"], g = j["goal"];
-      m.start_pose(to_pose_msg({s[0], s[1], s[2]}));
-      m.goal_pose(to_pose_msg({g[0], g[1], g[2]}));
-    }
-    episodes.write(m);
-  };
+void RemoteSystem::control(const json& j, std::uint8_t command) {
+  uniwm::msg::EpisodeControl m;
+  m.header().stamp(now_stamp());
+  m.header().frame_id("map");
+  m.episode(j.at("episode").get<std::uint64_t>());
+  m.command(command);
+  m.dataset(j.at("dataset").get<std::string>());
+  m.trajectory(j.at("trajectory").get<std::string>());
+  m.variant(j.at("variant").get<std::string>());
+  if (j.contains("start")) {
+    const auto s = j["start"], g = j["goal"];
+    m.start_pose(to_pose_msg({s[0], s[1], s[2]}));
+    if (!g.is_null()) m.goal_pose(to_pose_msg({g[0], g[1], g[2]}));
+  }
+  episodes_->write(m);
+}
+
+void RemoteSystem::episode_started(const json& j) {
+  scale_ = j.at("step_length").get<double>();
+  control(j, uniwm::msg::EPISODE_START);
+}
+
+void RemoteSystem::step_done(std::uint64_t episode, int t, const planner::RolloutStep& s) {
+  uniwm::msg::TrajectoryRecord r;
+  r.header().stamp(now_stamp());
+  r.header().frame_id("map");
+  r.episode(episode);
+  r.step(t);
+  r.stop(s.stop);
+  r.action({s.action[0], s.action[1], s.action[2]});
+  const auto pose = to_pose_msg({s.pose.x * scale_, s.pose.y * scale_, s.pose.yaw});
+  r.pose(pose);
+  r.imagined(std::vector<int32_t>(s.imagined.begin(), s.imagined.end()));
+  r.seconds(s.seconds);
+  records_->write(r);
+  poses_->write(pose);
+}
+
+void RemoteSystem::episode_ended(const json& j) { control(j, uniwm::msg::EPISODE_END); }
+
+planner::EvalComponents RemoteSystem::components() {
   planner::EvalComponents comps;
-  comps.backbone = &backbone;
-  comps.memory = &memory;
-  comps.tokenizer = &tokenizer;
-  comps.on_episode_start = [&](const json& j) {
-    scale = j.at("step_length").get<double>();
-    control(j, uniwm::msg::EPISODE_START);
-  };
-  comps.on_step = [&](std::uint64_t episode, int t, const planner::RolloutStep& s) {
-    uniwm::msg::TrajectoryRecord r;
-    r.header().stamp(now_stamp());
-    r.header().frame_id("map");
-    r.episode(episode);
-    r.step(t);
-    r.stop(s.stop);
-    r.action({s.action[0], s.action[1], s.action[2]});
-    const auto pose = to_pose_msg({s.pose.x * scale, s.pose.y * scale, s.pose.yaw});
-    r.pose(pose);
-    r.imagined(std::vector<int32_t>(s.imagined.begin(), s.imagined.end()));
-    r.seconds(s.seconds);
-    records.write(r);
-    poses.write(pose);
-  };
-  comps.on_episode_end = [&](const json& j) { control(j, uniwm::msg::EPISODE_END); };
-  return planner::evaluate(config, comps);
+  comps.backbone = backbone_.get();
+  comps.memory = memory_.get();
+  comps.tokenizer = tokenizer_.get();
+  comps.on_episode_start = [this](const json& j) { episode_started(j); };
+  comps.on_step = [this](std::uint64_t episode, int t, const planner::RolloutStep& s) { step_done(episode, t, s); };
+  comps.on_episode_end = [this](const json& j) { episode_ended(j); };
+  return comps;
+}
+
+json navigate_remote(const planner::EvalConfig& config, const RemoteNavigationOptions& o) {
+  if (!config.baseline.empty()) throw UsageError("--baseline runs in process only (the backbone node hosts one model)");
+  const auto bundle = planner::ModelBundle::load(config.model);
+  RemoteSystem system(bundle, o);
+  return planner::evaluate(config, system.components());
 }
 
 }  // namespace uniwm::components

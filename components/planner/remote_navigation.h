@@ -1,13 +1,17 @@
 #pragma once
-// Runs benchmark episodes through the distributed system: the rollout engine (planner/) with
-// the remote tokenizer, backbone and memory store, publishing episode control, one trajectory
-// record and pose per step (rt/uniwm/pose, a ROS 2 geometry_msgs/PoseStamped topic).
-// `uniwm navigate --remote` and the uniwm-planner node both call this.
+// Runs episodes through the distributed system: the rollout engine (planner/) with the remote
+// tokenizer, backbone and memory store, publishing episode control, one trajectory record and
+// pose per step (rt/uniwm/pose, a ROS 2 geometry_msgs/PoseStamped topic).
+// `uniwm navigate --remote` and the uniwm-planner node both use it, for benchmark episodes
+// (navigate_remote) and for navigation requests from outside clients (navigation_service.h).
 #include <CLI/CLI.hpp>
+#include <memory>
 #include <nlohmann/json.hpp>
 
-#include "components/common/participant.h"
+#include "Ros2MsgsPubSubTypes.h"
+#include "components/common/remote_components.h"
 #include "planner/evaluation.h"
+#include "planner/model_bundle.h"
 
 namespace uniwm::components {
 
@@ -19,6 +23,34 @@ struct RemoteNavigationOptions {
 };
 
 void add_remote_options(CLI::App& cmd, RemoteNavigationOptions& o);
+
+// The planner's side of the system: one participant, the remote components and the record
+// writers. The constructor waits for the backbone and the memory store.
+class RemoteSystem {
+ public:
+  RemoteSystem(const planner::ModelBundle& bundle, const RemoteNavigationOptions& options);
+  Participant& participant() { return *participant_; }
+  // The remote components with the publishers wired to the episode hooks.
+  planner::EvalComponents components();
+  // Episode records as planner::evaluate reports them (episode, dataset, trajectory, variant,
+  // start and goal in metres, step_length).
+  void episode_started(const nlohmann::json& record);
+  void step_done(std::uint64_t episode, int step, const planner::RolloutStep& s);
+  void episode_ended(const nlohmann::json& record);
+
+ private:
+  void control(const nlohmann::json& record, std::uint8_t command);
+
+  std::unique_ptr<Participant> participant_;
+  std::unique_ptr<RemoteBackbone> backbone_;
+  std::unique_ptr<RemoteMemoryStore> memory_;
+  std::unique_ptr<RemoteImageTokenizer> tokenizer_;
+  std::unique_ptr<Writer<uniwm::msg::EpisodeControlPubSubType>> episodes_;
+  std::unique_ptr<Writer<uniwm::msg::TrajectoryRecordPubSubType>> records_;
+  std::unique_ptr<Writer<geometry_msgs::msg::PoseStampedPubSubType>> poses_;
+  double scale_ = 1.0;  // metres per normalised unit of the running episode
+};
+
 nlohmann::json navigate_remote(const planner::EvalConfig& config, const RemoteNavigationOptions& options);
 
 }  // namespace uniwm::components

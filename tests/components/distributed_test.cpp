@@ -358,5 +358,51 @@ TEST_F(Distributed, BadRequestsGetErrorRepliesAndTheNodesKeepServing) {
   EXPECT_EQ(reread.bank(7).size(), 1u);
 }
 
+TEST_F(Distributed, GatewayRunsANavigationRequestFromAnOutsideClientLikeTheInProcessRollout) {
+  start("backbone", {"--threads", "1"}, "backbone.log");
+  start("memory", {"--log", (work_->path() / "memory.log").string()}, "memory.log.txt");
+  start("tokenizer", {}, "tokenizer.log");
+  const fs::path octomaps = work_->path() / "octomaps";
+  start("gateway", {"--out", octomaps.string()}, "gateway.log");
+  std::string dds;
+  for (const auto& a : dds_args()) dds += " " + a;
+  const std::string request = std::string(UNIWM_CLI) + " request --timeout 60" + dds;
+  // No planner yet: the gateway says so.
+  const auto none = run_command(request + " --data " + data_ + " --trajectory " + episodes_of(reference_)[0]["trajectory"].get<std::string>() +
+                                " --max-steps 8 2>&1");
+  EXPECT_NE(none.exit_code, 0);
+  EXPECT_NE(none.out.find("no planner serves"), std::string::npos) << none.out;
+  start("planner", {"--serve"}, "planner.log");
+
+  for (const auto& want : episodes_of(reference_)) {
+    const std::string traj = want["trajectory"].get<std::string>();
+    const auto r = run_command(request + " --data " + data_ + " --trajectory " + traj + " --max-steps 8 --memory intra+cross 2>/dev/null");
+    ASSERT_EQ(r.exit_code, 0) << r.out;
+    const json got = json::parse(r.out);
+    const auto& poses = want["predicted"];
+    ASSERT_EQ(got["poses"].size(), poses.size()) << traj;
+    for (std::size_t i = 0; i < poses.size(); ++i)
+      for (int k = 0; k < 3; ++k) EXPECT_NEAR(got["poses"][i][k].get<double>(), poses[i][k].get<double>(), 1e-9) << traj << " pose " << i;
+    EXPECT_EQ(got["stopped"], want["stopped"]);
+    EXPECT_EQ(got["actions"].size(), want["actions"].size());
+    // The gateway recorded the episode's visited space.
+    const fs::path bt = octomaps / (std::to_string(got["episode"].get<std::uint64_t>()) + ".bt");
+    for (int i = 0; i < 100 && !fs::exists(bt); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    EXPECT_TRUE(fs::exists(bt)) << bt;
+  }
+  // Bad requests get an error naming the field; the system keeps serving.
+  const auto bad = run_command(request + " --data " + data_ + " --trajectory " + episodes_of(reference_)[0]["trajectory"].get<std::string>() +
+                               " --memory everything 2>&1");
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_NE(bad.out.find("field 'memory'"), std::string::npos) << bad.out;
+  const auto zero = run_command(request + " --data " + data_ + " --trajectory " + episodes_of(reference_)[0]["trajectory"].get<std::string>() +
+                                " --max-steps 0 2>&1");
+  EXPECT_NE(zero.exit_code, 0);
+  EXPECT_NE(zero.out.find("max_steps"), std::string::npos) << zero.out;
+  const auto again = run_command(request + " --data " + data_ + " --trajectory " + episodes_of(reference_)[0]["trajectory"].get<std::string>() +
+                                 " --max-steps 2 2>/dev/null");
+  EXPECT_EQ(again.exit_code, 0) << again.out;
+}
+
 }  // namespace
 }  // namespace uniwm::test

@@ -1,0 +1,107 @@
+// uniwm request: what an outside client does. Sends one navigation request (start view, goal
+// view, start pose in metres, step length) to uniwm-gateway and prints the planned trajectory
+// as JSON. The views come from image files, or from a trajectory of a dataset folder (its first
+// and last frames and its start pose, as `uniwm eval` uses them).
+#include <iostream>
+#include <nlohmann/json.hpp>
+
+#include "cli/commands.h"
+#include "components/common/conversions.h"
+#include "components/common/node_runtime.h"
+#include "components/common/remote_components.h"
+#include "dataset/preprocess.h"
+#include "worldmodel/error.h"
+#include "worldmodel/image_tokenizer.h"
+
+namespace uniwm::cli {
+
+namespace {
+
+struct RequestOptions {
+  std::string data, trajectory, start, goal;
+  std::vector<double> pose;
+  double step_length = 0;
+  int max_steps = 20;
+  std::string memory = "intra+cross";
+  double timeout = 600;
+  components::ParticipantOptions participant;
+};
+
+uniwm::msg::NavigationRequest build_request(const RequestOptions& o) {
+  uniwm::msg::NavigationRequest rq;
+  cv::Mat start, goal;
+  dataset::Pose2 pose;
+  double step_length = o.step_length;
+  if (!o.data.empty()) {
+    if (!o.start.empty() || !o.goal.empty() || !o.pose.empty())
+      throw UsageError("give either --data with --trajectory, or --start, --goal and --pose");
+    const auto episodes = dataset::load_episodes(o.data);
+    auto it = std::find_if(episodes.begin(), episodes.end(), [&](const dataset::Episode& e) { return e.trajectory == o.trajectory; });
+    if (it == episodes.end()) throw Error(o.data + ": no trajectory named '" + o.trajectory + "'");
+    start = worldmodel::read_image(it->frames.front());
+    goal = worldmodel::read_image(it->frames.back());
+    if (step_length <= 0) step_length = it->step_length;
+    pose = {it->poses.front().x * step_length, it->poses.front().y * step_length, it->poses.front().yaw};
+  } else {
+    if (o.start.empty() || o.goal.empty() || o.pose.size() != 3 || o.step_length <= 0)
+      throw UsageError("give --start, --goal, --pose X Y YAW and --step-length (or --data with --trajectory)");
+    start = worldmodel::read_image(o.start);
+    goal = worldmodel::read_image(o.goal);
+    pose = {o.pose[0], o.pose[1], o.pose[2]};
+  }
+  rq.client(o.participant.name + (o.trajectory.empty() ? "" : "/" + o.trajectory));
+  rq.start(components::to_image_msg(start));
+  rq.goal(components::to_image_msg(goal));
+  rq.start_pose(components::to_pose_msg(pose));
+  rq.step_length(step_length);
+  rq.max_steps(o.max_steps);
+  rq.memory(o.memory);
+  return rq;
+}
+
+}  // namespace
+
+void add_request_command(CLI::App& app, Action& run) {
+  auto* cmd = app.add_subcommand("request", "Send a navigation request (start view, goal view, start pose) to uniwm-gateway; print the trajectory as JSON");
+  auto o = std::make_shared<RequestOptions>();
+  o->participant.name = "uniwm-request";
+  cmd->add_option("--data", o->data, "dataset folder to take the views and start pose from")->check(CLI::ExistingDirectory);
+  cmd->add_option("--trajectory", o->trajectory, "trajectory of --data");
+  cmd->add_option("--start", o->start, "start view (image file)")->check(CLI::ExistingFile);
+  cmd->add_option("--goal", o->goal, "goal view (image file)")->check(CLI::ExistingFile);
+  cmd->add_option("--pose", o->pose, "start pose: x y (metres) yaw (radians)")->expected(3);
+  cmd->add_option("--step-length", o->step_length, "metres per normalised action unit (the robot's average step; default with --data: the dataset's)");
+  cmd->add_option("--max-steps", o->max_steps, "step limit")->capture_default_str();
+  cmd->add_option("--memory", o->memory, "none, intra or intra+cross")->capture_default_str();
+  cmd->add_option("--timeout", o->timeout, "seconds to wait for the gateway and the reply")->capture_default_str();
+  components::add_participant_options(*cmd, o->participant);
+  cmd->callback([&run, o] {
+    run = [o] {
+      if (!o->data.empty() && o->trajectory.empty()) throw UsageError("--data needs --trajectory");
+      uniwm::msg::NavigationRequest rq = build_request(*o);
+      components::Participant p(o->participant);
+      components::NavigationClient gateway(p, components::kNavigateService);
+      const auto wait = std::chrono::milliseconds(static_cast<long>(o->timeout * 1000));
+      if (!gateway.wait_for_server(wait))
+        throw Error("no uniwm-gateway answered on domain " + std::to_string(o->participant.domain));
+      components::CallOptions call;
+      call.timeout = wait;
+      call.resend_after = wait / 4;
+      rq.request_id(gateway.next_request_id());
+      const auto r = gateway.call(rq, {}, call);
+      if (r.reply.status() != uniwm::msg::STATUS_OK) throw Error("gateway (" + r.reply.server() + "): " + r.reply.error());
+      nlohmann::json out = {{"episode", r.reply.episode()}, {"stopped", r.reply.stopped()}, {"server", r.reply.server()}};
+      out["poses"] = nlohmann::json::array();
+      for (const auto& m : r.reply.poses()) {
+        const auto q = components::from_pose_msg(m);
+        out["poses"].push_back({q.x, q.y, q.yaw});
+      }
+      out["actions"] = nlohmann::json::array();
+      const auto& a = r.reply.actions();
+      for (std::size_t i = 0; i + 2 < a.size(); i += 3) out["actions"].push_back({a[i], a[i + 1], a[i + 2]});
+      std::cout << out.dump() << "\n";
+    };
+  });
+}
+
+}  // namespace uniwm::cli

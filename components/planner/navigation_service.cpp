@@ -1,0 +1,85 @@
+#include "components/planner/navigation_service.h"
+
+#include <cmath>
+
+#include "components/common/conversions.h"
+#include "planner/rollout.h"
+#include "worldmodel/error.h"
+
+namespace uniwm::components {
+
+using json = nlohmann::json;
+
+namespace {
+
+constexpr int kMaxSteps = 1000;
+
+cv::Mat image_field(const sensor_msgs::msg::Image& m, const char* field) {
+  try {
+    return from_image_msg(m);
+  } catch (const Error& e) {
+    throw Error(std::string("navigation request: field '") + field + "': " + e.what());
+  }
+}
+
+}  // namespace
+
+NavigationService::NavigationService(const planner::ModelBundle& bundle, RemoteSystem& system)
+    : bundle_(bundle), system_(system), components_(system.components()) {}
+
+NavigationServer::Answer NavigationService::handle(const uniwm::msg::NavigationRequest& rq) {
+  if (!std::isfinite(rq.step_length()) || rq.step_length() <= 0)
+    throw Error("navigation request: field 'step_length' must be a positive number of metres (got " + std::to_string(rq.step_length()) + ")");
+  if (rq.max_steps() < 1 || rq.max_steps() > kMaxSteps)
+    throw Error("navigation request: field 'max_steps' must be in [1, " + std::to_string(kMaxSteps) + "] (got " +
+                std::to_string(rq.max_steps()) + ")");
+  planner::RolloutConfig rc;
+  try {
+    rc.memory = planner::parse_memory_mode(rq.memory().empty() ? "intra+cross" : rq.memory());
+  } catch (const Error& e) {
+    throw Error(std::string("navigation request: field 'memory': ") + e.what());
+  }
+  const cv::Mat start = image_field(rq.start(), "start");
+  const cv::Mat goal = image_field(rq.goal(), "goal");
+  dataset::Pose2 pose;
+  try {
+    pose = from_pose_msg(rq.start_pose());
+  } catch (const Error& e) {
+    throw Error(std::string("navigation request: field 'start_pose': ") + e.what());
+  }
+  const double scale = rq.step_length();
+  rc.max_steps = rq.max_steps();
+  rc.memory_layers = bundle_.memory.layers;
+  rc.current_span_only = bundle_.memory.current_span_only;
+
+  planner::RolloutInputs in;
+  in.start = components_.tokenizer->encode(start);
+  in.goal = components_.tokenizer->encode(goal);
+  in.start_pose = {pose.x / scale, pose.y / scale, pose.yaw};
+  in.episode = planner::episode_id("request", std::to_string(rq.request_id()), rq.client());
+  const std::string variant = "uniwm/" + planner::memory_mode_name(rc.memory);
+  const json record = {{"dataset", "request"},
+                       {"trajectory", rq.client().empty() ? std::to_string(rq.request_id()) : rq.client()},
+                       {"variant", variant},
+                       {"episode", in.episode},
+                       {"start", {pose.x, pose.y, pose.yaw}},
+                       {"goal", nullptr},
+                       {"step_length", scale}};
+  rc.on_step = [&](int t, const planner::RolloutStep& s) { system_.step_done(in.episode, t, s); };
+  system_.episode_started(record);
+  const planner::RolloutContext ctx{bundle_.vocab, bundle_.text, bundle_.prompt_template};
+  const planner::RolloutResult r = planner::rollout(ctx, *components_.backbone, *components_.memory, in, rc);
+  system_.episode_ended(record);
+
+  NavigationServer::Answer a;
+  a.reply.episode(in.episode);
+  a.reply.stopped(r.stopped);
+  for (const auto& p : r.poses) a.reply.poses().push_back(to_pose_msg({p.x * scale, p.y * scale, p.yaw}));
+  for (const auto& s : r.steps) {
+    if (s.stop) continue;
+    for (int k = 0; k < 3; ++k) a.reply.actions().push_back(s.action[k]);
+  }
+  return a;
+}
+
+}  // namespace uniwm::components
