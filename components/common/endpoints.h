@@ -119,8 +119,22 @@ class Reader : private eprosima::fastdds::dds::DataReaderListener {
     return cv_.wait_for(lock, timeout, [&] { return matched_ >= n; });
   }
   eprosima::fastdds::dds::DataReader* get() const { return reader_; }
+  // Called (from a DDS thread) with the number of live writers each time it changes.
+  void on_liveliness(std::function<void(int alive)> f) {
+    std::lock_guard lock(mutex_);
+    on_liveliness_ = std::move(f);
+  }
 
  private:
+  void on_liveliness_changed(eprosima::fastdds::dds::DataReader*,
+                             const eprosima::fastdds::dds::LivelinessChangedStatus& s) override {
+    std::function<void(int)> notify;
+    {
+      std::lock_guard lock(mutex_);
+      notify = on_liveliness_;
+    }
+    if (notify) notify(s.alive_count);
+  }
   void on_data_available(eprosima::fastdds::dds::DataReader* r) override {
     for (;;) {
       Received got;
@@ -154,6 +168,7 @@ class Reader : private eprosima::fastdds::dds::DataReaderListener {
   std::deque<Received> queue_;
   bool closed_ = false;
   int matched_ = 0;
+  std::function<void(int)> on_liveliness_;
 };
 
 }  // namespace uniwm::components

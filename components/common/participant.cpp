@@ -89,6 +89,12 @@ namespace {
 
 template <class Qos>
 void apply(Qos& q, Channel c) {
+  // Writers assert liveliness automatically; a reader learns within a second that the writer's
+  // process is gone (sooner than the participant lease), which is how clients notice a dead
+  // server. Offered and requested lease are equal, so every pair stays compatible.
+  q.liveliness().kind = AUTOMATIC_LIVELINESS_QOS;
+  q.liveliness().lease_duration = Duration_t(1, 0);
+  q.liveliness().announcement_period = Duration_t(0, 250000000);
   q.reliability().kind = RELIABLE_RELIABILITY_QOS;
   q.reliability().max_blocking_time = Duration_t(10, 0);
   const bool durable = c == Channel::State || c == Channel::Record;

@@ -57,7 +57,10 @@ std::vector<int> RemoteBackbone::generate(std::span<const int> prompt, planner::
                                           const AttentionMemory* memory) {
   // Cheapest first: a memory composed of K/V the backbone extracted goes as parts; the memory of
   // the previous request by its id; anything else (or after a restart of the backbone) in full.
-  const bool composed = memory && !memory->parts.empty() && memory->parts.size() == memory->layers.size();
+  bool composed = memory && !memory->parts.empty() && memory->parts.size() == memory->layers.size();
+  if (composed)  // K/V extracted before the backbone was replaced is not held by the new one
+    for (const auto& layer : memory->parts)
+      for (const auto& part : layer) composed &= part.origin >= first_held_origin_;
   const bool repeat = memory && sent_memory_id_ != 0 && memory->query_begin == sent_memory_.query_begin &&
                       memory->query_end == sent_memory_.query_end && same_kv(memory->layers, sent_memory_.layers);
   for (int attempt = composed ? 0 : repeat ? 1 : 2;; ++attempt) {
@@ -93,7 +96,8 @@ std::vector<int> RemoteBackbone::generate(std::span<const int> prompt, planner::
     auto r = client_.call(rq, blocks, options_);
     // A backbone that restarted since holds no memory of ours: send it in full.
     if ((as_parts || by_reference) && r.reply.status() == uniwm::msg::STATUS_MISSING_REFERENCE) {
-      if (client_.on_event) client_.on_event(r.reply.server() + " lacks the K/V referenced (a new backbone): sending the memory in full");
+      client_.event(r.reply.server() + " lacks the K/V referenced (a new backbone): sending the memory in full");
+      if (as_parts) first_held_origin_ = rq.request_id();
       continue;
     }
     check(r.reply, "backbone");
@@ -156,7 +160,7 @@ AttentionMemory RemoteMemoryStore::fuse(std::uint64_t episode, const memory::Int
   // the fused tensors.
   if (r.reply.entries() != mirror_.size() || !memory::has_entries_for(mirror_, plan)) {
     mirror_valid_ = false;
-    if (client_.on_event) client_.on_event("the store's bank differs from this client's copy: asking for the fused K/V");
+    client_.event("the store's bank differs from this client's copy: asking for the fused K/V");
     m.layers = call(uniwm::msg::MEMORY_FUSE, episode, current.step, current.layers, true).kv;
     return m;
   }
@@ -171,7 +175,7 @@ void RemoteMemoryStore::append(std::uint64_t episode, const memory::IntraStepMem
     done = call(uniwm::msg::MEMORY_APPEND, episode, entry.step, {}, false, true).reply.status() == uniwm::msg::STATUS_OK;
   }
   if (!done) {
-    if (fused_this && client_.on_event) client_.on_event("the store lacks the entry of its last fuse (a restart): sending it in full");
+    if (fused_this) client_.event("the store lacks the entry of its last fuse (a restart): sending it in full");
     call(uniwm::msg::MEMORY_APPEND, episode, entry.step, entry.layers);
   }
   fused_current_.reset();

@@ -39,6 +39,8 @@ class RemoteBackbone final : public planner::Backbone {
   // The memory sent with the last generate request: the same memory again goes by reference.
   worldmodel::AttentionMemory sent_memory_;
   std::uint64_t sent_memory_id_ = 0;
+  // Extract ids below this were answered by a backbone that has since been replaced.
+  std::uint64_t first_held_origin_ = 0;
 };
 
 class RemoteMemoryStore final : public planner::MemoryStore {

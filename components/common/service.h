@@ -5,9 +5,10 @@
 // with a message travel as KvBlocks on rq/<service>Kv and rr/<service>Kv, tagged with the
 // application correlation id (request_id).
 //
-// Failover: the client re-issues an outstanding request (same request_id, same blocks) when a
-// new server matches or no reply came within `resend_after`; servers answer a request id they
-// have already answered from a cache, so re-issuing is idempotent.
+// Failover: writers assert liveliness (1 s lease), so a client learns within about a second that
+// its server died. It re-issues an outstanding request (same request_id, same blocks) when a
+// new server matches or becomes alive, or no reply came within `resend_after`; servers answer a
+// request id they have already answered from a cache, so re-issuing is idempotent.
 #include <atomic>
 #include <chrono>
 #include <functional>
@@ -59,11 +60,30 @@ class ServiceClient {
           if ((r.sample.request_id() >> 32) == (tag_ >> 32) || r.sample.request_id() == awaiting_) assembler_.add(r.sample);
         }) {
     requests_.on_new_reader([this] { new_server_ = true; });
+    // A server whose replies stop being alive has died (or stalled): say so; one that becomes
+    // alive again, or a replacement, gets the outstanding request re-issued.
+    replies_.on_liveliness([this](int alive) {
+      const int before = alive_.exchange(alive);
+      if (alive < before && alive == 0) {
+        lost_ = true;
+        event("no live server any more (liveliness lost)");
+      } else if (alive > before && lost_.exchange(false)) {
+        new_server_ = true;
+      }
+    });
   }
 
   std::uint64_t next_request_id() { return tag_ | (++counter_ & 0xffffffffull); }
   const std::string& service() const { return service_; }
-  std::function<void(const std::string&)> on_event;  // re-issued requests, for the log
+  // Where events (re-issued requests, lost servers, fallbacks) are logged; set it before calls.
+  void set_event_log(std::function<void(const std::string&)> f) {
+    std::lock_guard lock(event_mutex_);
+    event_log_ = std::move(f);
+  }
+  void event(const std::string& message) {
+    std::lock_guard lock(event_mutex_);
+    if (event_log_) event_log_(message);
+  }
   bool wait_for_server(std::chrono::milliseconds t) { return requests_.wait_for_readers(1, t) && replies_.wait_for_writers(1, t); }
 
   // Sends `request` (its request_id set by the caller) with `blocks` and waits for the reply.
@@ -74,7 +94,7 @@ class ServiceClient {
     awaiting_ = id;
     int sends = 0;
     auto send = [&](const char* why) {
-      if (sends++ && on_event) on_event("re-issuing request " + std::to_string(id) + " (" + why + ")");
+      if (sends++) event("re-issuing request " + std::to_string(id) + " (" + why + ")");
       new_server_ = false;
       for (const auto& b : blocks) kv_out_.write(b);
       eprosima::fastrtps::rtps::WriteParams wp;
@@ -118,6 +138,10 @@ class ServiceClient {
   std::uint64_t tag_;
   std::uint64_t counter_ = 0;
   std::atomic<bool> new_server_{false};
+  std::atomic<bool> lost_{false};
+  std::mutex event_mutex_;
+  std::function<void(const std::string&)> event_log_;
+  std::atomic<int> alive_{0};
   std::atomic<std::uint64_t> awaiting_{0};
   KvAssembler assembler_;
   Writer<ReqType> requests_;

@@ -32,8 +32,8 @@ RemoteSystem::RemoteSystem(const planner::ModelBundle& bundle, const RemoteNavig
   records_ = std::make_unique<Writer<uniwm::msg::TrajectoryRecordPubSubType>>(p, "uniwm/trajectory", Channel::Record);
   poses_ = std::make_unique<Writer<geometry_msgs::msg::PoseStampedPubSubType>>(p, "rt/uniwm/pose", Channel::Record);
   auto log = [](const std::string& m) { log_line("uniwm-planner", m); };
-  backbone_->client().on_event = [log](const std::string& m) { log("backbone: " + m); };
-  memory_->client().on_event = [log](const std::string& m) { log("memory: " + m); };
+  backbone_->client().set_event_log([log](const std::string& m) { log("backbone: " + m); });
+  memory_->client().set_event_log([log](const std::string& m) { log("memory: " + m); });
   const auto wait = std::chrono::milliseconds(static_cast<long>(o.discovery_seconds * 1000));
   auto require = [&](bool found, const char* node) {
     if (!found)
