@@ -18,6 +18,7 @@
 
 #include "components/common/endpoints.h"
 #include "components/common/kv_blocks.h"
+#include "components/common/node_runtime.h"
 
 extern char** environ;
 
@@ -137,6 +138,7 @@ BENCHMARK(BM_Memcpy)->Arg(1)->Arg(64)->Unit(benchmark::kMillisecond);
 }  // namespace
 
 int main(int argc, char** argv) {
+  keep_freed_memory_for_reuse();  // as the nodes do
   if (argc == 3 && std::strcmp(argv[1], "--echo") == 0) return echo(std::atoi(argv[2]));
   g_self = argv[0];
   benchmark::Initialize(&argc, argv);

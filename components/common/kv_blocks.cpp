@@ -104,11 +104,19 @@ std::vector<uniwm::msg::KvBlock> to_blocks(const std::vector<LayerKv>& layers, c
       const std::size_t from = static_cast<std::size_t>(c) * chunk_bytes;
       const std::size_t to = std::min(total, from + chunk_bytes);
       b.chunk_offset(from);
-      b.payload().resize(to - from);
-      std::uint8_t* dst = b.payload().data();
-      for_each_part(from / eb, (to - from) / eb, half, [&](bool is_v, std::size_t at, std::size_t n, std::size_t done) {
-        encode((is_v ? l.v.data() : l.k.data()) + at, n, info.dtype, dst + done * eb);
-      });
+      auto& payload = b.payload();
+      if (info.dtype == uniwm::msg::DTYPE_F32) {  // appended from the matrices: no zero fill first
+        payload.reserve(to - from);
+        for_each_part(from / eb, (to - from) / eb, half, [&](bool is_v, std::size_t at, std::size_t n, std::size_t) {
+          const auto* src = reinterpret_cast<const std::uint8_t*>((is_v ? l.v.data() : l.k.data()) + at);
+          payload.insert(payload.end(), src, src + n * eb);
+        });
+      } else {
+        payload.resize(to - from);
+        for_each_part(from / eb, (to - from) / eb, half, [&](bool is_v, std::size_t at, std::size_t n, std::size_t done) {
+          encode((is_v ? l.v.data() : l.k.data()) + at, n, info.dtype, payload.data() + done * eb);
+        });
+      }
       out.push_back(std::move(b));
     }
   }

@@ -1,5 +1,7 @@
 #include "components/common/node_runtime.h"
 
+#include <malloc.h>
+
 #include <chrono>
 #include <csignal>
 #include <ctime>
@@ -42,7 +44,13 @@ void log_line(const std::string& node, const std::string& message) {
   std::cerr << std::put_time(&tm, "%H:%M:%S") << " " << node << ": " << message << std::endl;
 }
 
+void keep_freed_memory_for_reuse() {
+  mallopt(M_MMAP_THRESHOLD, 32 << 20);   // blocks up to 32 MiB from the heap (glibc's maximum)
+  mallopt(M_TRIM_THRESHOLD, 512 << 20);  // and the heap's top stays mapped up to 512 MiB
+}
+
 int run_node(const std::string& node, CLI::App& app, int argc, char** argv, const std::function<void()>& body) {
+  keep_freed_memory_for_reuse();
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -14,6 +14,10 @@ void add_participant_options(CLI::App& app, ParticipantOptions& o);
 const std::atomic<bool>& stop_requested();
 void install_stop_handlers();
 void log_line(const std::string& node, const std::string& message);
+// K/V chunks are allocated and freed by the megabyte: keep freed memory in the heap instead of
+// returning it to the kernel, so the next block does not page-fault its way in (measured: a
+// quarter of the 64 MB transfer time). Called by run_node; benchmarks call it too.
+void keep_freed_memory_for_reuse();
 // Runs body(), turning exceptions into one line on stderr and the project's exit codes.
 int run_node(const std::string& node, CLI::App& app, int argc, char** argv, const std::function<void()>& body);
 
