@@ -33,6 +33,15 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
   // Writes; params (when given) carry related_sample_identity in and the sample identity out.
   void write(const Sample& s, eprosima::fastrtps::rtps::WriteParams* params = nullptr) {
     auto* data = const_cast<Sample*>(&s);
+    // A sample past a bounded type's bound would fail to serialize on every retry (the generated
+    // code does not check bounds): refuse it at once, naming the sizes.
+    const auto& type = writer_->get_type();
+    if (type->is_bounded()) {
+      const std::uint32_t bytes = type->getSerializedSizeProvider(data)();
+      if (bytes > type->m_typeSize)
+        throw Error("DDS: a sample of " + std::to_string(bytes) + " serialized bytes exceeds the bound of " +
+                    std::to_string(type->m_typeSize) + " on '" + writer_->get_topic()->get_name() + "'");
+    }
     // A full history (readers have not acknowledged yet, or a dead reader awaits its lease
     // expiry) makes write fail at once with data-sharing: retry for a while before giving up.
     const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(10);

@@ -352,6 +352,16 @@ TEST_F(Distributed, BadRequestsGetErrorRepliesAndTheNodesKeepServing) {
   const auto no_fuse = store.client().call(append_ref, {}, call);
   EXPECT_EQ(status_of(no_fuse), uniwm::msg::STATUS_MISSING_REFERENCE);
   EXPECT_NE(no_fuse.reply.error().find("step 5"), std::string::npos) << no_fuse.reply.error();
+  // Oversized: a prompt past the model's positions is an error reply; a K/V chunk past the
+  // type's bound is refused by the writer before anything is sent.
+  const std::vector<int> huge(static_cast<std::size_t>(cfg.max_position_embeddings) + 10, bundle.vocab.bos());
+  expect_error_containing([&] { backbone.generate(huge, planner::Role::Action, {}, nullptr); }, {"max_position_embeddings"});
+  {
+    components::Writer<uniwm::msg::KvBlockPubSubType> raw(p, "rq/uniwm/backboneKv", components::Channel::Bulk);
+    uniwm::msg::KvBlock big;
+    big.payload().resize(uniwm::msg::KV_CHUNK_BYTES + 1);
+    expect_error_containing([&] { raw.write(big); }, {"exceeds the bound", "rq/uniwm/backboneKv"});
+  }
   // Still serving, and the stored entry is intact.
   const auto tokens = backbone.generate(prompt, planner::Role::Action, {}, nullptr);
   EXPECT_FALSE(tokens.empty());
