@@ -9,8 +9,37 @@ namespace uniwm::components {
 
 using namespace worldmodel;
 
-BackboneService::BackboneService(const planner::ModelBundle& b)
-    : bundle_(b), backbone_(*b.model, b.vocab, b.images->tokens_per_image()) {}
+namespace {
+
+// Fused memory names extracts of the last top_k + 1 steps or so; a long history is never needed.
+constexpr std::size_t kMaxExtracts = 256;
+
+std::size_t bytes_of(const std::vector<LayerKv>& layers) {
+  std::size_t n = 0;
+  for (const auto& l : layers) n += sizeof(float) * static_cast<std::size_t>(l.k.size() + l.v.size());
+  return n;
+}
+
+}  // namespace
+
+BackboneService::BackboneService(const planner::ModelBundle& b, std::size_t cache_bytes)
+    : bundle_(b), backbone_(*b.model, b.vocab, b.images->tokens_per_image()), cache_bytes_(cache_bytes) {}
+
+void BackboneService::trim_caches() {
+  // Oldest first; the memory cache only serves the request right after the one that brought it.
+  while (memories_.size() > 2) memories_.pop_back();
+  std::size_t total = 0;
+  for (const auto& m : memories_) total += bytes_of(m.second.layers);
+  for (const auto& e : extracted_) total += bytes_of(e.second);
+  while ((total > cache_bytes_ || extracted_.size() > kMaxExtracts) && extracted_.size() > 1) {
+    total -= bytes_of(extracted_.back().second);
+    extracted_.pop_back();
+  }
+  while (total > cache_bytes_ && memories_.size() > 1) {
+    total -= bytes_of(memories_.back().second.layers);
+    memories_.pop_back();
+  }
+}
 
 BackboneServer::Answer BackboneService::handle(const uniwm::msg::BackboneRequest& rq, std::vector<LayerKv>&& memory) {
   const ModelConfig& cfg = bundle_.model->config();
@@ -37,7 +66,7 @@ BackboneServer::Answer BackboneService::handle(const uniwm::msg::BackboneRequest
     const auto kv = backbone_.extract(std::vector<int>(prompt.begin(), prompt.end()), Segment{rq.span_offset(), rq.span_size()}, layers);
     a.blocks = to_blocks(kv, {rq.request_id(), rq.episode(), rq.step(), rq.span_offset(), cfg.num_key_value_heads});
     extracted_.emplace_front(rq.request_id(), kv);
-    if (extracted_.size() > 64) extracted_.pop_back();
+    trim_caches();
     return a;
   }
   if (rq.op() != uniwm::msg::BACKBONE_GENERATE_ACTION && rq.op() != uniwm::msg::BACKBONE_GENERATE_IMAGE)
@@ -55,7 +84,7 @@ BackboneServer::Answer BackboneService::handle(const uniwm::msg::BackboneRequest
   mem.query_end = rq.query_end();
   if (!mem.layers.empty()) {
     memories_.emplace_front(rq.request_id(), mem);
-    if (memories_.size() > 4) memories_.pop_back();
+    trim_caches();
   } else if (!rq.memory_parts().empty()) {
     mem.layers = compose(rq).layers;
   } else if (rq.memory_ref() != 0) {

@@ -14,7 +14,9 @@ using BackboneServer = ServiceServer<uniwm::msg::BackboneRequestPubSubType, uniw
 
 class BackboneService {
  public:
-  explicit BackboneService(const planner::ModelBundle& bundle);
+  // cache_bytes bounds the K/V kept for references (extracts and the last memories); at least
+  // the newest of each is always kept.
+  explicit BackboneService(const planner::ModelBundle& bundle, std::size_t cache_bytes = std::size_t{1} << 30);
   BackboneServer::Answer handle(const uniwm::msg::BackboneRequest& rq, std::vector<worldmodel::LayerKv>&& memory);
 
  private:
@@ -27,6 +29,8 @@ class BackboneService {
   // parts (origin, layer, factor) instead of tensors.
   std::list<std::pair<std::uint64_t, std::vector<worldmodel::LayerKv>>> extracted_;
   worldmodel::AttentionMemory compose(const uniwm::msg::BackboneRequest& rq) const;
+  void trim_caches();
+  std::size_t cache_bytes_;
 };
 
 }  // namespace uniwm::components

@@ -12,13 +12,15 @@ int main(int argc, char** argv) {
   po.name = "uniwm-backbone";
   std::string model = "models/default";
   int threads = 2;
+  std::size_t cache_mb = 1024;
   app.add_option("--model", model, "model folder")->check(CLI::ExistingDirectory);
+  app.add_option("--kv-cache-mb", cache_mb, "MiB of extracted K/V kept so that requests can refer to it")->capture_default_str();
   app.add_option("--threads", threads, "compute threads")->check(CLI::Range(1, 256));
   add_participant_options(app, po);
   return run_node("uniwm-backbone", app, argc, argv, [&] {
     worldmodel::set_num_threads(threads);
     const auto bundle = planner::ModelBundle::load(model);
-    BackboneService service(bundle);
+    BackboneService service(bundle, cache_mb << 20);
     Participant p(po);
     BackboneServer server(p, kBackboneService, [&](const auto& rq, auto&& kv) { return service.handle(rq, std::move(kv)); });
     server.on_error = [](const std::string& m) { log_line("uniwm-backbone", "request failed: " + m); };

@@ -1,0 +1,182 @@
+// The backbone and memory nodes' request handlers without DDS: K/V named by reference (fusion
+// plans, appends of the last fuse's entry, memories composed of the backbone's own extracts)
+// gives the same bits as the tensors in full, and what a handler no longer holds is a
+// MissingReference error, never a wrong answer.
+#include <gtest/gtest.h>
+
+#include <cstring>
+
+#include "../test_util.h"
+#include "components/backbone/backbone_service.h"
+#include "components/memory/memory_service.h"
+
+namespace uniwm::test {
+namespace {
+
+using components::MissingReference;
+using worldmodel::LayerKv;
+using worldmodel::RowMatrix;
+
+const std::string kModel = std::string(UNIWM_SOURCE_DIR) + "/models/default";
+
+bool same_bits(const std::vector<LayerKv>& a, const std::vector<LayerKv>& b) {
+  if (a.size() != b.size()) return false;
+  for (std::size_t i = 0; i < a.size(); ++i)
+    if (a[i].layer != b[i].layer || a[i].k.rows() != b[i].k.rows() || a[i].k.cols() != b[i].k.cols() ||
+        std::memcmp(a[i].k.data(), b[i].k.data(), sizeof(float) * a[i].k.size()) != 0 ||
+        std::memcmp(a[i].v.data(), b[i].v.data(), sizeof(float) * a[i].v.size()) != 0)
+      return false;
+  return true;
+}
+
+memory::IntraStepMemory entry(int step, int width) {
+  memory::IntraStepMemory e;
+  e.step = step;
+  for (int layer : {0, 3}) {
+    RowMatrix k(4, width), v(4, width);
+    for (Eigen::Index i = 0; i < k.size(); ++i) {
+      k.data()[i] = std::sin(0.37f * static_cast<float>(i + 11 * step + layer));
+      v.data()[i] = std::cos(0.23f * static_cast<float>(i + 5 * step - layer));
+    }
+    e.layers.push_back({layer, std::move(k), std::move(v)});
+  }
+  return e;
+}
+
+std::vector<LayerKv> decode(const std::vector<uniwm::msg::KvBlock>& blocks, std::uint64_t id, std::uint32_t count) {
+  components::KvAssembler a;
+  for (const auto& b : blocks) a.add(b);
+  return a.take(id, count, std::chrono::milliseconds(100));
+}
+
+TEST(MemoryService, PlanAndAppendByReferenceGiveTheSameBankAndFusionAsTensors) {
+  TempDir dir;
+  const auto config = memory::MemoryConfig::published_code();
+  components::MemoryService by_ref(dir.path() / "a.log", config, 2), in_full(dir.path() / "b.log", config, 2);
+  std::uint64_t id = 1;
+  auto request = [&](std::uint8_t op, int step, bool want_kv, bool by_reference) {
+    uniwm::msg::MemoryRequest rq;
+    rq.request_id(id++);
+    rq.op(op);
+    rq.episode(9);
+    rq.step(step);
+    rq.want_kv(want_kv);
+    rq.by_reference(by_reference);
+    return rq;
+  };
+  by_ref.handle(request(uniwm::msg::MEMORY_RESET, 0, false, false), {});
+  in_full.handle(request(uniwm::msg::MEMORY_RESET, 0, false, false), {});
+  memory::CrossStepBank copy;  // what a client keeps
+  for (int t = 0; t < 6; ++t) {
+    const auto cur = entry(t, 8);
+    const auto plan = by_ref.handle(request(uniwm::msg::MEMORY_FUSE, t, false, false), std::vector<LayerKv>(cur.layers));
+    EXPECT_TRUE(plan.blocks.empty());
+    const auto full = in_full.handle(request(uniwm::msg::MEMORY_FUSE, t, true, false), std::vector<LayerKv>(cur.layers));
+    memory::FusionPlan p;
+    p.current_factor = plan.reply.current_factor();
+    p.per_layer.resize(plan.reply.fused_layers());
+    for (const auto& pick : plan.reply.picks()) p.per_layer.at(pick.layer_index()).push_back({pick.step(), pick.factor()});
+    const auto applied = memory::apply_fusion(cur, copy, p);
+    EXPECT_TRUE(same_bits(applied.layers, decode(full.blocks, full.reply.request_id() ? full.reply.request_id() : id - 1, 2)))
+        << "step " << t;
+    by_ref.handle(request(uniwm::msg::MEMORY_APPEND, t, false, true), {});
+    in_full.handle(request(uniwm::msg::MEMORY_APPEND, t, false, false), std::vector<LayerKv>(cur.layers));
+    copy.append(cur);
+  }
+  ASSERT_EQ(by_ref.log().bank(9).size(), 6u);
+  for (std::size_t i = 0; i < 6; ++i)
+    EXPECT_TRUE(same_bits(by_ref.log().bank(9).entries()[i].layers, in_full.log().bank(9).entries()[i].layers)) << i;
+  // An append by reference needs this step's fuse; nothing is stored otherwise.
+  test::expect_error_containing([&] { by_ref.handle(request(uniwm::msg::MEMORY_APPEND, 6, false, true), {}); },
+                                {"no current entry of step 6"});
+  EXPECT_THROW(by_ref.handle(request(uniwm::msg::MEMORY_APPEND, 6, false, true), {}), MissingReference);
+  EXPECT_EQ(by_ref.log().bank(9).size(), 6u);
+}
+
+TEST(BackboneService, MemoryComposedOfItsOwnExtractsActsLikeTheTensorsAndEvictionIsAMissingReference) {
+  const auto bundle = planner::ModelBundle::load(kModel);
+  const auto& cfg = bundle.model->config();
+  components::BackboneService service(bundle);
+  const std::vector<int> prompt = {bundle.vocab.bos(), 10, 11, 12, 13, 14};
+  auto extract = [&](std::uint64_t id, int first) {
+    uniwm::msg::BackboneRequest rq;
+    rq.request_id(id);
+    rq.op(uniwm::msg::BACKBONE_EXTRACT);
+    std::vector<int32_t> p(prompt.begin(), prompt.end());
+    p[1] = first;
+    rq.prompt(p);
+    rq.span_offset(1);
+    rq.span_size(3);
+    rq.layers({0, cfg.num_hidden_layers - 1});
+    return decode(service.handle(rq, {}).blocks, id, 2);
+  };
+  auto a = extract(101, 20), b = extract(102, 30);
+  for (auto& l : a) l.origin = 101;
+  for (auto& l : b) l.origin = 102;
+  memory::CrossStepBank bank;
+  memory::IntraStepMemory past{0, a}, cur{1, b};
+  bank.append(past);
+  const auto fused = memory::fuse(cur, bank, memory::MemoryConfig::published_code());
+  ASSERT_EQ(fused.parts.size(), 2u);  // every block has an origin: the composition is known
+
+  auto generate = [&](std::uint64_t id, const worldmodel::AttentionMemory* m, bool as_parts) {
+    uniwm::msg::BackboneRequest rq;
+    rq.request_id(id);
+    rq.op(uniwm::msg::BACKBONE_GENERATE_ACTION);
+    rq.prompt(std::vector<int32_t>(prompt.begin(), prompt.end()));
+    std::vector<LayerKv> kv;
+    if (m && as_parts) {
+      rq.memory_layers(static_cast<uint32_t>(m->layers.size()));
+      for (std::size_t i = 0; i < m->parts.size(); ++i)
+        for (const auto& part : m->parts[i]) {
+          uniwm::msg::MemoryPart p;
+          p.layer_index(static_cast<uint32_t>(i));
+          p.layer(m->layers[i].layer);
+          p.origin(part.origin);
+          p.factor(part.factor);
+          rq.memory_parts().push_back(p);
+        }
+    } else if (m) {
+      kv = m->layers;
+      rq.kv_blocks(static_cast<uint32_t>(kv.size()));
+    }
+    return service.handle(rq, std::move(kv)).reply.tokens();
+  };
+  EXPECT_EQ(generate(201, &fused, true), generate(202, &fused, false));
+  // A repeated memory by the id of the request that brought it.
+  uniwm::msg::BackboneRequest again;
+  again.request_id(203);
+  again.op(uniwm::msg::BACKBONE_GENERATE_ACTION);
+  again.prompt(std::vector<int32_t>(prompt.begin(), prompt.end()));
+  again.memory_ref(202);
+  EXPECT_EQ(service.handle(again, {}).reply.tokens(), generate(204, &fused, false));
+
+  // A budget of one extract: the older one is gone, and naming it is a MissingReference.
+  const std::size_t one = 2 * sizeof(float) * static_cast<std::size_t>(a[0].k.size() + a[1].k.size());
+  components::BackboneService small(bundle, one);
+  uniwm::msg::BackboneRequest x;
+  x.request_id(301);
+  x.op(uniwm::msg::BACKBONE_EXTRACT);
+  x.prompt(std::vector<int32_t>(prompt.begin(), prompt.end()));
+  x.span_offset(1);
+  x.span_size(3);
+  x.layers({0, cfg.num_hidden_layers - 1});
+  small.handle(x, {});
+  x.request_id(302);
+  small.handle(x, {});
+  uniwm::msg::BackboneRequest gone;
+  gone.request_id(303);
+  gone.op(uniwm::msg::BACKBONE_GENERATE_ACTION);
+  gone.prompt(std::vector<int32_t>(prompt.begin(), prompt.end()));
+  gone.memory_layers(1);
+  uniwm::msg::MemoryPart part;
+  part.layer(0);
+  part.origin(301);
+  gone.memory_parts().push_back(part);
+  EXPECT_THROW(small.handle(gone, {}), MissingReference);
+  gone.memory_parts()[0].origin(302);
+  EXPECT_FALSE(small.handle(gone, {}).reply.tokens().empty());
+}
+
+}  // namespace
+}  // namespace uniwm::test
