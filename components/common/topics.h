@@ -31,6 +31,7 @@ inline const std::vector<TopicInfo>& all_topics() {
     t.push_back({"uniwm/trajectory", "uniwm::msg::TrajectoryRecord", "uniwm::msg::TrajectoryRecord", Channel::Record});
     t.push_back({"uniwm/diagnostics", "uniwm::msg::Diagnostic", "uniwm::msg::Diagnostic", Channel::Control});
     t.push_back({"rt/uniwm/pose", "geometry_msgs::msg::dds_::PoseStamped_", "geometry_msgs::msg::PoseStamped", Channel::Record});
+    t.push_back({"rt/uniwm/imagined_view", "sensor_msgs::msg::dds_::Image_", "sensor_msgs::msg::Image", Channel::Control});
     return t;
   }();
   return topics;

@@ -31,6 +31,9 @@ RemoteSystem::RemoteSystem(const planner::ModelBundle& bundle, const RemoteNavig
   episodes_ = std::make_unique<Writer<uniwm::msg::EpisodeControlPubSubType>>(p, "uniwm/episode", Channel::Record);
   records_ = std::make_unique<Writer<uniwm::msg::TrajectoryRecordPubSubType>>(p, "uniwm/trajectory", Channel::Record);
   poses_ = std::make_unique<Writer<geometry_msgs::msg::PoseStampedPubSubType>>(p, "rt/uniwm/pose", Channel::Record);
+  // Views are for watching (rviz, Foxglove): volatile, so a writer never holds a history of images.
+  views_ = std::make_unique<Writer<sensor_msgs::msg::ImagePubSubType>>(p, "rt/uniwm/imagined_view", Channel::Control);
+  images_ = bundle.images;
   auto log = [](const std::string& m) { log_line("uniwm-planner", m); };
   backbone_->client().set_event_log([log](const std::string& m) { log("backbone: " + m); });
   memory_->client().set_event_log([log](const std::string& m) { log("memory: " + m); });
@@ -80,6 +83,13 @@ void RemoteSystem::step_done(std::uint64_t episode, int t, const planner::Rollou
   r.seconds(s.seconds);
   records_->write(r);
   poses_->write(pose);
+  if (!s.imagined.empty()) {
+    // The same tokenizer the node serves (checked on the first remote call), decoded here: a
+    // picture for viewers is not worth a request per step.
+    auto view = to_image_msg(images_->decode(s.imagined), "camera");
+    view.header().stamp(pose.header().stamp());
+    views_->write(view);
+  }
 }
 
 void RemoteSystem::episode_ended(const json& j) { control(j, uniwm::msg::EPISODE_END); }

@@ -1,7 +1,8 @@
 #pragma once
 // Runs episodes through the distributed system: the rollout engine (planner/) with the remote
 // tokenizer, backbone and memory store, publishing episode control, one trajectory record and
-// pose per step (rt/uniwm/pose, a ROS 2 geometry_msgs/PoseStamped topic).
+// pose per step (rt/uniwm/pose, a ROS 2 geometry_msgs/PoseStamped topic) and the imagined next
+// view (rt/uniwm/imagined_view, a ROS 2 sensor_msgs/Image topic).
 // `uniwm navigate --remote` and the uniwm-planner node both use it, for benchmark episodes
 // (navigate_remote) and for navigation requests from outside clients (navigation_service.h).
 #include <CLI/CLI.hpp>
@@ -48,6 +49,8 @@ class RemoteSystem {
   std::unique_ptr<Writer<uniwm::msg::EpisodeControlPubSubType>> episodes_;
   std::unique_ptr<Writer<uniwm::msg::TrajectoryRecordPubSubType>> records_;
   std::unique_ptr<Writer<geometry_msgs::msg::PoseStampedPubSubType>> poses_;
+  std::unique_ptr<Writer<sensor_msgs::msg::ImagePubSubType>> views_;
+  std::shared_ptr<const worldmodel::ImageTokenizer> images_;  // decodes imagined codes for views_
   double scale_ = 1.0;  // metres per normalised unit of the running episode
 };
 

@@ -160,6 +160,11 @@ TEST_F(Distributed, RolloutIsBitIdenticalToInProcessRecordedToMcapAndReplayed) {
   for (const auto& m : mcap.messages) ++per_topic[mcap.channels.at(m.channel_id).topic];
   EXPECT_EQ(per_topic["uniwm/trajectory"], static_cast<int>(steps));
   EXPECT_EQ(per_topic["rt/uniwm/pose"], static_cast<int>(steps));
+  std::size_t imagined = 0;
+  for (const auto& e : eps)
+    for (const auto& codes : e["imagined"]) imagined += !codes.empty();
+  EXPECT_GT(imagined, 0u);
+  EXPECT_EQ(per_topic["rt/uniwm/imagined_view"], static_cast<int>(imagined));
   EXPECT_EQ(per_topic["uniwm/episode"], static_cast<int>(2 * eps.size()));
   // K/V on the wire: extract replies and fuse requests only. The store answers with fusion plans
   // and the backbone gets each fused memory as parts of K/V it extracted itself.
