@@ -13,7 +13,7 @@ episodes="${UNIWM_DEMO_EPISODES:-2}"
 
 "$root/deploy/setup.sh"
 cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
-cmake --build "$build" -j "$(nproc)" --target uniwm uniwm-tokenizer uniwm-backbone uniwm-memory uniwm-logger uniwm-gateway
+cmake --build "$build" -j "$(nproc)" --target uniwm uniwm-tokenizer uniwm-backbone uniwm-memory uniwm-logger uniwm-gateway uniwm-planner
 uniwm="$build/cli/uniwm"
 "$uniwm" --version
 
@@ -37,5 +37,11 @@ trap '"$root/deploy/launch.sh" stop --run-dir "$build/run"' EXIT
 "$uniwm" navigate --remote --domain "$domain" --profiles "$root/deploy/fastdds/one_host.xml" \
   --model "$root/models/default" --data "${sets[@]}" --out "$build/demo-eval" \
   --max-episodes "$episodes" --max-steps 20 --image-episodes 1 --test-fraction 0.1 --split-seed 0
+# What an outside client does: one navigation request to the gateway (views and start pose of
+# the first evaluated office trajectory), answered by the planner service through the same nodes.
+first=$(python3 -c 'import json,sys; print(next(j["trajectory"] for j in map(json.loads, open(sys.argv[1])) if j["dataset"] == "office"))' \
+  "$build/demo-eval/trajectories.jsonl")
+echo "navigation request for office/$first through uniwm-gateway:"
+"$uniwm" request --domain "$domain" --profiles "$root/deploy/fastdds/one_host.xml" --data "$data/office" --trajectory "$first" --max-steps 20
 echo "reports: $build/demo-eval (metrics.json, trajectories.jsonl, table.md, PNG plots)"
 echo "recording: $build/run/recording/uniwm.mcap; OctoMaps: $build/run/octomaps; memory log: $build/run/memory.log"
