@@ -70,6 +70,21 @@ void prefer_huge_pages(float* data, std::size_t bytes) {
 
 }  // namespace
 
+bool same_kv(const std::vector<LayerKv>& a, const std::vector<LayerKv>& b) {
+  if (a.size() != b.size()) return false;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    const auto& x = a[i];
+    const auto& y = b[i];
+    if (x.layer != y.layer || x.k.rows() != y.k.rows() || x.k.cols() != y.k.cols() || x.v.rows() != y.v.rows() ||
+        x.v.cols() != y.v.cols())
+      return false;
+    if (std::memcmp(x.k.data(), y.k.data(), sizeof(float) * x.k.size()) != 0 ||
+        std::memcmp(x.v.data(), y.v.data(), sizeof(float) * x.v.size()) != 0)
+      return false;
+  }
+  return true;
+}
+
 std::vector<uniwm::msg::KvBlock> to_blocks(const std::vector<LayerKv>& layers, const KvBlockInfo& info, std::size_t chunk_bytes) {
   if (chunk_bytes == 0 || chunk_bytes > uniwm::msg::KV_CHUNK_BYTES) throw Error("KV block: chunk size out of range");
   const std::size_t eb = element_bytes(info.dtype);

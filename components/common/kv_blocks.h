@@ -27,6 +27,9 @@ struct KvBlockInfo {
 std::vector<uniwm::msg::KvBlock> to_blocks(const std::vector<worldmodel::LayerKv>& layers, const KvBlockInfo& info,
                                            std::size_t chunk_bytes = uniwm::msg::KV_CHUNK_BYTES);
 
+// Bit for bit: the same layers, shapes and every K and V value.
+bool same_kv(const std::vector<worldmodel::LayerKv>& a, const std::vector<worldmodel::LayerKv>& b);
+
 class KvAssembler {
  public:
   explicit KvAssembler(std::size_t max_pending = 64) : max_pending_(max_pending) {}

@@ -1,7 +1,5 @@
 #include "components/common/remote_components.h"
 
-#include <cstring>
-
 #include "components/common/conversions.h"
 #include "worldmodel/error.h"
 
@@ -17,22 +15,20 @@ void check(const Reply& r, const std::string& service) {
     throw Error(service + " (" + r.server() + ") answered status " + std::to_string(r.status()) + ": " + r.error());
 }
 
-bool same_kv(const std::vector<LayerKv>& a, const std::vector<LayerKv>& b) {
-  if (a.size() != b.size()) return false;
-  for (std::size_t i = 0; i < a.size(); ++i) {
-    const auto& x = a[i];
-    const auto& y = b[i];
-    if (x.layer != y.layer || x.k.rows() != y.k.rows() || x.k.cols() != y.k.cols() || x.v.rows() != y.v.rows() ||
-        x.v.cols() != y.v.cols())
-      return false;
-    if (std::memcmp(x.k.data(), y.k.data(), sizeof(float) * x.k.size()) != 0 ||
-        std::memcmp(x.v.data(), y.v.data(), sizeof(float) * x.v.size()) != 0)
-      return false;
-  }
-  return true;
-}
-
 }  // namespace
+
+void put_memory_parts(uniwm::msg::BackboneRequest& rq, const AttentionMemory& memory) {
+  rq.memory_layers(static_cast<uint32_t>(memory.layers.size()));
+  for (std::size_t i = 0; i < memory.parts.size(); ++i)
+    for (const auto& part : memory.parts[i]) {
+      uniwm::msg::MemoryPart p;
+      p.layer_index(static_cast<uint32_t>(i));
+      p.layer(memory.layers[i].layer);
+      p.origin(part.origin);
+      p.factor(part.factor);
+      rq.memory_parts().push_back(p);
+    }
+}
 
 RemoteBackbone::RemoteBackbone(Participant& p, int kv_heads, CallOptions o)
     : client_(p, kBackboneService), kv_heads_(kv_heads), options_(o) {}
@@ -74,16 +70,7 @@ std::vector<int> RemoteBackbone::generate(std::span<const int> prompt, planner::
     std::vector<uniwm::msg::KvBlock> blocks;
     if (memory) {
       if (as_parts) {
-        rq.memory_layers(static_cast<uint32_t>(memory->layers.size()));
-        for (std::size_t i = 0; i < memory->parts.size(); ++i)
-          for (const auto& part : memory->parts[i]) {
-            uniwm::msg::MemoryPart p;
-            p.layer_index(static_cast<uint32_t>(i));
-            p.layer(memory->layers[i].layer);
-            p.origin(part.origin);
-            p.factor(part.factor);
-            rq.memory_parts().push_back(p);
-          }
+        put_memory_parts(rq, *memory);
       } else if (by_reference) {
         rq.memory_ref(sent_memory_id_);
       } else {

@@ -23,6 +23,10 @@ inline constexpr const char* kPlannerService = "uniwm/planner";
 using NavigationClient = ServiceClient<uniwm::msg::NavigationRequestPubSubType, uniwm::msg::NavigationReplyPubSubType>;
 using NavigationServer = ServiceServer<uniwm::msg::NavigationRequestPubSubType, uniwm::msg::NavigationReplyPubSubType>;
 
+// Names a composed memory (memory.parts, one entry per layer) in a generate request instead of
+// sending its tensors.
+void put_memory_parts(uniwm::msg::BackboneRequest& rq, const worldmodel::AttentionMemory& memory);
+
 class RemoteBackbone final : public planner::Backbone {
  public:
   RemoteBackbone(Participant& p, int kv_heads, CallOptions options = {});

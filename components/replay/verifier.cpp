@@ -26,16 +26,6 @@ struct Recorded {
   std::map<std::uint64_t, std::vector<std::uint8_t>> replies;
 };
 
-bool same_kv(const std::vector<worldmodel::LayerKv>& a, const std::vector<worldmodel::LayerKv>& b) {
-  if (a.size() != b.size()) return false;
-  for (std::size_t i = 0; i < a.size(); ++i)
-    if (a[i].layer != b[i].layer || a[i].k.rows() != b[i].k.rows() || a[i].k.cols() != b[i].k.cols() ||
-        std::memcmp(a[i].k.data(), b[i].k.data(), sizeof(float) * a[i].k.size()) != 0 ||
-        std::memcmp(a[i].v.data(), b[i].v.data(), sizeof(float) * a[i].v.size()) != 0)
-      return false;
-  return true;
-}
-
 std::vector<worldmodel::LayerKv> assemble(const std::vector<uniwm::msg::KvBlock>& blocks, std::uint64_t id, std::uint32_t count) {
   KvAssembler a;
   for (const auto& b : blocks) a.add(b);

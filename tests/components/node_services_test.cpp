@@ -19,16 +19,6 @@ using worldmodel::RowMatrix;
 
 const std::string kModel = std::string(UNIWM_SOURCE_DIR) + "/models/default";
 
-bool same_bits(const std::vector<LayerKv>& a, const std::vector<LayerKv>& b) {
-  if (a.size() != b.size()) return false;
-  for (std::size_t i = 0; i < a.size(); ++i)
-    if (a[i].layer != b[i].layer || a[i].k.rows() != b[i].k.rows() || a[i].k.cols() != b[i].k.cols() ||
-        std::memcmp(a[i].k.data(), b[i].k.data(), sizeof(float) * a[i].k.size()) != 0 ||
-        std::memcmp(a[i].v.data(), b[i].v.data(), sizeof(float) * a[i].v.size()) != 0)
-      return false;
-  return true;
-}
-
 memory::IntraStepMemory entry(int step, int width) {
   memory::IntraStepMemory e;
   e.step = step;
@@ -77,7 +67,7 @@ TEST(MemoryService, PlanAndAppendByReferenceGiveTheSameBankAndFusionAsTensors) {
     p.per_layer.resize(plan.reply.fused_layers());
     for (const auto& pick : plan.reply.picks()) p.per_layer.at(pick.layer_index()).push_back({pick.step(), pick.factor()});
     const auto applied = memory::apply_fusion(cur, copy, p);
-    EXPECT_TRUE(same_bits(applied.layers, decode(full.blocks, full.reply.request_id() ? full.reply.request_id() : id - 1, 2)))
+    EXPECT_TRUE(components::same_kv(applied.layers, decode(full.blocks, full.reply.request_id() ? full.reply.request_id() : id - 1, 2)))
         << "step " << t;
     by_ref.handle(request(uniwm::msg::MEMORY_APPEND, t, false, true), {});
     in_full.handle(request(uniwm::msg::MEMORY_APPEND, t, false, false), std::vector<LayerKv>(cur.layers));
@@ -85,7 +75,7 @@ TEST(MemoryService, PlanAndAppendByReferenceGiveTheSameBankAndFusionAsTensors) {
   }
   ASSERT_EQ(by_ref.log().bank(9).size(), 6u);
   for (std::size_t i = 0; i < 6; ++i)
-    EXPECT_TRUE(same_bits(by_ref.log().bank(9).entries()[i].layers, in_full.log().bank(9).entries()[i].layers)) << i;
+    EXPECT_TRUE(components::same_kv(by_ref.log().bank(9).entries()[i].layers, in_full.log().bank(9).entries()[i].layers)) << i;
   // An append by reference needs this step's fuse; nothing is stored otherwise.
   test::expect_error_containing([&] { by_ref.handle(request(uniwm::msg::MEMORY_APPEND, 6, false, true), {}); },
                                 {"no current entry of step 6"});
@@ -126,16 +116,7 @@ TEST(BackboneService, MemoryComposedOfItsOwnExtractsActsLikeTheTensorsAndEvictio
     rq.prompt(std::vector<int32_t>(prompt.begin(), prompt.end()));
     std::vector<LayerKv> kv;
     if (m && as_parts) {
-      rq.memory_layers(static_cast<uint32_t>(m->layers.size()));
-      for (std::size_t i = 0; i < m->parts.size(); ++i)
-        for (const auto& part : m->parts[i]) {
-          uniwm::msg::MemoryPart p;
-          p.layer_index(static_cast<uint32_t>(i));
-          p.layer(m->layers[i].layer);
-          p.origin(part.origin);
-          p.factor(part.factor);
-          rq.memory_parts().push_back(p);
-        }
+      components::put_memory_parts(rq, *m);
     } else if (m) {
       kv = m->layers;
       rq.kv_blocks(static_cast<uint32_t>(kv.size()));
