@@ -59,9 +59,9 @@ std::vector<int> RemoteBackbone::generate(std::span<const int> prompt, planner::
       for (const auto& part : layer) composed &= part.origin >= first_held_origin_;
   const bool repeat = memory && sent_memory_id_ != 0 && memory->query_begin == sent_memory_.query_begin &&
                       memory->query_end == sent_memory_.query_end && same_kv(memory->layers, sent_memory_.layers);
-  for (int attempt = composed ? 0 : repeat ? 1 : 2;; ++attempt) {
-    const bool as_parts = attempt == 0, by_reference = attempt == 1 && repeat;
-    if (attempt == 1 && !repeat) continue;
+  enum class Send { Parts, Reference, Full };
+  for (Send how = composed ? Send::Parts : repeat ? Send::Reference : Send::Full;;) {
+    const bool as_parts = how == Send::Parts, by_reference = how == Send::Reference;
     uniwm::msg::BackboneRequest rq;
     rq.request_id(client_.next_request_id());
     rq.op(role == planner::Role::Action ? uniwm::msg::BACKBONE_GENERATE_ACTION : uniwm::msg::BACKBONE_GENERATE_IMAGE);
@@ -85,6 +85,7 @@ std::vector<int> RemoteBackbone::generate(std::span<const int> prompt, planner::
     if ((as_parts || by_reference) && r.reply.status() == uniwm::msg::STATUS_MISSING_REFERENCE) {
       client_.event(r.reply.server() + " lacks the K/V referenced (a new backbone): sending the memory in full");
       if (as_parts) first_held_origin_ = rq.request_id();
+      how = as_parts && repeat ? Send::Reference : Send::Full;
       continue;
     }
     check(r.reply, "backbone");
