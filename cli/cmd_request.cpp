@@ -99,6 +99,7 @@ void add_request_command(CLI::App& app, Action& run) {
       out["actions"] = nlohmann::json::array();
       const auto& a = r.reply.actions();
       for (std::size_t i = 0; i + 2 < a.size(); i += 3) out["actions"].push_back({a[i], a[i + 1], a[i + 2]});
+      if (r.reply.stopped()) out["actions"].push_back("Stop");  // as in trajectories.jsonl: the decision ends the list
       std::cout << out.dump() << "\n";
     };
   });

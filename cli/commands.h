@@ -17,6 +17,7 @@ void add_dataset_commands(CLI::App& app, Action& run);
 void add_sim_commands(CLI::App& app, Action& run);
 void add_metrics_commands(CLI::App& app, Action& run);
 void add_train_command(CLI::App& app, Action& run);
+void add_diagnose_command(CLI::App& app, Action& run);
 void add_eval_command(CLI::App& app, Action& run);
 void add_navigate_command(CLI::App& app, Action& run);
 void add_replay_command(CLI::App& app, Action& run);

@@ -117,12 +117,24 @@ bool in_test_split(const std::string& trajectory, double test_fraction, std::uin
   return static_cast<double>(h >> 11) / 9007199254740992.0 < test_fraction;
 }
 
-std::vector<PlannerSample> planner_samples(const Episode& e) {
+namespace {
+
+void check_segment(const Episode& e, int start, int goal) {
+  const int n = static_cast<int>(e.poses.size());
+  if (start < 0 || goal <= start || goal >= n)
+    throw Error("trajectory " + e.trajectory + ": segment " + std::to_string(start) + ".." + std::to_string(goal) +
+                " is not inside its " + std::to_string(n) + " poses");
+}
+
+}  // namespace
+
+std::vector<PlannerSample> planner_samples(const Episode& e, int start, int goal) {
+  check_segment(e, start, goal);
   std::vector<PlannerSample> out;
-  const int goal = static_cast<int>(e.poses.size()) - 1;
-  for (int t = 0; t <= goal; ++t) {
+  for (int t = start; t <= goal; ++t) {
     PlannerSample s;
     s.episode = &e;
+    s.start = start;
     s.goal = goal;
     s.current = t;
     s.stop = t == goal;
@@ -132,10 +144,27 @@ std::vector<PlannerSample> planner_samples(const Episode& e) {
   return out;
 }
 
-std::vector<WorldModelSample> world_model_samples(const Episode& e) {
+std::vector<WorldModelSample> world_model_samples(const Episode& e, int start, int goal) {
+  check_segment(e, start, goal);
   std::vector<WorldModelSample> out;
-  const int goal = static_cast<int>(e.poses.size()) - 1;
-  for (int t = 0; t < goal; ++t) out.push_back({&e, 0, goal, t, t + 1, e.actions[t]});
+  for (int t = start; t < goal; ++t) out.push_back({&e, start, goal, t, t + 1, e.actions[t]});
+  return out;
+}
+
+std::vector<PlannerSample> planner_samples(const Episode& e) {
+  return planner_samples(e, 0, static_cast<int>(e.poses.size()) - 1);
+}
+
+std::vector<WorldModelSample> world_model_samples(const Episode& e) {
+  return world_model_samples(e, 0, static_cast<int>(e.poses.size()) - 1);
+}
+
+std::vector<std::pair<int, int>> sub_segments(const Episode& e) {
+  const int last = static_cast<int>(e.poses.size()) - 1;
+  std::vector<std::pair<int, int>> out;
+  for (int a = 0; a < last; ++a)
+    for (int b = a + 1; b <= last; ++b)
+      if (a != 0 || b != last) out.emplace_back(a, b);
   return out;
 }
 

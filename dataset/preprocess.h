@@ -77,4 +77,13 @@ struct WorldModelSample {
 std::vector<PlannerSample> planner_samples(const Episode& episode);
 std::vector<WorldModelSample> world_model_samples(const Episode& episode);
 
+// The same for the segment start..goal of the episode (0 <= start < goal < poses): hindsight
+// goal relabelling, as GNM/ViNT-style navigation training draws goals from the future frames
+// of a trajectory. Throws when the segment is outside the episode.
+std::vector<PlannerSample> planner_samples(const Episode& episode, int start, int goal);
+std::vector<WorldModelSample> world_model_samples(const Episode& episode, int start, int goal);
+
+// Every segment start < goal of the episode other than the whole one (0, last), in order.
+std::vector<std::pair<int, int>> sub_segments(const Episode& episode);
+
 }  // namespace uniwm::dataset

@@ -11,6 +11,7 @@
 
 #include "planner/local_components.h"
 #include "planner/metrics.h"
+#include "planner/sim_views.h"
 #include "planner/training_sequences.h"
 #include "sim/generator.h"
 #include "worldmodel/atomic_write.h"
@@ -31,25 +32,25 @@ struct Variant {
   const ModelBundle* bundle;
   RolloutConfig config;
   bool closed_loop = false;  // execute in the simulator (generated datasets only)
+  const ModelBundle* world = nullptr;  // the separate pair: imagined views from this model
 };
 
-// The simulator world of a generated trajectory, from the dataset's dataset.json.
-std::optional<sim::GenerateConfig> generator_of(const fs::path& dataset_dir) {
-  const fs::path meta = dataset_dir / "dataset.json";
-  if (!fs::exists(meta)) return std::nullopt;
-  const json j = read_json_file(meta, "dataset description");
-  sim::GenerateConfig g;
-  g.style = sim::parse_style(j.at("style").get<std::string>());
-  g.seed = j.at("seed").get<std::uint64_t>();
-  g.trajectories_per_world = j.at("trajectories_per_world").get<int>();
-  g.render.width = j.value("image_width", 64);
-  g.render.height = j.value("image_height", 64);
-  return g;
-}
-
-int trajectory_index(const std::string& name) {
-  const auto pos = name.rfind('_');
-  return std::stoi(name.substr(pos + 1));
+// The pair must read and write the same tokens: the same vocabulary layout, text tokenizer,
+// prompt template and image codebook.
+void check_pair(const ModelBundle& planner, const ModelBundle& world, const std::string& planner_dir, const std::string& world_dir) {
+  const std::string both = planner_dir + " and " + world_dir;
+  if (planner.vocab.size() != world.vocab.size())
+    throw Error("separate pair: " + both + " have vocabularies of " + std::to_string(planner.vocab.size()) + " and " +
+                std::to_string(world.vocab.size()) + " ids");
+  if (planner.prompt_template != world.prompt_template) throw Error("separate pair: " + both + " use different prompt templates");
+  if (planner.images->tokens_per_image() != world.images->tokens_per_image() ||
+      planner.images->codebook().rows() != world.images->codebook().rows() ||
+      planner.images->codebook().cols() != world.images->codebook().cols() ||
+      planner.images->codebook() != world.images->codebook())
+    throw Error("separate pair: " + both + " have different image tokenizers (train both with the same 'image_tokenizer')");
+  const std::string probe = "act see Stop " + format_pose({1.25, -3.5, 0.75}, planner.prompt_template);
+  if (planner.text.encode(probe) != world.text.encode(probe))
+    throw Error("separate pair: " + both + " have different text tokenizers (train both on the same data)");
 }
 
 std::vector<dataset::Episode> eval_episodes(const std::string& dir, const EvalConfig& c) {
@@ -57,7 +58,7 @@ std::vector<dataset::Episode> eval_episodes(const std::string& dir, const EvalCo
   const bool generated = fs::exists(fs::path(dir) / "dataset.json");
   std::vector<dataset::Episode> out;
   for (auto& e : eps)
-    if (!generated || dataset::in_test_split(e.trajectory, c.test_fraction, c.split_seed)) out.push_back(std::move(e));
+    if (!generated || dataset::in_test_split(e.trajectory, c.test_fraction, c.split_seed) != c.training_split) out.push_back(std::move(e));
   if (static_cast<int>(out.size()) > c.max_episodes) out.resize(c.max_episodes);
   if (out.empty()) throw Error(dir + ": no usable trajectory to evaluate");
   return out;
@@ -166,9 +167,23 @@ std::uint64_t episode_id(const std::string& dataset, const std::string& trajecto
 json evaluate(const EvalConfig& c, const EvalComponents& remote) {
   set_num_threads(c.threads);
   // Every input is checked before the long work.
-  const ModelBundle main = ModelBundle::load(c.model);
+  ModelBundle main = ModelBundle::load(c.model);
   std::optional<ModelBundle> baseline;
   if (!c.baseline.empty()) baseline.emplace(ModelBundle::load(c.baseline));
+  std::optional<ModelBundle> pair_planner, pair_world;
+  if (c.pair_planner.empty() != c.pair_world.empty()) throw UsageError("eval: the separate pair needs both a planner and a world model");
+  if (!c.pair_planner.empty()) {
+    pair_planner.emplace(ModelBundle::load(c.pair_planner));
+    pair_world.emplace(ModelBundle::load(c.pair_world));
+    check_pair(*pair_planner, *pair_world, c.pair_planner, c.pair_world);
+  }
+  if (c.stop_threshold) {
+    if (!(*c.stop_threshold > 0.0 && *c.stop_threshold < 1.0))
+      throw UsageError("eval: --stop-threshold " + std::to_string(*c.stop_threshold) + " is not inside (0, 1)");
+    main.stop_threshold = *c.stop_threshold;
+    if (baseline) baseline->stop_threshold = *c.stop_threshold;
+    if (pair_planner) pair_planner->stop_threshold = *c.stop_threshold;
+  }
   struct Dataset {
     std::string name;
     std::vector<dataset::Episode> episodes;
@@ -196,6 +211,12 @@ json evaluate(const EvalConfig& c, const EvalComponents& remote) {
     rc.imagine = false;
     variants.push_back({"direct-policy", &*baseline, rc});
   }
+  if (pair_planner) {
+    RolloutConfig rc;
+    rc.max_steps = c.max_steps;
+    rc.memory = MemoryMode::None;
+    variants.push_back({"separate-pair", &*pair_planner, rc, false, &*pair_world});
+  }
   fs::create_directories(c.out);
   std::ofstream traj_log(fs::path(c.out) / "trajectories.jsonl");
   json metrics = json::object();
@@ -208,14 +229,20 @@ json evaluate(const EvalConfig& c, const EvalComponents& remote) {
     auto cache_for = [&](const ModelBundle& b) -> CodeCache& { return caches.try_emplace(&b, tokenizer_of(b)).first->second; };
     for (const auto& v : variants) {
       if (v.closed_loop && !generator) continue;
-      LocalBackbone local_backbone(*v.bundle->model, v.bundle->vocab, v.bundle->images->tokens_per_image());
+      LocalBackbone local_backbone(*v.bundle->model, v.bundle->vocab, v.bundle->images->tokens_per_image(), v.bundle->stop_threshold);
       LocalMemoryStore local_store(v.bundle->memory);
       const bool is_main = v.bundle == &main;
-      Backbone& backbone = is_main && remote.backbone ? *remote.backbone : local_backbone;
+      std::optional<LocalBackbone> world_backbone;
+      std::optional<PairBackbone> pair_backbone;
+      if (v.world) {
+        world_backbone.emplace(*v.world->model, v.world->vocab, v.world->images->tokens_per_image());
+        pair_backbone.emplace(local_backbone, *world_backbone);
+      }
+      Backbone& backbone = pair_backbone ? *pair_backbone : is_main && remote.backbone ? *remote.backbone : local_backbone;
       MemoryStore& store = is_main && remote.memory ? *remote.memory : local_store;
       CodeCache& codes = cache_for(*v.bundle);
       const RolloutContext ctx{v.bundle->vocab, v.bundle->text, v.bundle->prompt_template};
-      double sr = 0, ate_sum = 0, rpe_t = 0, rpe_r = 0, secs = 0, steps = 0, final_dist = 0, collisions = 0;
+      double sr = 0, ate_sum = 0, rpe_t = 0, rpe_r = 0, secs = 0, steps = 0, final_dist = 0, collisions = 0, stopped = 0;
       std::vector<std::vector<dataset::Pose2>> gt_all, pred_all;
       for (std::size_t i = 0; i < eps.size(); ++i) {
         const auto& e = eps[i];
@@ -258,6 +285,7 @@ json evaluate(const EvalConfig& c, const EvalComponents& remote) {
         const Rpe rp = rpe(pred, gt);
         const double a = ate(pred, gt);
         sr += ok;
+        stopped += r.stopped;
         ate_sum += a;
         rpe_t += rp.translation;
         rpe_r += rp.rotation;
@@ -284,7 +312,7 @@ json evaluate(const EvalConfig& c, const EvalComponents& remote) {
       }
       const double n = static_cast<double>(eps.size());
       metrics[name][v.name] = {{"episodes", eps.size()}, {"sr", sr / n}, {"ate", ate_sum / n}, {"rpe_translation", rpe_t / n},
-                               {"rpe_rotation", rpe_r / n}, {"final_distance", final_dist / n},
+                               {"rpe_rotation", rpe_r / n}, {"final_distance", final_dist / n}, {"stopped", stopped / n},
                                {"seconds_per_step", steps > 0 ? secs / steps : 0}, {"seconds_per_trajectory", secs / n}};
       if (v.closed_loop) metrics[name][v.name]["collisions_per_episode"] = collisions / n;
       std::string safe = v.name;
@@ -292,27 +320,54 @@ json evaluate(const EvalConfig& c, const EvalComponents& remote) {
       std::replace(safe.begin(), safe.end(), '+', '_');
       plot_overlays(fs::path(c.out) / ("trajectories_" + name + "_" + safe + ".png"), gt_all, pred_all, name + " " + v.name);
     }
-    {
-      LocalBackbone local_backbone(*main.model, main.vocab, main.images->tokens_per_image());
+    if (c.image_episodes > 0) {
+      LocalBackbone local_backbone(*main.model, main.vocab, main.images->tokens_per_image(), main.stop_threshold);
       Backbone& backbone = remote.backbone ? *remote.backbone : local_backbone;
       CodeCache& codes = cache_for(main);
       metrics[name]["imagination"] = imagination(main, tokenizer_of(main), backbone, codes, eps, c.image_episodes, fs::path(c.out) / ("imagination_" + name + ".png"));
     }
     std::cerr << "\n";
   }
+  // Every episode of a variant over all datasets, weighted by episode (the split as a whole).
+  if (datasets.size() > 1) {
+    json pooled = json::object();
+    for (auto it = metrics.begin(); it != metrics.end(); ++it)
+      for (auto v = it.value().begin(); v != it.value().end(); ++v) {
+        if (v.key() == "imagination") continue;
+        json& p = pooled[v.key()];
+        if (p.is_null()) p = json::object();
+        const double n = v.value()["episodes"].get<double>();
+        p["episodes"] = p.value("episodes", 0) + static_cast<int>(n);
+        for (const char* k : {"sr", "ate", "rpe_translation", "rpe_rotation", "final_distance", "stopped", "seconds_per_trajectory",
+                              "collisions_per_episode"})
+          if (v.value().contains(k)) p[std::string("sum_") + k] = p.value(std::string("sum_") + k, 0.0) + n * v.value()[k].get<double>();
+      }
+    for (auto v = pooled.begin(); v != pooled.end(); ++v) {
+      json out = {{"episodes", v.value()["episodes"]}};
+      const double n = v.value()["episodes"].get<double>();
+      for (auto f = v.value().begin(); f != v.value().end(); ++f)
+        if (f.key().rfind("sum_", 0) == 0) out[f.key().substr(4)] = n > 0 ? f.value().get<double>() / n : 0.0;
+      v.value() = out;
+    }
+    metrics["pooled"] = pooled;
+  }
   // Markdown table.
   std::ostringstream md;
-  md << "| dataset | variant | episodes | SR | ATE (m) | RPE trans (m) | RPE rot | s / trajectory |\n|---|---|---|---|---|---|---|---|\n";
+  md << "| dataset | variant | episodes | SR | stopped | ATE (m) | RPE trans (m) | RPE rot | final distance (m) | s / trajectory |\n"
+        "|---|---|---|---|---|---|---|---|---|---|\n";
   for (auto it = metrics.begin(); it != metrics.end(); ++it)
     for (auto v = it.value().begin(); v != it.value().end(); ++v) {
       if (v.key() == "imagination") continue;
       const json& m = v.value();
       md << std::fixed << std::setprecision(3) << "| " << it.key() << " | " << v.key() << " | " << m["episodes"].get<int>() << " | "
-         << m["sr"].get<double>() << " | " << m["ate"].get<double>() << " | " << m["rpe_translation"].get<double>() << " | "
-         << m["rpe_rotation"].get<double>() << " | " << m["seconds_per_trajectory"].get<double>() << " |\n";
+         << m["sr"].get<double>() << " | " << m["stopped"].get<double>() << " | " << m["ate"].get<double>() << " | "
+         << m["rpe_translation"].get<double>() << " | " << m["rpe_rotation"].get<double>() << " | " << m["final_distance"].get<double>()
+         << " | " << m["seconds_per_trajectory"].get<double>() << " |\n";
     }
-  md << "\n| dataset | frames | SSIM 1-step | PSNR 1-step | SSIM @5 | PSNR @5 | tokenizer SSIM | tokenizer PSNR |\n|---|---|---|---|---|---|---|---|\n";
+  if (c.image_episodes > 0)
+    md << "\n| dataset | frames | SSIM 1-step | PSNR 1-step | SSIM @5 | PSNR @5 | tokenizer SSIM | tokenizer PSNR |\n|---|---|---|---|---|---|---|---|\n";
   for (auto it = metrics.begin(); it != metrics.end(); ++it) {
+    if (!it.value().contains("imagination")) continue;
     const json& im = it.value()["imagination"];
     md << std::fixed << std::setprecision(3) << "| " << it.key() << " | " << im["frames"].get<int>() << " | " << im["ssim_1"].get<double>()
        << " | " << im["psnr_1"].get<double>() << " | " << (im.contains("ssim_5") ? im["ssim_5"].get<double>() : 0.0) << " | "

@@ -4,6 +4,7 @@
 // reconstruction as the upper bound). Writes metrics.json, trajectories.jsonl, table.md and PNG
 // trajectory overlays.
 #include <functional>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -18,14 +19,19 @@ struct EvalConfig {
   std::vector<std::string> data;
   std::string out;
   std::string baseline;  // optional: a direct-policy model folder (trained with planner_only)
+  // optional: the separate planner + world-model pair (trained with roles planner / world on
+  // the same image tokenizer and data), evaluated as one more variant without memory
+  std::string pair_planner, pair_world;
   std::vector<std::string> memory_modes = {"none", "intra", "intra+cross"};
   int max_steps = 10;
   int max_episodes = 20;        // per dataset (evaluation time)
   int image_episodes = 5;       // per dataset, for the imagination metrics
   double test_fraction = 0.1;   // datasets with a dataset.json (generated) use their test split
+  bool training_split = false;  // ... or their training split (to calibrate decoding settings, never to report)
   std::uint64_t split_seed = 0;
   int threads = 2;
   bool closed_loop = true;      // also execute the last memory variant in the simulator (generated datasets)
+  std::optional<double> stop_threshold;  // overrides the models' decoding.stop_threshold (in-process backbones)
 };
 
 // Components to run the main model's variants through instead of in-process ones (the

@@ -1,5 +1,7 @@
 #include "planner/local_components.h"
 
+#include "worldmodel/error.h"
+
 namespace uniwm::planner {
 
 using namespace worldmodel;
@@ -15,8 +17,18 @@ std::vector<int> LocalBackbone::generate(std::span<const int> prompt, Role role,
   const int extra = role == Role::Action ? vocab_.actions().dims() + 1 : image_tokens_ + 3;
   KvCache cache(transformer_.config(), static_cast<int>(prompt.size()) + extra);
   Sampler sampler(sampling);
-  if (role == Role::Action) return worldmodel::generate(transformer_, cache, prompt, ActionConstraint(vocab_), sampler, memory);
+  if (role == Role::Action) return worldmodel::generate(transformer_, cache, prompt, ActionConstraint(vocab_, stop_threshold_), sampler, memory);
   return worldmodel::generate(transformer_, cache, prompt, ImageConstraint(vocab_, image_tokens_), sampler, memory);
+}
+
+std::vector<LayerKv> PairBackbone::extract(std::span<const int>, Segment, std::span<const int>) {
+  throw Error("the separate planner + world-model pair runs without memory (its K/V would belong to one model only)");
+}
+
+std::vector<int> PairBackbone::generate(std::span<const int> prompt, Role role, const SamplingParams& sampling,
+                                        const AttentionMemory* memory) {
+  if (memory) throw Error("the separate planner + world-model pair runs without memory");
+  return (role == Role::Action ? planner_ : world_).generate(prompt, role, sampling, nullptr);
 }
 
 }  // namespace uniwm::planner

@@ -9,8 +9,9 @@ namespace uniwm::planner {
 
 class LocalBackbone final : public Backbone {
  public:
-  LocalBackbone(const worldmodel::Model& model, const worldmodel::Vocabulary& vocab, int image_tokens)
-      : transformer_(model), vocab_(vocab), image_tokens_(image_tokens) {}
+  // stop_threshold: see worldmodel::ActionConstraint (the model folder's decoding setting).
+  LocalBackbone(const worldmodel::Model& model, const worldmodel::Vocabulary& vocab, int image_tokens, double stop_threshold = 0.5)
+      : transformer_(model), vocab_(vocab), image_tokens_(image_tokens), stop_threshold_(stop_threshold) {}
   std::vector<worldmodel::LayerKv> extract(std::span<const int> prompt, worldmodel::Segment span,
                                            std::span<const int> layers) override;
   std::vector<int> generate(std::span<const int> prompt, Role role, const worldmodel::SamplingParams& sampling,
@@ -20,6 +21,23 @@ class LocalBackbone final : public Backbone {
   worldmodel::Transformer transformer_;
   const worldmodel::Vocabulary& vocab_;
   int image_tokens_;
+  double stop_threshold_;
+};
+
+// The separate planner + world-model pair behind one Backbone: actions from one model, imagined
+// views from the other. Memory K/V would come from the planner and mean nothing to the world
+// model, so the pair runs without memory.
+class PairBackbone final : public Backbone {
+ public:
+  PairBackbone(Backbone& planner, Backbone& world) : planner_(planner), world_(world) {}
+  std::vector<worldmodel::LayerKv> extract(std::span<const int> prompt, worldmodel::Segment span,
+                                           std::span<const int> layers) override;
+  std::vector<int> generate(std::span<const int> prompt, Role role, const worldmodel::SamplingParams& sampling,
+                            const worldmodel::AttentionMemory* memory) override;
+
+ private:
+  Backbone& planner_;
+  Backbone& world_;
 };
 
 class LocalMemoryStore final : public MemoryStore {

@@ -24,6 +24,14 @@ ModelBundle ModelBundle::load(const fs::path& dir) {
     b.prompt_template = worldmodel::parse_prompt_template(j.at("prompt_template").get<std::string>());
     b.memory = memory::MemoryConfig::from_json(j.at("memory"), (dir / "uniwm.json").string());
     b.step_length = j.value("step_length", 1.0);
+    if (j.contains("decoding")) {
+      const auto& d = j.at("decoding");
+      for (auto it = d.begin(); it != d.end(); ++it)
+        if (it.key() != "stop_threshold") throw Error((dir / "uniwm.json").string() + ": unknown field 'decoding." + it.key() + "'");
+      b.stop_threshold = d.value("stop_threshold", 0.5);
+      if (!(b.stop_threshold > 0.0 && b.stop_threshold < 1.0))
+        throw Error((dir / "uniwm.json").string() + ": field 'decoding.stop_threshold' must be inside (0, 1)");
+    }
   } catch (const nlohmann::json::exception& e) {
     throw Error((dir / "uniwm.json").string() + ": " + e.what());
   }
@@ -52,7 +60,8 @@ void ModelBundle::save(const fs::path& dir) const {
   patch->save(dir / "image_tokenizer.safetensors");
   const nlohmann::json j = {{"prompt_template", prompt_template == worldmodel::PromptTemplate::Compact ? "compact" : "paper"},
                             {"memory", memory.to_json()},
-                            {"step_length", step_length}};
+                            {"step_length", step_length},
+                            {"decoding", {{"stop_threshold", stop_threshold}}}};
   worldmodel::write_json_file(dir / "uniwm.json", j);
 }
 

@@ -22,6 +22,9 @@ struct ModelBundle {
   worldmodel::PromptTemplate prompt_template = worldmodel::PromptTemplate::Compact;
   memory::MemoryConfig memory;
   double step_length = 1.0;  // metres per normalised unit of the training data (informative)
+  // Decoding: Stop when its probability against moving exceeds this (uniwm.json
+  // decoding.stop_threshold; 0.5, plain argmax, when absent).
+  double stop_threshold = 0.5;
 
   static ModelBundle load(const std::filesystem::path& dir);
   void save(const std::filesystem::path& dir) const;

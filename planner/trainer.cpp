@@ -2,9 +2,13 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <fstream>
+#include <map>
+#include <numeric>
 #include <random>
 
+#include "planner/sim_views.h"
 #include "worldmodel/atomic_write.h"
 #include "worldmodel/backprop.h"
 #include "worldmodel/json_file.h"
@@ -19,8 +23,8 @@ using namespace worldmodel;
 
 TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
   static const char* const known[] = {"data", "test_fraction", "split_seed", "image_tokenizer", "tokenizer", "model",
-                                      "prompt_template", "text_vocab", "steps", "batch", "optimizer", "loss", "distance",
-                                      "planner_only", "lora", "init_from", "seed", "threads", "out", "checkpoint_every", "memory"};
+                                      "prompt_template", "text_vocab", "steps", "batch", "optimizer", "loss", "augment", "distance",
+                                      "planner_only", "roles", "lora", "init_from", "seed", "threads", "out", "checkpoint_every", "memory"};
   if (!j.is_object()) throw Error(where + ": training config is not a JSON object");
   for (auto it = j.begin(); it != j.end(); ++it)
     if (std::none_of(std::begin(known), std::end(known), [&](const char* k) { return it.key() == k; }))
@@ -62,9 +66,16 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
       c.loss.world = l.value("world", c.loss.world);
       c.loss.label_smoothing = l.value("label_smoothing", c.loss.label_smoothing);
       c.loss.stop_decision = l.value("stop_decision", c.loss.stop_decision);
+      c.loss.stop_vs_move = l.value("stop_vs_move", c.loss.stop_vs_move);
+      for (auto it = l.begin(); it != l.end(); ++it)
+        if (it.key() != "plan" && it.key() != "world" && it.key() != "label_smoothing" && it.key() != "stop_decision" &&
+            it.key() != "stop_vs_move")
+          throw Error(where + ": unknown field 'loss." + it.key() + "'");
     }
+    if (j.contains("augment")) c.augment = Augmentation::from_json(j["augment"], where);
     c.distance = j.value("distance", c.distance);
     c.planner_only = j.value("planner_only", c.planner_only);
+    c.roles = j.value("roles", c.roles);
     if (j.contains("lora") && !j["lora"].is_null()) {
       LoraConfig lc;
       lc.rank = j["lora"].value("rank", lc.rank);
@@ -82,6 +93,9 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
   }
   if (c.data.empty()) throw Error(where + ": field 'data' lists no dataset");
   if (c.steps < 1 || c.batch < 1) throw Error(where + ": 'steps' and 'batch' must be positive");
+  if (c.roles != "both" && c.roles != "planner" && c.roles != "world")
+    throw Error(where + ": field 'roles' must be both, planner or world");
+  if (c.planner_only && c.roles == "world") throw Error(where + ": 'planner_only' (the direct policy) cannot train the world role");
   if (c.distance != "euclidean" && c.distance != "squared") throw Error(where + ": field 'distance' must be euclidean or squared");
   if (c.lora && c.init_from.empty()) throw Error(where + ": LoRA training needs 'init_from' (a base model folder)");
   parse_prompt_template(c.prompt_template);
@@ -98,8 +112,8 @@ json TrainConfig::to_json() const {
             {"optimizer", {{"lr", optimizer.lr}, {"beta1", optimizer.beta1}, {"beta2", optimizer.beta2}, {"eps", optimizer.eps},
                            {"weight_decay", optimizer.weight_decay}, {"clip_norm", optimizer.clip_norm},
                            {"warmup_steps", optimizer.warmup_steps}, {"min_lr_ratio", optimizer.min_lr_ratio}}},
-            {"loss", {{"plan", loss.plan}, {"world", loss.world}, {"label_smoothing", loss.label_smoothing}, {"stop_decision", loss.stop_decision}}},
-            {"distance", distance}, {"planner_only", planner_only}, {"init_from", init_from}, {"seed", seed},
+            {"loss", {{"plan", loss.plan}, {"world", loss.world}, {"label_smoothing", loss.label_smoothing}, {"stop_decision", loss.stop_decision}, {"stop_vs_move", loss.stop_vs_move}}},
+            {"augment", augment.to_json()}, {"distance", distance}, {"planner_only", planner_only}, {"roles", roles}, {"init_from", init_from}, {"seed", seed},
             {"threads", threads}, {"out", out}, {"checkpoint_every", checkpoint_every}, {"memory", memory.to_json()}};
   j["lora"] = lora ? json{{"rank", lora->rank}, {"alpha", lora->alpha}, {"adapt_o_proj", lora->adapt_o_proj}} : json(nullptr);
   return j;
@@ -185,26 +199,113 @@ TrainProgress train(const TrainConfig& c, const std::function<void(const TrainPr
   ParameterSet& trained = lora ? lora->params() : bundle.model->weights();
   write_json_file(out / "train_config.json", c.to_json());
 
-  // Samples: planner and world model, drawn alternately from seeded orders per epoch.
-  std::vector<dataset::PlannerSample> plan;
-  std::vector<dataset::WorldModelSample> world;
+  // Samples: planner and world model, drawn alternately from seeded orders per epoch. The
+  // whole trajectories form one pool; their relabelled sub-segments another, drawn from with
+  // probability augment.subgoal_fraction.
+  std::vector<dataset::PlannerSample> plan, plan_sub;
+  std::vector<dataset::WorldModelSample> world, world_sub;
+  const bool relabel = c.augment.subgoal_fraction > 0.0;
+  const bool plans = c.roles != "world", worlds = c.roles != "planner" && !c.planner_only;
   for (const auto& e : train_eps) {
-    for (const auto& s : dataset::planner_samples(e)) plan.push_back(s);
-    if (!c.planner_only)
+    if (plans)
+      for (const auto& s : dataset::planner_samples(e)) plan.push_back(s);
+    if (worlds)
       for (const auto& s : dataset::world_model_samples(e)) world.push_back(s);
+    if (!relabel) continue;
+    for (const auto& [a, g] : dataset::sub_segments(e)) {
+      if (plans)
+        for (const auto& s : dataset::planner_samples(e, a, g)) plan_sub.push_back(s);
+      if (worlds)
+        for (const auto& s : dataset::world_model_samples(e, a, g)) world_sub.push_back(s);
+    }
   }
   const RowMatrix distance = codebook_distances(bundle.images->codebook(), c.distance == "squared");
+  const auto neighbours = c.augment.perturbs() ? nearest_codes(distance, c.augment.noise_neighbours) : std::vector<std::vector<int>>{};
   CodeCache codes(*bundle.images);
-  auto order = [&](std::size_t n, int epoch, std::uint64_t salt) {
-    std::vector<std::size_t> idx(n);
-    std::iota(idx.begin(), idx.end(), 0);
-    std::mt19937_64 rng(c.seed * 0x9E3779B97F4A7C15ull + static_cast<std::uint64_t>(epoch) * 7919 + salt);
-    std::shuffle(idx.begin(), idx.end(), rng);
-    return idx;
+  struct CachedOrder {
+    std::size_t n = 0;
+    int epoch = -1;
+    std::vector<std::size_t> idx;
   };
+  std::map<std::uint64_t, CachedOrder> orders;  // one permutation per salt, rebuilt per epoch
   auto pick = [&](std::size_t n, long k, std::uint64_t salt) {  // the k-th draw over repeated epochs
     const int epoch = static_cast<int>(k / static_cast<long>(n));
-    return order(n, epoch, salt)[static_cast<std::size_t>(k % static_cast<long>(n))];
+    CachedOrder& o = orders[salt];
+    if (o.n != n || o.epoch != epoch) {
+      o.n = n;
+      o.epoch = epoch;
+      o.idx.resize(n);
+      std::iota(o.idx.begin(), o.idx.end(), 0);
+      std::mt19937_64 rng(c.seed * 0x9E3779B97F4A7C15ull + static_cast<std::uint64_t>(epoch) * 7919 + salt);
+      std::shuffle(o.idx.begin(), o.idx.end(), rng);
+    }
+    return o.idx[static_cast<std::size_t>(k % static_cast<long>(n))];
+  };
+  // Per-draw randomness (pool choice, code noise) from the seed and the draw index alone, so a
+  // resumed run draws exactly what the uninterrupted one would have.
+  auto draw_rng = [&](long k, std::uint64_t salt) {
+    return std::mt19937_64(c.seed * 0xD1B54A32D192ED03ull + static_cast<std::uint64_t>(k) * 0x9E3779B97F4A7C15ull + salt);
+  };
+  auto from_sub_pool = [&](long k, std::uint64_t salt, bool pool_empty) {
+    if (!relabel || pool_empty) return false;
+    auto rng = draw_rng(k, salt);
+    return std::uniform_real_distribution<double>(0.0, 1.0)(rng) < c.augment.subgoal_fraction;
+  };
+  auto current_override = [&](const dataset::Episode& e, int current, int start, long k, std::uint64_t salt) {
+    CurrentOverride o;
+    if (!c.augment.perturbs() || current == start) return o;  // the start view is always real
+    o.codes = codes.codes(e.frames.at(current));
+    auto rng = draw_rng(k, salt);
+    perturb_codes(o.codes, neighbours, c.augment.current_code_noise, rng);
+    return o;
+  };
+  // Pose perturbation: the current view from a pose off the recorded one, and the move from
+  // there to the next recorded pose as the target (Stop stays Stop: the offset is inside the
+  // success radius). Nothing when the draw does not perturb or the offset pose is not free.
+  SimViews views(c.data);
+  auto off_path_view = [&](dataset::PlannerSample& s, long d) -> std::optional<CurrentOverride> {
+    const dataset::Episode& e = *s.episode;
+    if (!(c.augment.pose_perturbation > 0.0) || s.current == s.start || !views.covers(e)) return std::nullopt;
+    auto rng = draw_rng(d, 41);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    if (!(u(rng) < c.augment.pose_perturbation)) return std::nullopt;
+    const double r = c.augment.perturb_position * std::sqrt(u(rng)), angle = 2.0 * M_PI * u(rng);
+    const double turn = c.augment.perturb_yaw * (2.0 * u(rng) - 1.0);
+    const dataset::Pose2& p = e.poses[static_cast<std::size_t>(s.current)];
+    const double L = e.step_length;
+    const sim::CameraPose from{p.x * L, p.y * L, p.yaw};
+    const sim::CameraPose to{from.x + r * std::cos(angle), from.y + r * std::sin(angle), dataset::wrap_angle(p.yaw + turn)};
+    const std::optional<cv::Mat> view = views.render(e, from, to);
+    if (!view) return std::nullopt;
+    CurrentOverride o{bundle.images->encode(*view)};
+    if (c.augment.perturbs()) perturb_codes(o.codes, neighbours, c.augment.current_code_noise, rng);
+    if (!s.stop) s.action = dataset::relative_action({to.x / L, to.y / L, to.yaw}, e.poses[static_cast<std::size_t>(s.current) + 1]);
+    return o;
+  };
+  auto next_sequence = [&](long k, bool use_world) {
+    if (use_world) {
+      const long d = plan.empty() ? k : k / 2;
+      const bool sub = from_sub_pool(d, 12, world_sub.empty());
+      const auto& pool = sub ? world_sub : world;
+      const auto& s = pool[pick(pool.size(), d, sub ? 22 : 2)];
+      return world_sequence(bundle, codes, s, distance, c.loss, current_override(*s.episode, s.current, s.start, d, 32));
+    }
+    const long d = world.empty() ? k : k / 2;
+    const bool sub = from_sub_pool(d, 11, plan_sub.empty());
+    const auto& pool = sub ? plan_sub : plan;
+    dataset::PlannerSample s = pool[pick(pool.size(), d, sub ? 21 : 1)];
+    if (c.augment.stop_contrast > 0.0) {
+      auto rng = draw_rng(d, 61);
+      std::uniform_real_distribution<double> u(0.0, 1.0);
+      if (u(rng) < c.augment.stop_contrast) {
+        s.stop = u(rng) < 0.5;
+        s.current = s.stop ? s.goal : s.goal - 1;
+        s.action = s.stop ? Eigen::Vector3d::Zero() : s.episode->actions[static_cast<std::size_t>(s.goal - 1)];
+      }
+    }
+    if (c.planner_only) return planner_sequence(bundle, codes, s, c.loss, true);
+    if (std::optional<CurrentOverride> off = off_path_view(s, d)) return planner_sequence(bundle, codes, s, c.loss, false, *off);
+    return planner_sequence(bundle, codes, s, c.loss, false, current_override(*s.episode, s.current, s.start, d, 31));
   };
 
   ParameterSet grads = trained.zeros_like();
@@ -218,10 +319,8 @@ TrainProgress train(const TrainConfig& c, const std::function<void(const TrainPr
     int plan_n = 0, world_n = 0;
     for (int b = 0; b < c.batch; ++b) {
       const long k = static_cast<long>(step) * c.batch + b;
-      const bool use_world = !world.empty() && (b % 2 == 1);
-      const TrainingSequence seq = use_world ? world_sequence(bundle, codes, world[pick(world.size(), k / 2, 2)], distance, c.loss)
-                                             : planner_sequence(bundle, codes, plan[pick(plan.size(), world.empty() ? k : k / 2, 1)],
-                                                                c.loss, c.planner_only);
+      const bool use_world = plan.empty() || (!world.empty() && b % 2 == 1);
+      const TrainingSequence seq = next_sequence(k, use_world);
       const auto v = forward_backward(*bundle.model, lora ? &*lora : nullptr, seq.tokens, seq.loss,
                                       lora ? Gradients{nullptr, &grads} : Gradients{&grads, nullptr});
       (use_world ? world_loss : plan_loss) += v.total;

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "planner/augmentation.h"
 #include "planner/training_sequences.h"
 #include "worldmodel/lora.h"
 #include "worldmodel/optimizer.h"
@@ -29,8 +30,13 @@ struct TrainConfig {
   int batch = 8;                         // sequences per optimizer step, half planner and half world model
   worldmodel::AdamWConfig optimizer;
   LossWeights loss;
+  Augmentation augment;                  // goal relabelling and current-observation noise (off by default)
   std::string distance = "euclidean";    // or "squared" (the paper's Eq. 6)
   bool planner_only = false;             // the direct-policy baseline: no imagination
+  // Which samples train this model: "both" (UniWM, interleaved), or one role alone for the
+  // separate planner + world-model pair ("planner": planner samples with the real current
+  // observation; "world": world-model samples only).
+  std::string roles = "both";
   std::optional<worldmodel::LoraConfig> lora;
   std::string init_from;                 // a model folder to start from (LoRA or fine-tuning)
   std::uint64_t seed = 0;

@@ -23,11 +23,14 @@ PromptInputs prompt_inputs(CodeCache& codes, const dataset::Episode& e, int star
 }
 
 TrainingSequence planner_sequence(const ModelBundle& m, CodeCache& codes, const dataset::PlannerSample& s, const LossWeights& w,
-                                  bool direct_policy) {
-  const PromptInputs in = prompt_inputs(codes, *s.episode, s.start, s.goal, direct_policy ? s.start : s.current);
+                                  bool direct_policy, const CurrentOverride& current) {
+  PromptInputs in = prompt_inputs(codes, *s.episode, s.start, s.goal, direct_policy ? s.start : s.current);
+  if (!current.codes.empty()) in.current = current.codes;
   TrainingSequence seq;
   seq.tokens = action_prompt(m.vocab, m.text, m.prompt_template, in).tokens;
   const int first = static_cast<int>(seq.tokens.size()) - 1;  // logits here predict the first target
+  if (w.stop_vs_move > 0)
+    seq.loss.decisions.push_back({Segment{m.vocab.stop(), 1}, m.vocab.action_dim(0), {{first, s.stop, 1.0f}}, w.plan * w.stop_vs_move});
   if (s.stop) {
     seq.tokens.push_back(m.vocab.stop());
     seq.loss.cross_entropy.push_back({{{first, m.vocab.stop(), 1.0f}}, w.plan, w.label_smoothing});
@@ -49,8 +52,9 @@ TrainingSequence planner_sequence(const ModelBundle& m, CodeCache& codes, const 
 }
 
 TrainingSequence world_sequence(const ModelBundle& m, CodeCache& codes, const dataset::WorldModelSample& s,
-                                const RowMatrix& distance, const LossWeights& w) {
-  const PromptInputs in = prompt_inputs(codes, *s.episode, s.start, s.goal, s.current);
+                                const RowMatrix& distance, const LossWeights& w, const CurrentOverride& current) {
+  PromptInputs in = prompt_inputs(codes, *s.episode, s.start, s.goal, s.current);
+  if (!current.codes.empty()) in.current = current.codes;
   const auto bins = m.vocab.actions().encode(std::vector<double>(s.action.data(), s.action.data() + s.action.size()));
   TrainingSequence seq;
   seq.planner = false;

@@ -32,6 +32,9 @@ struct LossWeights {
   // Weight of the full-vocabulary cross-entropy on the first action token of move samples,
   // which decides Stop against moving (0: the paper's L_plan only).
   float stop_decision = 1.0f;
+  // Weight of the binary Stop-versus-move decision (Stop's share of the mass of Stop and the
+  // first dimension's bins, what the decoder compares) on every planner sample (0: off).
+  float stop_vs_move = 0.0f;
 };
 
 struct TrainingSequence {
@@ -42,10 +45,16 @@ struct TrainingSequence {
 
 worldmodel::PromptInputs prompt_inputs(CodeCache& codes, const dataset::Episode& e, int start, int goal, int current);
 
+// Codes of the current observation to use instead of the real frame's (see augmentation.h);
+// empty: the real frame.
+struct CurrentOverride {
+  std::vector<int> codes;
+};
+
 // direct_policy: the baseline without imagination, whose current observation stays the start.
 TrainingSequence planner_sequence(const ModelBundle& m, CodeCache& codes, const dataset::PlannerSample& s,
-                                  const LossWeights& w, bool direct_policy = false);
+                                  const LossWeights& w, bool direct_policy = false, const CurrentOverride& current = {});
 TrainingSequence world_sequence(const ModelBundle& m, CodeCache& codes, const dataset::WorldModelSample& s,
-                                const worldmodel::RowMatrix& distance, const LossWeights& w);
+                                const worldmodel::RowMatrix& distance, const LossWeights& w, const CurrentOverride& current = {});
 
 }  // namespace uniwm::planner

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <map>
 #include <numeric>
@@ -23,11 +24,38 @@ bool AllowedIds::grouped() const {
   return false;
 }
 
+AllowedIds& AllowedIds::weigh_group(int group, double weight) {
+  if (!(weight >= 0.0) || !std::isfinite(weight)) throw Error("allowed ids: group weight must be finite and not negative");
+  for (auto& [g, w] : group_weights_)
+    if (g == group) {
+      w = weight;
+      return *this;
+    }
+  group_weights_.emplace_back(group, weight);
+  return *this;
+}
+
+double AllowedIds::group_weight(int group) const {
+  for (const auto& [g, w] : group_weights_)
+    if (g == group) return w;
+  return 1.0;
+}
+
+ActionConstraint::ActionConstraint(const Vocabulary& vocab, double stop_threshold) : vocab_(vocab) {
+  if (!(stop_threshold > 0.0 && stop_threshold < 1.0))
+    throw Error("stop threshold " + std::to_string(stop_threshold) + " is not inside (0, 1)");
+  // Stop wins when w * m_stop > m_move, i.e. when m_stop / (m_stop + m_move) > threshold.
+  stop_weight_ = (1.0 - stop_threshold) / stop_threshold;
+}
+
 AllowedIds ActionConstraint::allowed(std::span<const int> generated) const {
   AllowedIds a;
   const int i = static_cast<int>(generated.size());
   a.add(vocab_.action_dim(i), 0);
-  if (i == 0) a.add(vocab_.stop(), 1);  // Stop against the total mass of the first dimension's bins
+  if (i == 0) {
+    a.add(vocab_.stop(), 1);  // Stop against the total mass of the first dimension's bins
+    if (stop_weight_ != 1.0) a.weigh_group(1, stop_weight_);
+  }
   return a;
 }
 
@@ -69,8 +97,11 @@ int Sampler::sample(std::span<const float> logits, const AllowedIds& allowed) {
         if (id >= 0 && id < static_cast<int>(logits.size())) {
           const double p = std::exp((logits[id] - mx) / std::max(params_.temperature, 1.0f));
           mass[allowed.groups()[r]] += p;
-          total += p;
         }
+    for (auto& [g, m] : mass) {
+      m *= allowed.group_weight(g);
+      total += m;
+    }
     int chosen = mass.begin()->first;
     if (params_.temperature <= 0.0f) {
       for (const auto& [g, m] : mass)

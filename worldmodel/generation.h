@@ -30,6 +30,10 @@ class AllowedIds {
     return *this;
   }
   AllowedIds& add(int id, int group = 0) { return add(Segment{id, 1}, group); }
+  // Multiplies a group's probability mass before the group is decided (1 by default): a
+  // decision threshold for two groups, e.g. Stop only when its share is above a given value.
+  AllowedIds& weigh_group(int group, double weight);
+  double group_weight(int group) const;
   bool unrestricted() const { return ranges_.empty(); }
   bool allows(int id) const;
   bool grouped() const;
@@ -39,6 +43,7 @@ class AllowedIds {
  private:
   std::vector<Segment> ranges_;
   std::vector<int> groups_;
+  std::vector<std::pair<int, double>> group_weights_;
 };
 
 // Which ids each generated position admits, and when the output is complete.
@@ -52,12 +57,15 @@ class DecodingConstraint {
 // The action substep: one bin token of each dimension in order, or Stop as the first token.
 class ActionConstraint final : public DecodingConstraint {
  public:
-  explicit ActionConstraint(const Vocabulary& vocab) : vocab_(vocab) {}
+  // stop_threshold: Stop is chosen when its probability against the total of the first
+  // dimension's bins exceeds this (0.5: the more likely of the two, i.e. plain argmax).
+  explicit ActionConstraint(const Vocabulary& vocab, double stop_threshold = 0.5);
   AllowedIds allowed(std::span<const int> generated) const override;
   bool done(std::span<const int> generated) const override;
 
  private:
   const Vocabulary& vocab_;
+  double stop_weight_;
 };
 
 // The image substep: begin-of-image, exactly n image codes, end-of-image.

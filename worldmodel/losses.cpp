@@ -1,5 +1,6 @@
 #include "worldmodel/losses.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "worldmodel/error.h"
@@ -73,6 +74,46 @@ LossValues compute_losses(const RowMatrix& logits, const LossSpec& spec, RowMatr
     }
     v = ws > 0 ? v / ws : 0.0;
     out.restricted.push_back(v);
+    out.total += term.scale * v;
+  }
+  for (const auto& term : spec.decisions) {
+    for (Segment g : {term.first, term.second})
+      if (g.size <= 0 || g.offset < 0 || g.offset + g.size > logits.cols()) throw Error("group decision: id group outside the vocabulary");
+    if (term.first.offset < term.second.offset + term.second.size && term.second.offset < term.first.offset + term.first.size)
+      throw Error("group decision: the two id groups overlap");
+    double ws = 0.0;
+    for (const auto& t : term.targets) ws += t.weight;
+    double v = 0.0;
+    for (const auto& t : term.targets) {
+      if (t.position < 0 || t.position >= logits.rows())
+        throw Error("group decision: target position " + std::to_string(t.position) + " outside the " + std::to_string(logits.rows()) +
+                    " logits rows");
+      const auto z = logits.row(t.position);
+      double mx = -1e300;
+      for (Segment g : {term.first, term.second}) mx = std::max(mx, static_cast<double>(z.segment(g.offset, g.size).maxCoeff()));
+      auto mass = [&](Segment g) {
+        double m = 0.0;
+        for (int j = 0; j < g.size; ++j) m += std::exp(z[g.offset + j] - mx);
+        return m;
+      };
+      const double m1 = mass(term.first), m2 = mass(term.second), total = m1 + m2;
+      const Segment chosen = t.first ? term.first : term.second;
+      const double m_chosen = t.first ? m1 : m2;
+      v += t.weight * (std::log(total) - std::log(m_chosen));
+      if (dlogits && ws > 0) {
+        // d/dz_i [log total - log m_chosen] = p_i / total - [i in chosen] p_i / m_chosen
+        const double g = term.scale * t.weight / ws;
+        for (Segment s : {term.first, term.second})
+          for (int j = 0; j < s.size; ++j) {
+            const int id = s.offset + j;
+            const double p = std::exp(z[id] - mx);
+            const double own = (s.offset == chosen.offset) ? p / m_chosen : 0.0;
+            (*dlogits)(t.position, id) += static_cast<float>(g * (p / total - own));
+          }
+      }
+    }
+    v = ws > 0 ? v / ws : 0.0;
+    out.decisions.push_back(v);
     out.total += term.scale * v;
   }
   for (const auto& term : spec.codebook) {

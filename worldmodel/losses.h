@@ -37,15 +37,31 @@ struct CodebookDistanceTerm {
   float scale = 1.0f;
 };
 
+// A two-way decision between two disjoint id groups at a position: -log of the chosen
+// group's share of their joint probability mass. That is the decision the grouped decoder
+// makes between Stop (one id) and moving (all of the first dimension's bins), learnt without
+// the bin-identity entropy a full cross-entropy on the first token carries.
+struct GroupDecisionTerm {
+  Segment first, second;  // disjoint
+  struct Target {
+    int position = 0;
+    bool first = true;  // the target is the first group
+    float weight = 1.0f;
+  };
+  std::vector<Target> targets;
+  float scale = 1.0f;
+};
+
 struct LossSpec {
   std::vector<CrossEntropyTerm> cross_entropy;
   std::vector<RestrictedCrossEntropyTerm> restricted;
   std::vector<CodebookDistanceTerm> codebook;
+  std::vector<GroupDecisionTerm> decisions;
 };
 
 struct LossValues {
   double total = 0.0;
-  std::vector<double> cross_entropy, restricted, codebook;  // each term's weighted mean
+  std::vector<double> cross_entropy, restricted, codebook, decisions;  // each term's weighted mean
 };
 
 // Each term is the weighted mean over its targets, times its scale; total is their sum.

@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -234,6 +235,46 @@ TEST(Preprocess, BackwardStepsSplitAndShortStretchesDrop) {
   const auto world = world_model_samples(eps[0]);
   ASSERT_EQ(world.size(), 4u);
   EXPECT_EQ(world[3].next, 4);
+}
+
+TEST(Preprocess, SubSegmentSamplesRelabelTheGoal) {
+  Trajectory t;
+  t.name = "seg";
+  t.position = Eigen::MatrixXd::Zero(5, 2);
+  t.yaw = Eigen::VectorXd::Zero(5);
+  for (int i = 0; i < 5; ++i) {
+    t.position(i, 0) = 0.5 * i;
+    t.frame_files.push_back(std::to_string(i) + ".jpg");
+  }
+  const auto eps = preprocess(t, "x", 0.5);
+  ASSERT_EQ(eps.size(), 1u);
+  const auto segments = sub_segments(eps[0]);
+  ASSERT_EQ(segments.size(), 9u);  // 4 * 5 / 2 pairs, less the whole episode (0, 4)
+  EXPECT_EQ(segments.front(), std::make_pair(0, 1));
+  EXPECT_EQ(segments.back(), std::make_pair(3, 4));
+  EXPECT_EQ(std::count(segments.begin(), segments.end(), std::make_pair(0, 4)), 0);
+  const auto planner = planner_samples(eps[0], 1, 3);
+  ASSERT_EQ(planner.size(), 3u);
+  for (const auto& s : planner) {
+    EXPECT_EQ(s.start, 1);
+    EXPECT_EQ(s.goal, 3);
+  }
+  EXPECT_EQ(planner[0].current, 1);
+  EXPECT_FALSE(planner[1].stop);
+  EXPECT_NEAR(planner[1].action[0], 1.0, 1e-12);
+  EXPECT_TRUE(planner[2].stop);
+  const auto world = world_model_samples(eps[0], 2, 4);
+  ASSERT_EQ(world.size(), 2u);
+  EXPECT_EQ(world[0].start, 2);
+  EXPECT_EQ(world[1].next, 4);
+  try {
+    planner_samples(eps[0], 3, 5);
+    FAIL() << "a segment past the last pose was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("seg"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("3..5"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(world_model_samples(eps[0], 2, 2), Error);
 }
 
 TEST(Preprocess, SplitIsSeededAndStable) {

@@ -88,6 +88,8 @@ class RolloutTest : public ::testing::Test {
   static ModelBundle* bundle_;
 };
 test::TempDir* RolloutTest::dir_ = nullptr;
+
+bool same_bytes_of(const std::filesystem::path& a, const std::filesystem::path& b) { return test::read_bytes(a) == test::read_bytes(b); }
 ModelBundle* RolloutTest::bundle_ = nullptr;
 
 TEST_F(RolloutTest, FollowsAlgorithmOneStepForStep) {
@@ -187,6 +189,104 @@ TEST_F(RolloutTest, EvaluationWritesEveryReport) {
   c.model = (dir_->path() / "m").string();
   c.data = {(dir_->path() / "nowhere").string()};
   EXPECT_THROW_WITH(evaluate(c), Error, "not a dataset folder");
+}
+
+// Two datasets without imagination metrics: pooled rows, no imagination table; the stop
+// threshold override reaches the decoder (near 0: every episode stops at once; near 1: none).
+TEST_F(RolloutTest, EvaluationPoolsDatasetsAndHonoursTheStopThreshold) {
+  std::filesystem::create_directory_symlink(dir_->path() / "campus", dir_->path() / "campus2");
+  EvalConfig c;
+  c.model = (dir_->path() / "m").string();
+  c.data = {(dir_->path() / "campus").string(), (dir_->path() / "campus2").string()};
+  c.out = (dir_->path() / "eval-pooled").string();
+  c.memory_modes = {"none"};
+  c.max_steps = 2;
+  c.max_episodes = 2;
+  c.image_episodes = 0;
+  c.closed_loop = false;
+  c.test_fraction = 1.0;
+  c.threads = 1;
+  for (double threshold : {1e-6, 1.0 - 1e-6}) {
+    c.stop_threshold = threshold;
+    const auto m = evaluate(c);
+    EXPECT_FALSE(m["campus"].contains("imagination"));
+    ASSERT_TRUE(m.contains("pooled"));
+    EXPECT_EQ(m["pooled"]["uniwm/none"]["episodes"], 4);
+    EXPECT_DOUBLE_EQ(m["pooled"]["uniwm/none"]["stopped"].get<double>(), threshold < 0.5 ? 1.0 : 0.0);
+    EXPECT_DOUBLE_EQ(m["campus"]["uniwm/none"]["stopped"].get<double>(), threshold < 0.5 ? 1.0 : 0.0);
+    const double mean_sr = (m["campus"]["uniwm/none"]["sr"].get<double>() + m["campus2"]["uniwm/none"]["sr"].get<double>()) / 2;
+    EXPECT_DOUBLE_EQ(m["pooled"]["uniwm/none"]["sr"].get<double>(), mean_sr);
+    const std::string table = test::read_bytes(dir_->path() / "eval-pooled" / "table.md");
+    EXPECT_EQ(table.find("SSIM"), std::string::npos) << table;
+    EXPECT_NE(table.find("| pooled | uniwm/none | 4 |"), std::string::npos) << table;
+  }
+  // Every trajectory is in the test split here, so the training split holds none.
+  c.training_split = true;
+  EXPECT_THROW_WITH(evaluate(c), Error, "no usable trajectory to evaluate");
+  c.training_split = false;
+  c.stop_threshold = 1.5;
+  EXPECT_THROW_WITH(evaluate(c), UsageError, "--stop-threshold");
+}
+
+// The separate planner + world-model pair: each role goes to its own model, memory is refused,
+// and the evaluation runs it as one more variant; a pair that does not share tokens is refused.
+TEST_F(RolloutTest, SeparatePairRoutesRolesAndIsEvaluated) {
+  auto pair_config = [&](const std::string& out, const std::string& roles) {
+    return nlohmann::json{{"data", {(dir_->path() / "campus").string()}},
+                          {"out", (dir_->path() / out).string()},
+                          {"image_tokenizer", (dir_->path() / "m" / "image_tokenizer.safetensors").string()},
+                          {"model", {{"hidden_size", 32}, {"intermediate_size", 48}, {"num_hidden_layers", 2}, {"num_attention_heads", 2}}},
+                          {"roles", roles}, {"steps", 2}, {"batch", 2}, {"threads", 1}};
+  };
+  train(TrainConfig::from_json(pair_config("pair-planner", "planner"), "p"));
+  train(TrainConfig::from_json(pair_config("pair-world", "world"), "w"));
+  EXPECT_THROW_WITH(TrainConfig::from_json(pair_config("x", "neither"), "cfg.json"), Error, "field 'roles'");
+  const ModelBundle planner = ModelBundle::load(dir_->path() / "pair-planner");
+  const ModelBundle world = ModelBundle::load(dir_->path() / "pair-world");
+  EXPECT_FALSE(same_bytes_of(dir_->path() / "pair-planner" / "model.safetensors", dir_->path() / "pair-world" / "model.safetensors"));
+  LocalBackbone p(*planner.model, planner.vocab, planner.images->tokens_per_image());
+  LocalBackbone w(*world.model, world.vocab, world.images->tokens_per_image());
+  Recorder planner_calls, world_calls;
+  RecordingBackbone rp(p, planner_calls), rw(w, world_calls);
+  PairBackbone pair(rp, rw);
+  LocalMemoryStore store(planner.memory);
+  CodeCache codes(*planner.images);
+  RolloutConfig rc;
+  rc.max_steps = 2;
+  rc.memory = MemoryMode::None;
+  const RolloutResult r = rollout({planner.vocab, planner.text, planner.prompt_template}, pair, store, inputs(codes), rc);
+  for (const auto& c : planner_calls.calls) EXPECT_EQ(c, "action");
+  for (const auto& c : world_calls.calls) EXPECT_EQ(c, "image");
+  EXPECT_EQ(planner_calls.calls.size(), r.steps.size());
+  EXPECT_EQ(world_calls.calls.size(), r.steps.size() - (r.stopped ? 1 : 0));
+  EXPECT_THROW_WITH(pair.extract(std::vector<int>{1, 2}, {0, 1}, std::vector<int>{0}), Error, "without memory");
+
+  EvalConfig c;
+  c.model = (dir_->path() / "m").string();
+  c.data = {(dir_->path() / "campus").string()};
+  c.out = (dir_->path() / "eval-pair").string();
+  c.memory_modes = {"none"};
+  c.pair_planner = (dir_->path() / "pair-planner").string();
+  c.pair_world = (dir_->path() / "pair-world").string();
+  c.max_steps = 2;
+  c.max_episodes = 1;
+  c.image_episodes = 0;
+  c.closed_loop = false;
+  c.test_fraction = 1.0;
+  c.threads = 1;
+  const auto m = evaluate(c);
+  ASSERT_TRUE(m["campus"].contains("separate-pair"));
+  EXPECT_EQ(m["campus"]["separate-pair"]["episodes"], 1);
+  // The fixture model has its own 16-code tokenizer; the pair's world model shares it, but a
+  // model with another codebook does not.
+  auto other = pair_config("other-world", "world");
+  other.erase("image_tokenizer");
+  other["tokenizer"] = {{"codebook_size", 8}, {"kmeans_iterations", 2}};
+  train(TrainConfig::from_json(other, "o"));
+  c.pair_world = (dir_->path() / "other-world").string();
+  EXPECT_THROW_WITH(evaluate(c), Error, "separate pair");
+  c.pair_world.clear();
+  EXPECT_THROW_WITH(evaluate(c), UsageError, "both a planner and a world model");
 }
 
 }  // namespace

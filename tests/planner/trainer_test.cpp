@@ -2,8 +2,15 @@
 
 #include <gtest/gtest.h>
 
+#include <fstream>
+
 #include "../test_util.h"
 #include "planner/action_prompt.h"
+#include "planner/sim_views.h"
+#include "planner/stop_probe.h"
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include "sim/generator.h"
 #include "worldmodel/error.h"
 
@@ -112,12 +119,192 @@ TEST_F(TrainerTest, PromptsHaveThePaperOrderAndTheCurrentSpan) {
   EXPECT_EQ(m.vocab.action_bin(seq.tokens.back()).dim, 2);
   const auto stop = planner_sequence(m, codes, dataset::planner_samples(eps[0]).back(), LossWeights{});
   EXPECT_EQ(stop.tokens.back(), m.vocab.stop());
+  EXPECT_TRUE(stop.loss.decisions.empty());
+  // The binary Stop-versus-move decision, at the first target position, on both kinds.
+  LossWeights binary;
+  binary.stop_vs_move = 4.0f;
+  for (const auto& s : {dataset::planner_samples(eps[0])[1], dataset::planner_samples(eps[0]).back()}) {
+    const auto q = planner_sequence(m, codes, s, binary);
+    ASSERT_EQ(q.loss.decisions.size(), 1u);
+    const auto& d = q.loss.decisions[0];
+    EXPECT_EQ(d.first.offset, m.vocab.stop());
+    EXPECT_EQ(d.second.offset, m.vocab.action_dim(0).offset);
+    ASSERT_EQ(d.targets.size(), 1u);
+    EXPECT_EQ(d.targets[0].first, s.stop);
+    EXPECT_EQ(d.targets[0].position, static_cast<int>(q.tokens.size()) - (s.stop ? 2 : 4));
+    EXPECT_FLOAT_EQ(d.scale, 4.0f);
+  }
+}
+
+TEST_F(TrainerTest, AugmentedTrainingIsDeterministicResumableAndDiffersFromPlain) {
+  auto augmented = [&](const std::string& out) {
+    auto c = config(out, 4);
+    c["augment"] = {{"subgoal_fraction", 0.6}, {"current_code_noise", 0.5}, {"noise_neighbours", 3}, {"stop_contrast", 0.5}};
+    c["loss"] = {{"stop_vs_move", 2.0}};
+    return c;
+  };
+  train(TrainConfig::from_json(augmented("aug1"), "aug1"));
+  struct Killed {};
+  EXPECT_THROW(train(TrainConfig::from_json(augmented("aug2"), "aug2"),
+                     [](const TrainProgress& p) {
+                       if (p.step == 3) throw Killed{};
+                     }),
+               Killed);
+  train(TrainConfig::from_json(augmented("aug2"), "aug2"));
+  EXPECT_TRUE(same_bytes(dir_->path() / "aug1" / "model.safetensors", dir_->path() / "aug2" / "model.safetensors"));
+  train(TrainConfig::from_json(config("plain", 4), "plain"));
+  EXPECT_FALSE(same_bytes(dir_->path() / "aug1" / "model.safetensors", dir_->path() / "plain" / "model.safetensors"));
+  const auto saved = nlohmann::json::parse(test::read_bytes(dir_->path() / "aug1" / "train_config.json"));
+  EXPECT_DOUBLE_EQ(saved.at("augment").at("subgoal_fraction").get<double>(), 0.6);
+  EXPECT_EQ(saved.at("augment").at("noise_neighbours").get<int>(), 3);
+  EXPECT_DOUBLE_EQ(saved.at("augment").at("stop_contrast").get<double>(), 0.5);
+  EXPECT_DOUBLE_EQ(saved.at("loss").at("stop_vs_move").get<double>(), 2.0);
+}
+
+TEST_F(TrainerTest, CurrentOverrideReplacesOnlyTheCurrentObservation) {
+  train(TrainConfig::from_json(config("ov", 1), "ov"));
+  const ModelBundle m = ModelBundle::load(dir_->path() / "ov");
+  const auto eps = dataset::load_episodes(dir_->path() / "park");
+  CodeCache codes(*m.images);
+  const auto sample = dataset::planner_samples(eps[0], 1, 3)[1];
+  const auto plain = planner_sequence(m, codes, sample, LossWeights{});
+  CurrentOverride o{codes.codes(eps[0].frames[2])};
+  for (int& c : o.codes) c = (c + 1) % 32;
+  const auto changed = planner_sequence(m, codes, sample, LossWeights{}, false, o);
+  ASSERT_EQ(plain.tokens.size(), changed.tokens.size());
+  const auto span = action_prompt(m.vocab, m.text, m.prompt_template, prompt_inputs(codes, eps[0], 1, 3, 2)).current_span;
+  for (std::size_t i = 0; i < plain.tokens.size(); ++i) {
+    const bool in_current = static_cast<int>(i) >= span.offset && static_cast<int>(i) < span.offset + span.size;
+    if (in_current) EXPECT_EQ(m.vocab.image_code(changed.tokens[i]), o.codes[i - span.offset]);
+    else EXPECT_EQ(plain.tokens[i], changed.tokens[i]) << "position " << i;
+  }
+}
+
+TEST_F(TrainerTest, StopThresholdIsAModelDecodingSetting) {
+  train(TrainConfig::from_json(config("thr", 1), "thr"));
+  const fs::path dir = dir_->path() / "thr";
+  EXPECT_DOUBLE_EQ(ModelBundle::load(dir).stop_threshold, 0.5);
+  auto settings = nlohmann::json::parse(test::read_bytes(dir / "uniwm.json"));
+  auto write = [&](const nlohmann::json& j) { std::ofstream(dir / "uniwm.json") << j.dump(); };
+  settings["decoding"] = {{"stop_threshold", 0.3}};
+  write(settings);
+  ModelBundle m = ModelBundle::load(dir);
+  EXPECT_DOUBLE_EQ(m.stop_threshold, 0.3);
+  m.save(dir_->path() / "thr2");
+  EXPECT_DOUBLE_EQ(ModelBundle::load(dir_->path() / "thr2").stop_threshold, 0.3);
+  settings["decoding"] = {{"stop_threshold", 1.5}};
+  write(settings);
+  EXPECT_THROW_WITH(ModelBundle::load(dir), Error, "decoding.stop_threshold");
+  settings["decoding"] = {{"stop_treshold", 0.3}};
+  write(settings);
+  EXPECT_THROW_WITH(ModelBundle::load(dir), Error, "unknown field 'decoding.stop_treshold'");
+  settings.erase("decoding");  // folders written before the setting existed
+  write(settings);
+  EXPECT_DOUBLE_EQ(ModelBundle::load(dir).stop_threshold, 0.5);
+}
+
+// The simulator views a perturbation renders come from the trajectory's own world: from the
+// recorded pose they are the recorded frame, pixel for pixel.
+TEST_F(TrainerTest, SimViewsRenderTheRecordedFrameAtTheRecordedPose) {
+  SimViews views({(dir_->path() / "park").string(), (dir_->path() / "nothing").string()});
+  const auto eps = dataset::load_episodes(dir_->path() / "park");
+  ASSERT_FALSE(eps.empty());
+  for (const auto& e : {eps.front(), eps.back()}) {
+    ASSERT_TRUE(views.covers(e));
+    for (int t : {0, e.steps()}) {
+      const auto& p = e.poses[static_cast<std::size_t>(t)];
+      const sim::CameraPose at{p.x * e.step_length, p.y * e.step_length, p.yaw};
+      const auto view = views.render(e, at, at);
+      ASSERT_TRUE(view.has_value());
+      const cv::Mat recorded = cv::imread(e.frames[static_cast<std::size_t>(t)].string(), cv::IMREAD_COLOR);
+      ASSERT_EQ(view->size(), recorded.size());
+      EXPECT_EQ(cv::norm(*view, recorded, cv::NORM_INF), 0.0) << e.trajectory << " frame " << t;
+    }
+  }
+  dataset::Episode foreign = eps.front();
+  foreign.dataset = "elsewhere";
+  EXPECT_FALSE(views.covers(foreign));
+  EXPECT_THROW_WITH(views.render(foreign, {}, {}), Error, "not a generated one");
+  EXPECT_THROW_WITH(trajectory_index("no-index"), Error, "no-index");
+}
+
+TEST_F(TrainerTest, PosePerturbedTrainingIsDeterministic) {
+  auto perturbed = [&](const std::string& out) {
+    auto c = config(out, 3);
+    c["augment"] = {{"pose_perturbation", 1.0}, {"perturb_position", 0.3}, {"perturb_yaw", 0.2}};
+    return c;
+  };
+  train(TrainConfig::from_json(perturbed("pp1"), "pp1"));
+  train(TrainConfig::from_json(perturbed("pp2"), "pp2"));
+  EXPECT_TRUE(same_bytes(dir_->path() / "pp1" / "model.safetensors", dir_->path() / "pp2" / "model.safetensors"));
+  train(TrainConfig::from_json(config("pp0", 3), "pp0"));
+  EXPECT_FALSE(same_bytes(dir_->path() / "pp1" / "model.safetensors", dir_->path() / "pp0" / "model.safetensors"));
+  EXPECT_THROW_WITH(Augmentation::from_json({{"pose_perturbation", 2.0}}, "cfg.json"), Error, "augment.pose_perturbation");
+  EXPECT_THROW_WITH(Augmentation::from_json({{"perturb_yaw", -1.0}}, "cfg.json"), Error, "augment.perturb_yaw");
+}
+
+TEST_F(TrainerTest, StopProbeReportsProbabilitiesPerViewKind) {
+  train(TrainConfig::from_json(config("probe", 1), "probe"));
+  const ModelBundle m = ModelBundle::load(dir_->path() / "probe");
+  StopProbeConfig c;
+  c.data = {(dir_->path() / "park").string()};
+  c.test_fraction = 1.0;  // every trajectory is a test one
+  c.max_tasks = 3;
+  const StopProbe p = probe_stop(m, c);
+  EXPECT_EQ(p.tasks, 3);
+  EXPECT_GT(p.near_goal_views, 0);
+  for (double v : {p.at_goal, p.before_goal, p.mid_path, p.near_goal}) {
+    EXPECT_GT(v, 0.0);
+    EXPECT_LT(v, 1.0);
+  }
+  EXPECT_TRUE(p.to_json().contains("p_stop_one_step_before"));
+  c.training_split = true;  // ... so the training split is empty
+  EXPECT_THROW_WITH(probe_stop(m, c), Error, "no usable trajectory");
+}
+
+TEST(Augmentation, NearestCodesAndPerturbation) {
+  // Four codes on a line at 0, 1, 3, 7: neighbours by distance, ties by index.
+  const double at[] = {0, 1, 3, 7};
+  worldmodel::RowMatrix d(4, 4);
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 4; ++j) d(i, j) = static_cast<float>(std::abs(at[i] - at[j]));
+  const auto near = nearest_codes(d, 2);
+  EXPECT_EQ(near[0], (std::vector<int>{1, 2}));
+  EXPECT_EQ(near[1], (std::vector<int>{0, 2}));
+  EXPECT_EQ(near[2], (std::vector<int>{1, 0}));
+  EXPECT_EQ(near[3], (std::vector<int>{2, 1}));
+  EXPECT_EQ(nearest_codes(d, 10)[0].size(), 3u);  // never more than the other codes
+  std::mt19937_64 rng(5);
+  std::vector<int> codes = {0, 1, 2, 3, 3, 2};
+  auto kept = codes;
+  perturb_codes(kept, near, 0.0, rng);
+  EXPECT_EQ(kept, codes);
+  auto moved = codes;
+  perturb_codes(moved, near, 1.0, rng);
+  for (std::size_t i = 0; i < codes.size(); ++i) {
+    const auto& n = near[static_cast<std::size_t>(codes[i])];
+    EXPECT_NE(std::find(n.begin(), n.end(), moved[i]), n.end()) << "code " << codes[i] << " became " << moved[i];
+  }
+  std::vector<int> bad = {9};
+  EXPECT_THROW_WITH(perturb_codes(bad, near, 1.0, rng), Error, "image code 9");
+  EXPECT_THROW_WITH(Augmentation::from_json({{"subgoal", 0.5}}, "cfg.json"), Error, "unknown field 'augment.subgoal'");
+  EXPECT_THROW_WITH(Augmentation::from_json({{"subgoal_fraction", 1.5}}, "cfg.json"), Error, "augment.subgoal_fraction");
+  EXPECT_THROW_WITH(Augmentation::from_json({{"current_code_noise", -0.1}}, "cfg.json"), Error, "augment.current_code_noise");
+  EXPECT_THROW_WITH(Augmentation::from_json({{"noise_neighbours", 0}}, "cfg.json"), Error, "augment.noise_neighbours");
+  EXPECT_THROW_WITH(Augmentation::from_json({{"stop_contrast", 1.1}}, "cfg.json"), Error, "augment.stop_contrast");
 }
 
 TEST_F(TrainerTest, BadConfigsFailBeforeAnyWork) {
   auto c = config("f", 1);
   c["stepz"] = 3;
   EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json"), Error, "unknown field 'stepz'");
+  c = config("f", 1);
+  c["loss"] = {{"stop_vs_mvoe", 1.0}};
+  EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json"), Error, "unknown field 'loss.stop_vs_mvoe'");
+  c = config("f", 1);
+  c["roles"] = "world";
+  c["planner_only"] = true;
+  EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json"), Error, "planner_only");
   c = config("f", 1);
   c["data"] = {(dir_->path() / "nothing").string()};
   EXPECT_THROW_WITH(train(TrainConfig::from_json(c, "cfg.json")), Error, "not a dataset folder");

@@ -177,6 +177,39 @@ TEST(Losses, ValuesMatchHandComputation) {
   EXPECT_THROW_WITH(compute_losses(logits, spec, nullptr), Error, "position 2");
 }
 
+// Stop (id 0) against moving (ids 1..3): -log of the chosen group's share of both groups'
+// mass; id 4 is outside both and gets no gradient. The gradient matches finite differences.
+TEST(Losses, GroupDecisionIsTheGroupShareAndItsGradient) {
+  RowMatrix logits(2, 5);
+  logits << 2.0f, 0.5f, 1.0f, -1.0f, 7.0f, 0.3f, 0.0f, 0.0f, 0.0f, 0.0f;
+  LossSpec spec;
+  spec.decisions.push_back({Segment{0, 1}, Segment{1, 3}, {{0, true, 1.0f}, {1, false, 3.0f}}, 2.0f});
+  RowMatrix grad = RowMatrix::Zero(2, 5);
+  const auto v = compute_losses(logits, spec, &grad);
+  const double m0 = std::exp(2.0), b0 = std::exp(0.5) + std::exp(1.0) + std::exp(-1.0);
+  const double m1 = std::exp(0.3), b1 = 3.0;
+  const double expected = (1.0 * -std::log(m0 / (m0 + b0)) + 3.0 * -std::log(b1 / (m1 + b1))) / 4.0;
+  EXPECT_NEAR(v.decisions[0], expected, 1e-6);
+  EXPECT_NEAR(v.total, 2.0 * expected, 1e-6);
+  EXPECT_EQ(grad(0, 4), 0.0f);
+  EXPECT_EQ(grad(1, 4), 0.0f);
+  for (int r = 0; r < 2; ++r)
+    for (int c = 0; c < 4; ++c) {
+      RowMatrix up = logits, down = logits;
+      up(r, c) += 1e-3f;
+      down(r, c) -= 1e-3f;
+      const double numeric = (compute_losses(up, spec, nullptr).total - compute_losses(down, spec, nullptr).total) / 2e-3;
+      EXPECT_NEAR(grad(r, c), numeric, 2e-3) << "row " << r << " id " << c;
+    }
+  spec.decisions[0].second = Segment{0, 2};
+  EXPECT_THROW_WITH(compute_losses(logits, spec, nullptr), Error, "overlap");
+  spec.decisions[0].second = Segment{1, 9};
+  EXPECT_THROW_WITH(compute_losses(logits, spec, nullptr), Error, "outside the vocabulary");
+  spec.decisions[0].second = Segment{1, 3};
+  spec.decisions[0].targets.push_back({5, true, 1.0f});
+  EXPECT_THROW_WITH(compute_losses(logits, spec, nullptr), Error, "position 5");
+}
+
 TEST(Losses, CodebookDistancesAreEuclidean) {
   RowMatrix book(3, 2);
   book << 0, 0, 3, 4, 0, 1;

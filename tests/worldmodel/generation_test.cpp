@@ -138,6 +138,29 @@ TEST(Generation, GroupedDecisionComparesTotalMass) {
   EXPECT_EQ(greedy.sample(logits, a), 9);
 }
 
+// A stop threshold weighs the Stop group: Stop with 2.7 / 10.7 = 25 % of the mass stops under
+// a 0.2 threshold and not under 0.3 or plain argmax.
+TEST(Generation, StopThresholdMovesTheGroupDecision) {
+  Fixture f;
+  std::vector<float> logits(static_cast<std::size_t>(f.vocab.size()), -30.0f);
+  const Segment dx = f.vocab.action_dim(0);
+  for (int k = 0; k < 8; ++k) logits[static_cast<std::size_t>(dx.offset + k)] = 0.0f;
+  logits[static_cast<std::size_t>(f.vocab.stop())] = 1.0f;
+  Sampler greedy(SamplingParams{});
+  EXPECT_NE(greedy.sample(logits, ActionConstraint(f.vocab).allowed({})), f.vocab.stop());
+  EXPECT_NE(greedy.sample(logits, ActionConstraint(f.vocab, 0.3).allowed({})), f.vocab.stop());
+  EXPECT_EQ(greedy.sample(logits, ActionConstraint(f.vocab, 0.2).allowed({})), f.vocab.stop());
+  // Later positions have no Stop, whatever the threshold.
+  const int first = dx.offset;
+  EXPECT_FALSE(ActionConstraint(f.vocab, 0.01).allowed(std::vector<int>{first}).allows(f.vocab.stop()));
+  EXPECT_THROW_WITH(ActionConstraint(f.vocab, 0.0), Error, "stop threshold");
+  EXPECT_THROW_WITH(ActionConstraint(f.vocab, 1.0), Error, "stop threshold");
+  AllowedIds a;
+  EXPECT_THROW(a.weigh_group(1, -1.0), Error);
+  EXPECT_DOUBLE_EQ(a.weigh_group(1, 2.0).group_weight(1), 2.0);
+  EXPECT_DOUBLE_EQ(a.group_weight(0), 1.0);
+}
+
 TEST(Generation, EmptyPromptIsAnError) {
   Fixture f;
   const Transformer tf(f.model);

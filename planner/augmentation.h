@@ -1,0 +1,50 @@
+#pragma once
+// Training-time augmentation of planner and world-model samples:
+// - hindsight goal relabelling: a fraction of the draws take a sub-segment of a trajectory as
+//   the task (its first frame the start, a later frame the goal), so the planner sees many
+//   more (start, goal) pairs and Stop decisions than one per trajectory;
+// - current-observation code noise: each image code of the current observation is replaced,
+//   with a probability, by one of its nearest codebook neighbours. At inference the current
+//   observation is the model's own imagination, never an exact copy of a real frame, so a
+//   planner trained only on exact frames learns "Stop when current == goal token for token"
+//   and never stops on imagined frames;
+// - pose perturbation (generated datasets only): the current view is rendered at a pose a
+//   little off the recorded one, and the target becomes the move from there to the next
+//   recorded pose (or Stop at the goal, where the offset stays inside the success radius).
+//   The recorded views alone show Stop only from exactly the goal pose and never show how to
+//   get back onto the path, which is all a closed-loop robot ever sees.
+#include <cstdint>
+#include <random>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "worldmodel/parameters.h"
+
+namespace uniwm::planner {
+
+struct Augmentation {
+  double subgoal_fraction = 0.0;   // share of draws that use a relabelled sub-segment
+  double current_code_noise = 0.0; // per-code replacement probability on the current observation
+  int noise_neighbours = 8;        // replacements come from this many nearest codes
+  // Share of planner draws turned into a Stop contrast: the drawn task's goal view (Stop) or
+  // the view one step before it (the last move), half and half. Stop is otherwise one sample
+  // per task, too rare a signal for the goal comparison to be learnt.
+  double stop_contrast = 0.0;
+  double pose_perturbation = 0.0;  // share of planner draws whose current view is re-rendered off the path
+  double perturb_position = 0.2;   // metres, at most (uniform over the disc)
+  double perturb_yaw = 0.15;       // radians, at most (uniform)
+
+  static Augmentation from_json(const nlohmann::json& j, const std::string& where);
+  nlohmann::json to_json() const;
+  bool perturbs() const { return current_code_noise > 0.0; }
+};
+
+// For each code, the indices of its `n` nearest other codes by the given distance matrix,
+// nearest first.
+std::vector<std::vector<int>> nearest_codes(const worldmodel::RowMatrix& distance, int n);
+
+// Replaces each code with probability p by a uniformly chosen entry of its neighbour list.
+void perturb_codes(std::vector<int>& codes, const std::vector<std::vector<int>>& neighbours, double p, std::mt19937_64& rng);
+
+}  // namespace uniwm::planner
