@@ -142,7 +142,7 @@ TEST_F(Distributed, RolloutIsBitIdenticalToInProcessRecordedToMcapAndReplayed) {
   start("tokenizer", {}, "tokenizer.log");
   const fs::path out = work_->path() / "remote";
   NodeProcess& nav = navigate(out);
-  ASSERT_TRUE(nav.wait_exit(std::chrono::seconds(90)));
+  ASSERT_TRUE(nav.wait_exit(std::chrono::seconds(90))) << nav.output();
   ASSERT_EQ(nav.exit_code(), 0) << nav.output();
   expect_same_as_reference(out);
   const auto eps = episodes_of(out);
@@ -264,7 +264,7 @@ TEST_F(Distributed, BackboneKilledMidEpisodeIsReplacedAndTheResultIsUnchanged) {
   EXPECT_TRUE(nav.wait_for_output("backbone: no live server any more", std::chrono::seconds(5))) << nav.output();
   ASSERT_FALSE(nav.wait_exit(std::chrono::milliseconds(10))) << "the episode ended before the backbone was replaced";
   start("backbone", {"--threads", "2"}, "backbone2.log");  // another thread count on purpose
-  ASSERT_TRUE(nav.wait_exit(std::chrono::seconds(90)));
+  ASSERT_TRUE(nav.wait_exit(std::chrono::seconds(90))) << nav.output();
   ASSERT_EQ(nav.exit_code(), 0) << nav.output();
   // The new backbone holds none of the K/V the fused memory refers to: it came in full.
   EXPECT_NE(nav.output().find("sending the memory in full"), std::string::npos) << nav.output();
@@ -284,7 +284,7 @@ TEST_F(Distributed, MemoryStoreKilledAndRestartedRecoversEveryAcknowledgedEntry)
   NodeProcess& again = start("memory", {"--log", log.string()}, "memory2.log.txt");
   EXPECT_NE(again.output().find("recovered"), std::string::npos);
   EXPECT_EQ(again.output().find("recovered 0 entries"), std::string::npos) << again.output();
-  ASSERT_TRUE(nav.wait_exit(std::chrono::seconds(90)));
+  ASSERT_TRUE(nav.wait_exit(std::chrono::seconds(90))) << nav.output();
   ASSERT_EQ(nav.exit_code(), 0) << nav.output();
   expect_same_as_reference(out);
 }
