@@ -84,6 +84,22 @@ class RolloutTest : public ::testing::Test {
     in.start_pose = eps[0].poses.front();
     return in;
   }
+  // A small evaluation of the fixture model on campus (every trajectory a test one): memory
+  // none, open loop only, no imagination metrics.
+  static EvalConfig quick_eval(const std::string& out, int episodes) {
+    EvalConfig c;
+    c.model = (dir_->path() / "m").string();
+    c.data = {(dir_->path() / "campus").string()};
+    c.out = (dir_->path() / out).string();
+    c.memory_modes = {"none"};
+    c.max_steps = 2;
+    c.max_episodes = episodes;
+    c.image_episodes = 0;
+    c.closed_loop = false;
+    c.test_fraction = 1.0;
+    c.threads = 1;
+    return c;
+  }
   static test::TempDir* dir_;
   static ModelBundle* bundle_;
 };
@@ -195,17 +211,8 @@ TEST_F(RolloutTest, EvaluationWritesEveryReport) {
 // threshold override reaches the decoder (near 0: every episode stops at once; near 1: none).
 TEST_F(RolloutTest, EvaluationPoolsDatasetsAndHonoursTheStopThreshold) {
   std::filesystem::create_directory_symlink(dir_->path() / "campus", dir_->path() / "campus2");
-  EvalConfig c;
-  c.model = (dir_->path() / "m").string();
-  c.data = {(dir_->path() / "campus").string(), (dir_->path() / "campus2").string()};
-  c.out = (dir_->path() / "eval-pooled").string();
-  c.memory_modes = {"none"};
-  c.max_steps = 2;
-  c.max_episodes = 2;
-  c.image_episodes = 0;
-  c.closed_loop = false;
-  c.test_fraction = 1.0;
-  c.threads = 1;
+  EvalConfig c = quick_eval("eval-pooled", 2);
+  c.data.push_back((dir_->path() / "campus2").string());
   for (double threshold : {1e-6, 1.0 - 1e-6}) {
     c.stop_threshold = threshold;
     const auto m = evaluate(c);
@@ -261,19 +268,9 @@ TEST_F(RolloutTest, SeparatePairRoutesRolesAndIsEvaluated) {
   EXPECT_EQ(world_calls.calls.size(), r.steps.size() - (r.stopped ? 1 : 0));
   EXPECT_THROW_WITH(pair.extract(std::vector<int>{1, 2}, {0, 1}, std::vector<int>{0}), Error, "without memory");
 
-  EvalConfig c;
-  c.model = (dir_->path() / "m").string();
-  c.data = {(dir_->path() / "campus").string()};
-  c.out = (dir_->path() / "eval-pair").string();
-  c.memory_modes = {"none"};
+  EvalConfig c = quick_eval("eval-pair", 1);
   c.pair_planner = (dir_->path() / "pair-planner").string();
   c.pair_world = (dir_->path() / "pair-world").string();
-  c.max_steps = 2;
-  c.max_episodes = 1;
-  c.image_episodes = 0;
-  c.closed_loop = false;
-  c.test_fraction = 1.0;
-  c.threads = 1;
   const auto m = evaluate(c);
   ASSERT_TRUE(m["campus"].contains("separate-pair"));
   EXPECT_EQ(m["campus"]["separate-pair"]["episodes"], 1);
