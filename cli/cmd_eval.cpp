@@ -4,6 +4,7 @@
 
 #include "cli/commands.h"
 #include "planner/evaluation.h"
+#include "planner/action_probe.h"
 #include "planner/stop_probe.h"
 
 namespace uniwm::cli {
@@ -32,6 +33,12 @@ void add_eval_options(CLI::App& cmd, planner::EvalConfig& c) {
       ->expected(2);
   cmd.add_option("--stop-threshold", c.stop_threshold,
                  "decide Stop when its probability against moving exceeds this (default: the model's decoding.stop_threshold)");
+  cmd.add_option_function<std::string>(
+      "--bin-choice", [&c](const std::string& name) { c.bin_choice = worldmodel::bin_choice_from(name, "--bin-choice"); },
+      "how a bin is picked inside an action dimension: mode or median (default: the model's decoding.bin_choice)");
+  cmd.add_option("--task-steps", c.task_steps,
+                 "cut longer test trajectories to tasks of this many steps (the paper's task-level rollouts: 10); 0: whole trajectories")
+      ->capture_default_str();
   cmd.add_option("--closed-loop", c.closed_loop, "also run the last memory variant closed loop in the simulator")->capture_default_str();
 }
 
@@ -47,24 +54,57 @@ void add_eval_command(CLI::App& app, Action& run) {
   });
 }
 
+namespace {
+struct ProbeModel {
+  std::string dir;
+  std::string bin_choice;  // empty: the model's own
+  planner::ModelBundle load() const {
+    planner::ModelBundle m = planner::ModelBundle::load(dir);
+    if (!bin_choice.empty()) m.bin_choice = worldmodel::bin_choice_from(bin_choice, "--bin-choice");
+    return m;
+  }
+};
+
+void add_probe_options(CLI::App& cmd, ProbeModel& model, planner::ProbeConfig& c) {
+  cmd.add_option("--model", model.dir, "model folder")->required();
+  cmd.add_option("--bin-choice", model.bin_choice, "mode or median (default: the model's decoding.bin_choice)");
+  cmd.add_option("--data", c.data, "dataset folders")->required();
+  cmd.add_option("--max-tasks", c.max_tasks, "trajectories per dataset")->capture_default_str();
+  cmd.add_option("--test-fraction", c.test_fraction, "test split of generated datasets")->capture_default_str();
+  cmd.add_option("--split-seed", c.split_seed, "seed of the split")->capture_default_str();
+  cmd.add_flag("--training-split", c.training_split, "the training split of generated datasets instead of the test split");
+}
+}  // namespace
+
 void add_diagnose_command(CLI::App& app, Action& run) {
-  auto* diag = app.add_subcommand("diagnose", "Model diagnostics: stop (does the planner recognise its goal view?)");
+  auto* diag = app.add_subcommand("diagnose", "Model diagnostics: stop (does the planner recognise its goal view?), actions (does it read its views?)");
   diag->require_subcommand(1);
-  auto* cmd = diag->add_subcommand("stop", "P(Stop) at the goal view, one step before it, mid-path and near the goal (JSON)");
-  auto model = std::make_shared<std::string>();
-  auto c = std::make_shared<planner::StopProbeConfig>();
-  cmd->add_option("--model", *model, "model folder")->required();
-  cmd->add_option("--data", c->data, "dataset folders")->required();
-  cmd->add_option("--max-tasks", c->max_tasks, "trajectories per dataset")->capture_default_str();
-  cmd->add_option("--test-fraction", c->test_fraction, "test split of generated datasets")->capture_default_str();
-  cmd->add_option("--split-seed", c->split_seed, "seed of the split")->capture_default_str();
-  cmd->add_flag("--training-split", c->training_split, "the training split of generated datasets instead of the test split");
-  cmd->callback([&run, model, c] {
-    run = [model, c] {
-      const planner::ModelBundle m = planner::ModelBundle::load(*model);
-      std::cout << planner::probe_stop(m, *c).to_json().dump() << "\n";
-    };
-  });
+  {
+    auto* cmd = diag->add_subcommand("stop", "P(Stop) at the goal view, one step before it, mid-path and near the goal (JSON)");
+    auto model = std::make_shared<ProbeModel>();
+    auto c = std::make_shared<planner::ProbeConfig>();
+    add_probe_options(*cmd, *model, *c);
+    cmd->callback([&run, model, c] {
+      run = [model, c] {
+        const planner::ModelBundle m = model->load();
+        std::cout << planner::probe_stop(m, *c).to_json().dump() << "\n";
+      };
+    });
+  }
+  {
+    auto* cmd = diag->add_subcommand("actions", "Teacher-forced action error per step against blind predictors (JSON)");
+    auto model = std::make_shared<ProbeModel>();
+    auto c = std::make_shared<planner::ProbeConfig>();
+    auto direct = std::make_shared<bool>(false);
+    add_probe_options(*cmd, *model, *c);
+    cmd->add_flag("--direct-policy", *direct, "keep the current view at the start view (the direct-policy baseline's input)");
+    cmd->callback([&run, model, c, direct] {
+      run = [model, c, direct] {
+        const planner::ModelBundle m = model->load();
+        std::cout << planner::probe_actions(m, *c, *direct).to_json().dump() << "\n";
+      };
+    });
+  }
 }
 
 }  // namespace uniwm::cli

@@ -1,5 +1,7 @@
 #include "planner/augmentation.h"
 
+#include <cmath>
+
 #include <algorithm>
 #include <numeric>
 
@@ -13,7 +15,8 @@ Augmentation Augmentation::from_json(const json& j, const std::string& where) {
   if (!j.is_object()) throw Error(where + ": field 'augment' is not an object");
   for (auto it = j.begin(); it != j.end(); ++it)
     if (it.key() != "subgoal_fraction" && it.key() != "current_code_noise" && it.key() != "noise_neighbours" &&
-        it.key() != "pose_perturbation" && it.key() != "stop_contrast" && it.key() != "perturb_position" && it.key() != "perturb_yaw")
+        it.key() != "pose_perturbation" && it.key() != "stop_contrast" && it.key() != "perturb_position" && it.key() != "perturb_yaw" &&
+        it.key() != "stop_radius")
       throw Error(where + ": unknown field 'augment." + it.key() + "'");
   Augmentation a;
   a.subgoal_fraction = j.value("subgoal_fraction", a.subgoal_fraction);
@@ -24,6 +27,8 @@ Augmentation Augmentation::from_json(const json& j, const std::string& where) {
   if (!(a.stop_contrast >= 0.0 && a.stop_contrast <= 1.0)) throw Error(where + ": field 'augment.stop_contrast' must be in [0, 1]");
   a.perturb_position = j.value("perturb_position", a.perturb_position);
   a.perturb_yaw = j.value("perturb_yaw", a.perturb_yaw);
+  a.stop_radius = j.value("stop_radius", a.stop_radius);
+  if (!(a.stop_radius >= 0.0)) throw Error(where + ": field 'augment.stop_radius' must not be negative");
   if (!(a.pose_perturbation >= 0.0 && a.pose_perturbation <= 1.0))
     throw Error(where + ": field 'augment.pose_perturbation' must be in [0, 1]");
   if (!(a.perturb_position >= 0.0) || !(a.perturb_yaw >= 0.0))
@@ -38,7 +43,20 @@ Augmentation Augmentation::from_json(const json& j, const std::string& where) {
 
 json Augmentation::to_json() const {
   return {{"subgoal_fraction", subgoal_fraction}, {"current_code_noise", current_code_noise}, {"noise_neighbours", noise_neighbours},
-          {"stop_contrast", stop_contrast}, {"pose_perturbation", pose_perturbation}, {"perturb_position", perturb_position}, {"perturb_yaw", perturb_yaw}};
+          {"stop_contrast", stop_contrast}, {"pose_perturbation", pose_perturbation}, {"perturb_position", perturb_position}, {"perturb_yaw", perturb_yaw},
+          {"stop_radius", stop_radius}};
+}
+
+void relabel_off_path(dataset::PlannerSample& s, const dataset::Pose2& at, double stop_radius) {
+  const auto& goal = s.episode->poses.at(static_cast<std::size_t>(s.goal));
+  if (std::hypot(at.x - goal.x, at.y - goal.y) <= stop_radius) {
+    s.stop = true;
+    s.action = Eigen::Vector3d::Zero();
+    return;
+  }
+  const bool at_goal_frame = s.current == s.goal;
+  s.stop = false;
+  s.action = dataset::relative_action(at, s.episode->poses.at(static_cast<std::size_t>(at_goal_frame ? s.goal : s.current + 1)));
 }
 
 std::vector<std::vector<int>> nearest_codes(const worldmodel::RowMatrix& distance, int n) {

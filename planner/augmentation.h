@@ -19,6 +19,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "dataset/preprocess.h"
 #include "worldmodel/parameters.h"
 
 namespace uniwm::planner {
@@ -34,11 +35,21 @@ struct Augmentation {
   double pose_perturbation = 0.0;  // share of planner draws whose current view is re-rendered off the path
   double perturb_position = 0.2;   // metres, at most (uniform over the disc)
   double perturb_yaw = 0.15;       // radians, at most (uniform)
+  // Metres; 0: off. When set, an off-path view is labelled by where it was rendered: Stop within
+  // this distance of the goal position, whichever frame it was drawn from, else a move (to the
+  // goal itself when drawn at the goal). Without it a view 0.25 m from the goal is Stop when
+  // drawn from the goal frame and a move when drawn from the one before: contradictory labels
+  // exactly where a closed-loop robot has to decide.
+  double stop_radius = 0.0;
 
   static Augmentation from_json(const nlohmann::json& j, const std::string& where);
   nlohmann::json to_json() const;
   bool perturbs() const { return current_code_noise > 0.0; }
 };
+
+// The target of an off-path planner sample rendered at `at` (normalised like the episode's poses)
+// under a stop radius (normalised, > 0): see Augmentation::stop_radius.
+void relabel_off_path(dataset::PlannerSample& sample, const dataset::Pose2& at, double stop_radius);
 
 // For each code, the indices of its `n` nearest other codes by the given distance matrix,
 // nearest first.

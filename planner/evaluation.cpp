@@ -57,8 +57,16 @@ std::vector<dataset::Episode> eval_episodes(const std::string& dir, const EvalCo
   auto eps = dataset::load_episodes(dir);
   const bool generated = fs::exists(fs::path(dir) / "dataset.json");
   std::vector<dataset::Episode> out;
-  for (auto& e : eps)
-    if (!generated || dataset::in_test_split(e.trajectory, c.test_fraction, c.split_seed) != c.training_split) out.push_back(std::move(e));
+  if (c.task_steps < 0) throw UsageError("eval: --task-steps must be 0 (whole trajectories) or positive");
+  for (auto& e : eps) {
+    if (generated && dataset::in_test_split(e.trajectory, c.test_fraction, c.split_seed) == c.training_split) continue;
+    if (c.task_steps > 0 && e.steps() > c.task_steps) {
+      e.actions.resize(static_cast<std::size_t>(c.task_steps));
+      e.poses.resize(static_cast<std::size_t>(c.task_steps) + 1);
+      e.frames.resize(static_cast<std::size_t>(c.task_steps) + 1);
+    }
+    out.push_back(std::move(e));
+  }
   if (static_cast<int>(out.size()) > c.max_episodes) out.resize(c.max_episodes);
   if (out.empty()) throw Error(dir + ": no usable trajectory to evaluate");
   return out;
@@ -184,6 +192,11 @@ json evaluate(const EvalConfig& c, const EvalComponents& remote) {
     if (baseline) baseline->stop_threshold = *c.stop_threshold;
     if (pair_planner) pair_planner->stop_threshold = *c.stop_threshold;
   }
+  if (c.bin_choice) {
+    main.bin_choice = *c.bin_choice;
+    if (baseline) baseline->bin_choice = *c.bin_choice;
+    if (pair_planner) pair_planner->bin_choice = *c.bin_choice;
+  }
   struct Dataset {
     std::string name;
     std::vector<dataset::Episode> episodes;
@@ -229,7 +242,7 @@ json evaluate(const EvalConfig& c, const EvalComponents& remote) {
     auto cache_for = [&](const ModelBundle& b) -> CodeCache& { return caches.try_emplace(&b, tokenizer_of(b)).first->second; };
     for (const auto& v : variants) {
       if (v.closed_loop && !generator) continue;
-      LocalBackbone local_backbone(*v.bundle->model, v.bundle->vocab, v.bundle->images->tokens_per_image(), v.bundle->stop_threshold);
+      LocalBackbone local_backbone(*v.bundle->model, v.bundle->vocab, v.bundle->images->tokens_per_image(), v.bundle->stop_threshold, v.bundle->bin_choice);
       LocalMemoryStore local_store(v.bundle->memory);
       const bool is_main = v.bundle == &main;
       std::optional<LocalBackbone> world_backbone;
@@ -321,7 +334,7 @@ json evaluate(const EvalConfig& c, const EvalComponents& remote) {
       plot_overlays(fs::path(c.out) / ("trajectories_" + name + "_" + safe + ".png"), gt_all, pred_all, name + " " + v.name);
     }
     if (c.image_episodes > 0) {
-      LocalBackbone local_backbone(*main.model, main.vocab, main.images->tokens_per_image(), main.stop_threshold);
+      LocalBackbone local_backbone(*main.model, main.vocab, main.images->tokens_per_image(), main.stop_threshold, main.bin_choice);
       Backbone& backbone = remote.backbone ? *remote.backbone : local_backbone;
       CodeCache& codes = cache_for(main);
       metrics[name]["imagination"] = imagination(main, tokenizer_of(main), backbone, codes, eps, c.image_episodes, fs::path(c.out) / ("imagination_" + name + ".png"));
@@ -375,6 +388,12 @@ json evaluate(const EvalConfig& c, const EvalComponents& remote) {
        << im["tokenizer_psnr"].get<double>() << " |\n";
   }
   write_json_file(fs::path(c.out) / "metrics.json", metrics);
+  // What produced these numbers, next to them.
+  write_json_file(fs::path(c.out) / "settings.json",
+                  {{"model", c.model}, {"baseline", c.baseline}, {"data", c.data}, {"max_steps", c.max_steps}, {"task_steps", c.task_steps},
+                   {"max_episodes", c.max_episodes}, {"test_fraction", c.test_fraction}, {"split_seed", c.split_seed},
+                   {"training_split", c.training_split}, {"stop_threshold", main.stop_threshold},
+                   {"bin_choice", worldmodel::to_string(main.bin_choice)}});
   write_file_atomically(fs::path(c.out) / "table.md", [&](std::ostream& o) { o << md.str(); });
   return metrics;
 }

@@ -25,12 +25,17 @@ struct EvalConfig {
   std::vector<std::string> memory_modes = {"none", "intra", "intra+cross"};
   int max_steps = 10;
   int max_episodes = 20;        // per dataset (evaluation time)
+  // Tasks of at most this many steps: a longer test trajectory is cut after it (start = frame
+  // 0, goal = frame task_steps), as the paper's task-level rollouts of at most 10 steps. 0: the
+  // whole trajectory is the task.
+  int task_steps = 0;
   int image_episodes = 5;       // per dataset, for the imagination metrics
   double test_fraction = 0.1;   // datasets with a dataset.json (generated) use their test split
   bool training_split = false;  // ... or their training split (to calibrate decoding settings, never to report)
   std::uint64_t split_seed = 0;
   int threads = 2;
   bool closed_loop = true;      // also execute the last memory variant in the simulator (generated datasets)
+  std::optional<worldmodel::BinChoice> bin_choice;  // overrides the models' decoding.bin_choice (in-process backbones)
   std::optional<double> stop_threshold;  // overrides the models' decoding.stop_threshold (in-process backbones)
 };
 

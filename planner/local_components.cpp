@@ -17,7 +17,7 @@ std::vector<int> LocalBackbone::generate(std::span<const int> prompt, Role role,
   const int extra = role == Role::Action ? vocab_.actions().dims() + 1 : image_tokens_ + 3;
   KvCache cache(transformer_.config(), static_cast<int>(prompt.size()) + extra);
   Sampler sampler(sampling);
-  if (role == Role::Action) return worldmodel::generate(transformer_, cache, prompt, ActionConstraint(vocab_, stop_threshold_), sampler, memory);
+  if (role == Role::Action) return worldmodel::generate(transformer_, cache, prompt, ActionConstraint(vocab_, stop_threshold_, bins_), sampler, memory);
   return worldmodel::generate(transformer_, cache, prompt, ImageConstraint(vocab_, image_tokens_), sampler, memory);
 }
 

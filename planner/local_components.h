@@ -10,8 +10,9 @@ namespace uniwm::planner {
 class LocalBackbone final : public Backbone {
  public:
   // stop_threshold: see worldmodel::ActionConstraint (the model folder's decoding setting).
-  LocalBackbone(const worldmodel::Model& model, const worldmodel::Vocabulary& vocab, int image_tokens, double stop_threshold = 0.5)
-      : transformer_(model), vocab_(vocab), image_tokens_(image_tokens), stop_threshold_(stop_threshold) {}
+  LocalBackbone(const worldmodel::Model& model, const worldmodel::Vocabulary& vocab, int image_tokens, double stop_threshold = 0.5,
+                worldmodel::BinChoice bins = worldmodel::BinChoice::Mode)
+      : transformer_(model), vocab_(vocab), image_tokens_(image_tokens), stop_threshold_(stop_threshold), bins_(bins) {}
   std::vector<worldmodel::LayerKv> extract(std::span<const int> prompt, worldmodel::Segment span,
                                            std::span<const int> layers) override;
   std::vector<int> generate(std::span<const int> prompt, Role role, const worldmodel::SamplingParams& sampling,
@@ -22,6 +23,7 @@ class LocalBackbone final : public Backbone {
   const worldmodel::Vocabulary& vocab_;
   int image_tokens_;
   double stop_threshold_;
+  worldmodel::BinChoice bins_;
 };
 
 // The separate planner + world-model pair behind one Backbone: actions from one model, imagined

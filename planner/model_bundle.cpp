@@ -27,10 +27,12 @@ ModelBundle ModelBundle::load(const fs::path& dir) {
     if (j.contains("decoding")) {
       const auto& d = j.at("decoding");
       for (auto it = d.begin(); it != d.end(); ++it)
-        if (it.key() != "stop_threshold") throw Error((dir / "uniwm.json").string() + ": unknown field 'decoding." + it.key() + "'");
+        if (it.key() != "stop_threshold" && it.key() != "bin_choice") throw Error((dir / "uniwm.json").string() + ": unknown field 'decoding." + it.key() + "'");
       b.stop_threshold = d.value("stop_threshold", 0.5);
       if (!(b.stop_threshold > 0.0 && b.stop_threshold < 1.0))
         throw Error((dir / "uniwm.json").string() + ": field 'decoding.stop_threshold' must be inside (0, 1)");
+      if (d.contains("bin_choice"))
+        b.bin_choice = worldmodel::bin_choice_from(d.at("bin_choice").get<std::string>(), (dir / "uniwm.json").string() + ": field 'decoding.bin_choice'");
     }
   } catch (const nlohmann::json::exception& e) {
     throw Error((dir / "uniwm.json").string() + ": " + e.what());
@@ -61,7 +63,7 @@ void ModelBundle::save(const fs::path& dir) const {
   const nlohmann::json j = {{"prompt_template", prompt_template == worldmodel::PromptTemplate::Compact ? "compact" : "paper"},
                             {"memory", memory.to_json()},
                             {"step_length", step_length},
-                            {"decoding", {{"stop_threshold", stop_threshold}}}};
+                            {"decoding", {{"stop_threshold", stop_threshold}, {"bin_choice", worldmodel::to_string(bin_choice)}}}};
   worldmodel::write_json_file(dir / "uniwm.json", j);
 }
 

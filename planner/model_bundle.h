@@ -7,6 +7,7 @@
 
 #include "memory/hierarchical_memory.h"
 #include "worldmodel/bpe_tokenizer.h"
+#include "worldmodel/generation.h"
 #include "worldmodel/image_tokenizer.h"
 #include "worldmodel/model.h"
 #include "worldmodel/prompt.h"
@@ -25,6 +26,8 @@ struct ModelBundle {
   // Decoding: Stop when its probability against moving exceeds this (uniwm.json
   // decoding.stop_threshold; 0.5, plain argmax, when absent).
   double stop_threshold = 0.5;
+  // decoding.bin_choice: how a bin is picked inside an action dimension ("mode" when absent).
+  worldmodel::BinChoice bin_choice = worldmodel::BinChoice::Mode;
 
   static ModelBundle load(const std::filesystem::path& dir);
   void save(const std::filesystem::path& dir) const;

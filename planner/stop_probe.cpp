@@ -17,20 +17,8 @@ nlohmann::json StopProbe::to_json() const {
           {"p_stop_near_goal", near_goal}, {"near_goal_views", near_goal_views}};
 }
 
-StopProbe probe_stop(const ModelBundle& m, const StopProbeConfig& c) {
-  std::vector<dataset::Episode> eps;
-  for (const auto& d : c.data) {
-    const bool generated = std::filesystem::exists(std::filesystem::path(d) / "dataset.json");
-    int taken = 0;
-    for (auto& e : dataset::load_episodes(d)) {
-      if (taken >= c.max_tasks) break;
-      if (generated && dataset::in_test_split(e.trajectory, c.test_fraction, c.split_seed) == c.training_split) continue;
-      if (e.steps() < 2) continue;
-      eps.push_back(std::move(e));
-      ++taken;
-    }
-  }
-  if (eps.empty()) throw Error("stop probe: no usable trajectory (of two steps or more) in the given data");
+StopProbe probe_stop(const ModelBundle& m, const ProbeConfig& c) {
+  const std::vector<dataset::Episode> eps = probe_tasks(c, "stop probe");
   SimViews views(c.data);
   CodeCache codes(*m.images);
   const Transformer tf(*m.model);

@@ -11,16 +11,10 @@
 #include <nlohmann/json.hpp>
 
 #include "planner/model_bundle.h"
+#include "planner/probe_tasks.h"
 
 namespace uniwm::planner {
 
-struct StopProbeConfig {
-  std::vector<std::string> data;
-  double test_fraction = 0.1;
-  std::uint64_t split_seed = 0;
-  bool training_split = false;  // generated datasets: their training split instead of the test split
-  int max_tasks = 40;           // per dataset, the first ones by name
-};
 
 struct StopProbe {
   int tasks = 0, near_goal_views = 0;
@@ -28,6 +22,6 @@ struct StopProbe {
   nlohmann::json to_json() const;
 };
 
-StopProbe probe_stop(const ModelBundle& model, const StopProbeConfig& config);
+StopProbe probe_stop(const ModelBundle& model, const ProbeConfig& config);
 
 }  // namespace uniwm::planner

@@ -67,9 +67,11 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
       c.loss.label_smoothing = l.value("label_smoothing", c.loss.label_smoothing);
       c.loss.stop_decision = l.value("stop_decision", c.loss.stop_decision);
       c.loss.stop_vs_move = l.value("stop_vs_move", c.loss.stop_vs_move);
+      c.loss.turn_sign = l.value("turn_sign", c.loss.turn_sign);
+      c.loss.turn_threshold = l.value("turn_threshold", c.loss.turn_threshold);
+      static const char* const loss_keys[] = {"plan", "world", "label_smoothing", "stop_decision", "stop_vs_move", "turn_sign", "turn_threshold"};
       for (auto it = l.begin(); it != l.end(); ++it)
-        if (it.key() != "plan" && it.key() != "world" && it.key() != "label_smoothing" && it.key() != "stop_decision" &&
-            it.key() != "stop_vs_move")
+        if (std::none_of(std::begin(loss_keys), std::end(loss_keys), [&](const char* k) { return it.key() == k; }))
           throw Error(where + ": unknown field 'loss." + it.key() + "'");
     }
     if (j.contains("augment")) c.augment = Augmentation::from_json(j["augment"], where);
@@ -112,7 +114,7 @@ json TrainConfig::to_json() const {
             {"optimizer", {{"lr", optimizer.lr}, {"beta1", optimizer.beta1}, {"beta2", optimizer.beta2}, {"eps", optimizer.eps},
                            {"weight_decay", optimizer.weight_decay}, {"clip_norm", optimizer.clip_norm},
                            {"warmup_steps", optimizer.warmup_steps}, {"min_lr_ratio", optimizer.min_lr_ratio}}},
-            {"loss", {{"plan", loss.plan}, {"world", loss.world}, {"label_smoothing", loss.label_smoothing}, {"stop_decision", loss.stop_decision}, {"stop_vs_move", loss.stop_vs_move}}},
+            {"loss", {{"plan", loss.plan}, {"world", loss.world}, {"label_smoothing", loss.label_smoothing}, {"stop_decision", loss.stop_decision}, {"stop_vs_move", loss.stop_vs_move}, {"turn_sign", loss.turn_sign}, {"turn_threshold", loss.turn_threshold}}},
             {"augment", augment.to_json()}, {"distance", distance}, {"planner_only", planner_only}, {"roles", roles}, {"init_from", init_from}, {"seed", seed},
             {"threads", threads}, {"out", out}, {"checkpoint_every", checkpoint_every}, {"memory", memory.to_json()}};
   j["lora"] = lora ? json{{"rank", lora->rank}, {"alpha", lora->alpha}, {"adapt_o_proj", lora->adapt_o_proj}} : json(nullptr);
@@ -279,7 +281,8 @@ TrainProgress train(const TrainConfig& c, const std::function<void(const TrainPr
     if (!view) return std::nullopt;
     CurrentOverride o{bundle.images->encode(*view)};
     if (c.augment.perturbs()) perturb_codes(o.codes, neighbours, c.augment.current_code_noise, rng);
-    if (!s.stop) s.action = dataset::relative_action({to.x / L, to.y / L, to.yaw}, e.poses[static_cast<std::size_t>(s.current) + 1]);
+    if (c.augment.stop_radius > 0.0) relabel_off_path(s, {to.x / L, to.y / L, to.yaw}, c.augment.stop_radius / L);
+    else if (!s.stop) s.action = dataset::relative_action({to.x / L, to.y / L, to.yaw}, e.poses[static_cast<std::size_t>(s.current) + 1]);
     return o;
   };
   auto next_sequence = [&](long k, bool use_world) {

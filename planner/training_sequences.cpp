@@ -1,5 +1,7 @@
 #include "planner/training_sequences.h"
 
+#include <cmath>
+
 #include "planner/action_prompt.h"
 #include "worldmodel/error.h"
 
@@ -42,6 +44,13 @@ TrainingSequence planner_sequence(const ModelBundle& m, CodeCache& codes, const 
     const int id = m.vocab.action_token(bins[d]);
     seq.tokens.push_back(id);
     seq.loss.restricted.push_back({m.vocab.action_dim(d), {{first + d, id, 1.0f}}, w.plan / dims, w.label_smoothing});
+  }
+  const double turn = s.action[dims - 1];
+  if (w.turn_sign > 0 && std::abs(turn) > w.turn_threshold) {
+    const Segment yaw = m.vocab.action_dim(dims - 1);
+    const int half = yaw.size / 2;  // [positive bins][negative bins], see ActionBinTokenizer::local_id
+    seq.loss.decisions.push_back({Segment{yaw.offset, half}, Segment{yaw.offset + half, half}, {{first + dims - 1, turn > 0, 1.0f}},
+                                  w.plan * w.turn_sign});
   }
   // The restricted softmax alone never weighs the first bin against Stop, so a model trained
   // on it alone learns "Stop" wins at the first action position. A full-vocabulary term on the

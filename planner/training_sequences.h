@@ -35,6 +35,12 @@ struct LossWeights {
   // Weight of the binary Stop-versus-move decision (Stop's share of the mass of Stop and the
   // first dimension's bins, what the decoder compares) on every planner sample (0: off).
   float stop_vs_move = 0.0f;
+  // Weight of the binary turn-direction decision on move samples that turn by more than
+  // turn_threshold radians: the share of the last dimension's positive bins against its
+  // negative ones (0: off). The bin cross-entropy spreads a turn over dozens of 0.01-wide bins,
+  // so which way to turn is a small part of its loss; this term makes it the whole of one.
+  float turn_sign = 0.0f;
+  float turn_threshold = 0.1f;
 };
 
 struct TrainingSequence {

@@ -41,7 +41,15 @@ double AllowedIds::group_weight(int group) const {
   return 1.0;
 }
 
-ActionConstraint::ActionConstraint(const Vocabulary& vocab, double stop_threshold) : vocab_(vocab) {
+BinChoice bin_choice_from(const std::string& name, const std::string& where) {
+  if (name == "mode") return BinChoice::Mode;
+  if (name == "median") return BinChoice::Median;
+  throw Error(where + ": bin choice '" + name + "' is neither 'mode' nor 'median'");
+}
+
+std::string to_string(BinChoice choice) { return choice == BinChoice::Median ? "median" : "mode"; }
+
+ActionConstraint::ActionConstraint(const Vocabulary& vocab, double stop_threshold, BinChoice bins) : vocab_(vocab), bins_(bins) {
   if (!(stop_threshold > 0.0 && stop_threshold < 1.0))
     throw Error("stop threshold " + std::to_string(stop_threshold) + " is not inside (0, 1)");
   // Stop wins when w * m_stop > m_move, i.e. when m_stop / (m_stop + m_move) > threshold.
@@ -57,6 +65,33 @@ AllowedIds ActionConstraint::allowed(std::span<const int> generated) const {
     if (stop_weight_ != 1.0) a.weigh_group(1, stop_weight_);
   }
   return a;
+}
+
+std::optional<int> ActionConstraint::choose(std::span<const float> logits, std::span<const int> generated) const {
+  if (bins_ == BinChoice::Mode) return std::nullopt;
+  const int dim = static_cast<int>(generated.size());
+  const Segment s = vocab_.action_dim(dim);
+  if (s.offset + s.size > static_cast<int>(logits.size())) throw Error("action constraint: the logits row is shorter than the vocabulary");
+  double mx = -1e30;
+  for (int id = s.offset; id < s.offset + s.size; ++id) mx = std::max(mx, static_cast<double>(logits[id]));
+  if (dim == 0) mx = std::max(mx, static_cast<double>(logits[vocab_.stop()]));
+  double move = 0;
+  for (int id = s.offset; id < s.offset + s.size; ++id) move += std::exp(logits[id] - mx);
+  if (dim == 0 && stop_weight_ * std::exp(logits[vocab_.stop()] - mx) > move) return vocab_.stop();
+  // Walk the bins in value order (most negative first) until half the mass is behind.
+  const int n = vocab_.actions().bins_per_sign(dim);
+  double behind = 0;
+  auto walk = [&](bool negative, int index) -> std::optional<int> {
+    const int id = vocab_.action_token({dim, negative, index});
+    behind += std::exp(logits[id] - mx);
+    if (behind >= 0.5 * move) return id;
+    return std::nullopt;
+  };
+  for (int k = n - 1; k >= 0; --k)
+    if (auto id = walk(true, k)) return id;
+  for (int k = 0; k < n; ++k)
+    if (auto id = walk(false, k)) return id;
+  return vocab_.action_token({dim, false, n - 1});
 }
 
 bool ActionConstraint::done(std::span<const int> generated) const {
@@ -172,7 +207,10 @@ std::vector<int> generate(const Transformer& model, KvCache& cache, std::span<co
   std::vector<int> out;
   RowMatrix logits = model.forward(prompt, cache, memory, true);
   while (static_cast<int>(out.size()) < max_new) {
-    const int id = sampler.sample({logits.data(), static_cast<std::size_t>(logits.cols())}, constraint.allowed(out));
+    const std::span<const float> row{logits.data(), static_cast<std::size_t>(logits.cols())};
+    std::optional<int> chosen;
+    if (sampler.greedy()) chosen = constraint.choose(row, out);
+    const int id = chosen ? *chosen : sampler.sample(row, constraint.allowed(out));
     out.push_back(id);
     const bool finished = constraint.done(out);
     logits = model.forward(std::span<const int>(&out.back(), 1), cache, memory, true);

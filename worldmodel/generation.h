@@ -3,6 +3,7 @@
 // constrained decoding by allowed-id sets per generated position.
 #include <cstdint>
 #include <random>
+#include <optional>
 #include <span>
 #include <vector>
 
@@ -52,20 +53,35 @@ class DecodingConstraint {
   virtual ~DecodingConstraint() = default;
   virtual AllowedIds allowed(std::span<const int> generated) const = 0;
   virtual bool done(std::span<const int> generated) const = 0;
+  // Greedy decoding only: a constraint may pick the token itself from the row of logits (a
+  // decision rule other than the most likely id); nothing means the sampler's argmax.
+  virtual std::optional<int> choose(std::span<const float> /*logits*/, std::span<const int> /*generated*/) const {
+    return std::nullopt;
+  }
 };
+
+// How greedy decoding picks a bin inside an action dimension. Mode: the most likely bin (the
+// paper's argmax). Median: the bin at the median of the dimension's predicted value
+// distribution. With 0.01-wide bins a turn spreads its mass over many bins while going straight
+// piles it on a few, so the mode says "straight" even when most of the mass says "turn".
+enum class BinChoice { Mode, Median };
+BinChoice bin_choice_from(const std::string& name, const std::string& where);  // "mode" | "median"
+std::string to_string(BinChoice choice);
 
 // The action substep: one bin token of each dimension in order, or Stop as the first token.
 class ActionConstraint final : public DecodingConstraint {
  public:
   // stop_threshold: Stop is chosen when its probability against the total of the first
   // dimension's bins exceeds this (0.5: the more likely of the two, i.e. plain argmax).
-  explicit ActionConstraint(const Vocabulary& vocab, double stop_threshold = 0.5);
+  explicit ActionConstraint(const Vocabulary& vocab, double stop_threshold = 0.5, BinChoice bins = BinChoice::Mode);
   AllowedIds allowed(std::span<const int> generated) const override;
   bool done(std::span<const int> generated) const override;
+  std::optional<int> choose(std::span<const float> logits, std::span<const int> generated) const override;
 
  private:
   const Vocabulary& vocab_;
   double stop_weight_;
+  BinChoice bins_;
 };
 
 // The image substep: begin-of-image, exactly n image codes, end-of-image.
@@ -95,6 +111,7 @@ class FreeConstraint final : public DecodingConstraint {
 class Sampler {
  public:
   explicit Sampler(SamplingParams params) : params_(params), rng_(params.seed) {}
+  bool greedy() const { return params_.temperature <= 0.0f; }
   // Picks an id among the allowed ones from one row of logits.
   int sample(std::span<const float> logits, const AllowedIds& allowed);
 

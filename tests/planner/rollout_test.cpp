@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <fstream>
+
 #include "../test_util.h"
 #include "planner/evaluation.h"
 #include "planner/local_components.h"
@@ -233,6 +235,27 @@ TEST_F(RolloutTest, EvaluationPoolsDatasetsAndHonoursTheStopThreshold) {
   c.training_split = false;
   c.stop_threshold = 1.5;
   EXPECT_THROW_WITH(evaluate(c), UsageError, "--stop-threshold");
+}
+
+// --task-steps cuts each trajectory to a task of at most that many steps: the ground truth in
+// trajectories.jsonl ends at that frame, and settings.json records what produced the numbers.
+TEST_F(RolloutTest, TaskStepsCutTrajectoriesAndSettingsAreRecorded) {
+  EvalConfig c = quick_eval("eval-task", 2);
+  c.task_steps = 2;
+  c.max_steps = 3;
+  c.bin_choice = worldmodel::BinChoice::Median;
+  evaluate(c);
+  std::ifstream lines(dir_->path() / "eval-task" / "trajectories.jsonl");
+  int rows = 0;
+  for (std::string line; std::getline(lines, line); ++rows) EXPECT_EQ(nlohmann::json::parse(line)["ground_truth"].size(), 3u) << line;
+  EXPECT_EQ(rows, 2);
+  const auto settings = nlohmann::json::parse(test::read_bytes(dir_->path() / "eval-task" / "settings.json"));
+  EXPECT_EQ(settings["task_steps"], 2);
+  EXPECT_EQ(settings["max_steps"], 3);
+  EXPECT_EQ(settings["bin_choice"], "median");
+  EXPECT_DOUBLE_EQ(settings["stop_threshold"].get<double>(), bundle_->stop_threshold);
+  c.task_steps = -1;
+  EXPECT_THROW_WITH(evaluate(c), UsageError, "--task-steps");
 }
 
 // The separate planner + world-model pair: each role goes to its own model, memory is refused,

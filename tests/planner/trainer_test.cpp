@@ -7,6 +7,7 @@
 #include "../test_util.h"
 #include "planner/action_prompt.h"
 #include "planner/sim_views.h"
+#include "planner/action_probe.h"
 #include "planner/stop_probe.h"
 
 #include <opencv2/core.hpp>
@@ -134,6 +135,35 @@ TEST_F(TrainerTest, PromptsHaveThePaperOrderAndTheCurrentSpan) {
     EXPECT_EQ(d.targets[0].position, static_cast<int>(q.tokens.size()) - (s.stop ? 2 : 4));
     EXPECT_FLOAT_EQ(d.scale, 4.0f);
   }
+  // The turn-direction decision: positive against negative yaw bins at the yaw position, only on
+  // move samples that turn by more than the threshold.
+  LossWeights turning;
+  turning.turn_sign = 3.0f;
+  turning.turn_threshold = 0.1f;
+  const worldmodel::Segment yaw = m.vocab.action_dim(2);
+  int turns = 0, straights = 0;
+  for (const auto& e : eps)
+    for (const auto& s : dataset::planner_samples(e)) {
+      const auto q = planner_sequence(m, codes, s, turning);
+      const bool turn = !s.stop && std::abs(s.action[2]) > 0.1;
+      ASSERT_EQ(q.loss.decisions.size(), turn ? 1u : 0u);
+      if (!turn) {
+        ++straights;
+        continue;
+      }
+      ++turns;
+      const auto& d = q.loss.decisions[0];
+      EXPECT_EQ(d.first.offset, yaw.offset);
+      EXPECT_EQ(d.first.size, yaw.size / 2);
+      EXPECT_EQ(d.second.offset, yaw.offset + yaw.size / 2);
+      EXPECT_EQ(m.vocab.action_bin(d.first.offset).negative, false);
+      EXPECT_EQ(m.vocab.action_bin(d.second.offset).negative, true);
+      EXPECT_EQ(d.targets[0].first, s.action[2] > 0);
+      EXPECT_EQ(d.targets[0].position, static_cast<int>(q.tokens.size()) - 2);  // logits there predict the yaw bin
+      EXPECT_FLOAT_EQ(d.scale, 3.0f);
+    }
+  EXPECT_GT(turns, 0);
+  EXPECT_GT(straights, 0);
 }
 
 TEST_F(TrainerTest, AugmentedTrainingIsDeterministicResumableAndDiffersFromPlain) {
@@ -198,9 +228,18 @@ TEST_F(TrainerTest, StopThresholdIsAModelDecodingSetting) {
   settings["decoding"] = {{"stop_treshold", 0.3}};
   write(settings);
   EXPECT_THROW_WITH(ModelBundle::load(dir), Error, "unknown field 'decoding.stop_treshold'");
+  settings["decoding"] = {{"bin_choice", "median"}};
+  write(settings);
+  EXPECT_EQ(ModelBundle::load(dir).bin_choice, worldmodel::BinChoice::Median);
+  ModelBundle::load(dir).save(dir_->path() / "thr3");
+  EXPECT_EQ(ModelBundle::load(dir_->path() / "thr3").bin_choice, worldmodel::BinChoice::Median);
+  settings["decoding"] = {{"bin_choice", "average"}};
+  write(settings);
+  EXPECT_THROW_WITH(ModelBundle::load(dir), Error, "decoding.bin_choice");
   settings.erase("decoding");  // folders written before the setting existed
   write(settings);
   EXPECT_DOUBLE_EQ(ModelBundle::load(dir).stop_threshold, 0.5);
+  EXPECT_EQ(ModelBundle::load(dir).bin_choice, worldmodel::BinChoice::Mode);
 }
 
 // The simulator views a perturbation renders come from the trajectory's own world: from the
@@ -246,7 +285,7 @@ TEST_F(TrainerTest, PosePerturbedTrainingIsDeterministic) {
 TEST_F(TrainerTest, StopProbeReportsProbabilitiesPerViewKind) {
   train(TrainConfig::from_json(config("probe", 1), "probe"));
   const ModelBundle m = ModelBundle::load(dir_->path() / "probe");
-  StopProbeConfig c;
+  ProbeConfig c;
   c.data = {(dir_->path() / "park").string()};
   c.test_fraction = 1.0;  // every trajectory is a test one
   c.max_tasks = 3;
@@ -260,6 +299,67 @@ TEST_F(TrainerTest, StopProbeReportsProbabilitiesPerViewKind) {
   EXPECT_TRUE(p.to_json().contains("p_stop_one_step_before"));
   c.training_split = true;  // ... so the training split is empty
   EXPECT_THROW_WITH(probe_stop(m, c), Error, "no usable trajectory");
+}
+
+// The action probe decodes one move per recorded step and sets it against two blind
+// predictors; its counts add up and every error is a mean absolute difference.
+TEST_F(TrainerTest, ActionProbeComparesWithBlindPredictors) {
+  train(TrainConfig::from_json(config("aprobe", 1), "aprobe"));
+  const ModelBundle m = ModelBundle::load(dir_->path() / "aprobe");
+  ProbeConfig c;
+  c.data = {(dir_->path() / "park").string()};
+  c.test_fraction = 1.0;
+  c.max_tasks = 3;
+  const auto eps = probe_tasks(c, "test");
+  int recorded = 0, turns = 0;
+  for (const auto& e : eps) {
+    recorded += e.steps();
+    for (const auto& a : e.actions) turns += std::abs(a[2]) > 0.15;
+  }
+  for (bool direct : {false, true}) {
+    const ActionProbe p = probe_actions(m, c, direct);
+    EXPECT_EQ(p.tasks, 3);
+    EXPECT_EQ(p.steps, recorded);
+    EXPECT_LE(p.false_stops, p.steps);
+    if (p.false_stops == 0) {
+      EXPECT_EQ(p.turn_steps, turns);
+    }
+    for (int d = 0; d < 3; ++d) {
+      EXPECT_GE(p.error[d], 0.0);
+      EXPECT_GE(p.straight_error[d], 0.0);
+      EXPECT_LE(p.median_error[d], p.straight_error[d] + 1e-9) << "the median is the best constant for absolute error, dim " << d;
+    }
+    EXPECT_EQ(p.to_json().at("steps"), recorded);
+  }
+  c.training_split = true;
+  EXPECT_THROW_WITH(probe_actions(m, c), Error, "action probe: no usable trajectory");
+}
+
+// Under a stop radius an off-path view is Stop exactly when it lies within the radius of the
+// goal, whichever frame it was drawn from; otherwise it moves to the next recorded pose, or to
+// the goal when drawn at the goal.
+TEST(Augmentation, StopRadiusLabelsOffPathViewsByDistanceToTheGoal) {
+  dataset::Episode e;
+  e.poses = {{0, 0, 0}, {1, 0, 0}, {2, 0, 0}};
+  e.actions = {{1, 0, 0}, {1, 0, 0}};
+  dataset::PlannerSample at_goal{&e, 0, 2, 2, true, Eigen::Vector3d::Zero()};
+  relabel_off_path(at_goal, {2.3, 0.1, 0.2}, 0.5);
+  EXPECT_TRUE(at_goal.stop);
+  relabel_off_path(at_goal, {2.0, 0.8, 0.0}, 0.5);  // drawn at the goal, rendered outside the radius
+  EXPECT_FALSE(at_goal.stop);
+  EXPECT_TRUE(at_goal.action.isApprox(dataset::relative_action({2.0, 0.8, 0.0}, e.poses[2])));
+  EXPECT_NEAR(at_goal.action[1], -0.8, 1e-12);
+  dataset::PlannerSample before{&e, 0, 2, 1, false, e.actions[1]};
+  relabel_off_path(before, {1.7, 0.0, 0.0}, 0.5);  // drawn one step before, rendered inside the radius
+  EXPECT_TRUE(before.stop);
+  EXPECT_TRUE(before.action.isZero());
+  dataset::PlannerSample mid{&e, 0, 2, 1, false, e.actions[1]};
+  relabel_off_path(mid, {1.0, 0.2, 0.1}, 0.5);
+  EXPECT_FALSE(mid.stop);
+  EXPECT_TRUE(mid.action.isApprox(dataset::relative_action({1.0, 0.2, 0.1}, e.poses[2])));
+  EXPECT_DOUBLE_EQ(Augmentation::from_json({{"stop_radius", 0.25}}, "cfg.json").stop_radius, 0.25);
+  EXPECT_DOUBLE_EQ(Augmentation::from_json({{"stop_radius", 0.25}}, "cfg.json").to_json().at("stop_radius").get<double>(), 0.25);
+  EXPECT_THROW_WITH(Augmentation::from_json({{"stop_radius", -0.1}}, "cfg.json"), Error, "augment.stop_radius");
 }
 
 TEST(Augmentation, NearestCodesAndPerturbation) {

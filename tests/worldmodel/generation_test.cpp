@@ -138,6 +138,40 @@ TEST(Generation, GroupedDecisionComparesTotalMass) {
   EXPECT_EQ(greedy.sample(logits, a), 9);
 }
 
+// Median bin choice: 40 % of dyaw's mass on one bin at zero, 60 % spread over ten bins of a
+// left turn (bins 5..14). The mode says straight; the median says turn left, inside the spread.
+TEST(Generation, MedianBinChoiceFollowsTheMassNotThePeak) {
+  Fixture f;
+  const int yaw_dim = f.vocab.actions().dims() - 1;
+  std::vector<float> logits(static_cast<std::size_t>(f.vocab.size()), -30.0f);
+  const float peak = std::log(0.4f), spread = std::log(0.06f);
+  logits[static_cast<std::size_t>(f.vocab.action_token({yaw_dim, false, 0}))] = peak;
+  for (int k = 5; k < 15; ++k) logits[static_cast<std::size_t>(f.vocab.action_token({yaw_dim, false, k}))] = spread;
+  const std::vector<int> generated(static_cast<std::size_t>(yaw_dim), f.vocab.action_dim(0).offset);
+  EXPECT_FALSE(ActionConstraint(f.vocab).choose(logits, generated).has_value());  // mode: the sampler's argmax
+  Sampler greedy(SamplingParams{});
+  EXPECT_EQ(greedy.sample(logits, ActionConstraint(f.vocab).allowed(generated)), f.vocab.action_token({yaw_dim, false, 0}));
+  const auto median = ActionConstraint(f.vocab, 0.5, BinChoice::Median).choose(logits, generated);
+  ASSERT_TRUE(median.has_value());
+  // Cumulative from the most negative: 0.4 at bin 0, 0.46 at bin 5, 0.52 at bin 6.
+  EXPECT_EQ(*median, f.vocab.action_token({yaw_dim, false, 6}));
+  // Mirrored onto the negative side, the median is the mirrored bin.
+  std::vector<float> mirrored(logits.size(), -30.0f);
+  mirrored[static_cast<std::size_t>(f.vocab.action_token({yaw_dim, true, 0}))] = peak;
+  for (int k = 5; k < 15; ++k) mirrored[static_cast<std::size_t>(f.vocab.action_token({yaw_dim, true, k}))] = spread;
+  EXPECT_EQ(*ActionConstraint(f.vocab, 0.5, BinChoice::Median).choose(mirrored, generated), f.vocab.action_token({yaw_dim, true, 6}));
+  // At the first position the Stop decision comes first, with the same threshold rule.
+  std::vector<float> first(logits.size(), -30.0f);
+  for (int k = 0; k < 7; ++k) first[static_cast<std::size_t>(f.vocab.action_token({0, false, k}))] = 0.0f;
+  first[static_cast<std::size_t>(f.vocab.stop())] = 1.0f;  // e / (e + 7): 28 % of the mass
+  EXPECT_EQ(*ActionConstraint(f.vocab, 0.2, BinChoice::Median).choose(first, {}), f.vocab.stop());
+  const int moved = *ActionConstraint(f.vocab, 0.3, BinChoice::Median).choose(first, {});
+  EXPECT_EQ(moved, f.vocab.action_token({0, false, 3}));  // seven equal bins 0..6: 3/7 at bin 2, 4/7 at bin 3
+  EXPECT_EQ(bin_choice_from("median", "cfg"), BinChoice::Median);
+  EXPECT_EQ(to_string(BinChoice::Mode), "mode");
+  EXPECT_THROW_WITH(bin_choice_from("mean", "uniwm.json: field 'decoding.bin_choice'"), Error, "decoding.bin_choice");
+}
+
 // A stop threshold weighs the Stop group: Stop with 2.7 / 10.7 = 25 % of the mass stops under
 // a 0.2 threshold and not under 0.3 or plain argmax.
 TEST(Generation, StopThresholdMovesTheGroupDecision) {

@@ -1,0 +1,83 @@
+#include "planner/action_probe.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "planner/action_prompt.h"
+#include "planner/local_components.h"
+#include "planner/training_sequences.h"
+
+namespace uniwm::planner {
+
+using namespace worldmodel;
+
+namespace {
+nlohmann::json vec(const Eigen::Vector3d& v) { return {v[0], v[1], v[2]}; }
+}  // namespace
+
+nlohmann::json ActionProbe::to_json() const {
+  const int moves = steps - false_stops;
+  return {{"tasks", tasks},
+          {"steps", steps},
+          {"false_stops", false_stops},
+          {"moves", moves},
+          {"mean_abs_error", vec(error)},
+          {"straight_ahead_error", vec(straight_error)},
+          {"median_action_error", vec(median_error)},
+          {"turn_steps", turn_steps},
+          {"turn_sign_agreement", turn_steps > 0 ? static_cast<double>(turn_sign_agrees) / turn_steps : 0.0},
+          {"turn_threshold", turn_threshold},
+          {"units", "dx, dy in steps of the dataset's step length; dyaw in radians"}};
+}
+
+ActionProbe probe_actions(const ModelBundle& m, const ProbeConfig& c, bool direct_policy) {
+  const std::vector<dataset::Episode> eps = probe_tasks(c, "action probe");
+  CodeCache codes(*m.images);
+  LocalBackbone backbone(*m.model, m.vocab, m.images->tokens_per_image(), m.stop_threshold, m.bin_choice);
+  std::vector<Eigen::Vector3d> truth, predicted;
+  ActionProbe r;
+  for (const auto& e : eps) {
+    for (int t = 0; t < e.steps(); ++t) {
+      const PromptInputs in = prompt_inputs(codes, e, 0, e.steps(), direct_policy ? 0 : t);
+      const Prompt p = action_prompt(m.vocab, m.text, m.prompt_template, in);
+      const std::vector<int> act = backbone.generate(p.tokens, Role::Action, SamplingParams{}, nullptr);
+      ++r.steps;
+      if (act.empty() || act[0] == m.vocab.stop()) {
+        ++r.false_stops;
+        continue;
+      }
+      std::vector<ActionBin> bins;
+      for (int id : act) bins.push_back(m.vocab.action_bin(id));
+      const auto v = m.vocab.actions().decode(bins);
+      predicted.emplace_back(v.at(0), v.size() > 1 ? v[1] : 0.0, v.size() > 2 ? v[2] : 0.0);
+      truth.push_back(e.actions[static_cast<std::size_t>(t)]);
+    }
+    ++r.tasks;
+  }
+  Eigen::Vector3d median;
+  for (int d = 0; d < 3; ++d) {
+    std::vector<double> column;
+    for (const auto& a : truth) column.push_back(a[d]);
+    if (column.empty()) break;
+    std::nth_element(column.begin(), column.begin() + static_cast<long>(column.size() / 2), column.end());
+    median[d] = column[column.size() / 2];
+  }
+  for (std::size_t i = 0; i < truth.size(); ++i) {
+    r.error += (predicted[i] - truth[i]).cwiseAbs();
+    r.straight_error += (Eigen::Vector3d(1, 0, 0) - truth[i]).cwiseAbs();
+    r.median_error += (median - truth[i]).cwiseAbs();
+    if (std::abs(truth[i][2]) > r.turn_threshold) {
+      ++r.turn_steps;
+      if (predicted[i][2] * truth[i][2] > 0) ++r.turn_sign_agrees;
+    }
+  }
+  if (!truth.empty()) {
+    const double n = static_cast<double>(truth.size());
+    r.error /= n;
+    r.straight_error /= n;
+    r.median_error /= n;
+  }
+  return r;
+}
+
+}  // namespace uniwm::planner

@@ -1,0 +1,77 @@
+#!/usr/bin/env python3
+"""How far can the turn direction be read from the views at all?
+
+A reference check outside the product, written by hand (no packaged tool does it): a small CNN
+(Debian's python3-torch) is trained on raw frames (current view and goal view stacked) of the
+turning steps of generated datasets, |dyaw| > --turn, to predict left or right; one trajectory
+in ten (index % 10 == 0) is held out. UniWM's planner sees the same two views (plus the start
+view) through 16 image tokens each; a CNN on the pixels bounds what that planner could read
+from this much data.
+
+    /usr/bin/python3 tools/turn_observability.py data/bench/corridor data/bench/office ...
+"""
+import argparse
+import glob
+import os
+import pickle
+
+import numpy as np
+import torch
+import torch.nn as nn
+from skimage import io
+
+
+def turning_steps(folders, turn):
+    views, labels, held_out = [], [], []
+    for folder in folders:
+        for d in sorted(glob.glob(os.path.join(folder, "*", "traj_data.pkl"))):
+            d = os.path.dirname(d)
+            yaw = np.asarray(pickle.load(open(os.path.join(d, "traj_data.pkl"), "rb"))["yaw"], dtype=float).reshape(-1)
+            frames = [io.imread(os.path.join(d, f"{k}.png"))[:, :, :3] for k in range(len(yaw))]
+            index = int(d.rsplit("_", 1)[-1])
+            for k in range(len(yaw) - 1):
+                dyaw = (yaw[k + 1] - yaw[k] + np.pi) % (2 * np.pi) - np.pi
+                if abs(dyaw) > turn:
+                    views.append(np.concatenate([frames[k], frames[-1]], axis=2))
+                    labels.append(int(dyaw > 0))
+                    held_out.append(index % 10 == 0)
+    x = torch.tensor(np.stack(views)).permute(0, 3, 1, 2).float() / 255
+    return x, torch.tensor(labels), torch.tensor(held_out)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("data", nargs="+")
+    p.add_argument("--turn", type=float, default=0.15, help="radians; steps turning more than this")
+    p.add_argument("--size", type=int, default=64, help="input side in pixels (frames are area-averaged down to it)")
+    p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--seed", type=int, default=0)
+    a = p.parse_args()
+    torch.manual_seed(a.seed)
+    x, y, test = turning_steps(a.data, a.turn)
+    if x.shape[-1] != a.size:
+        x = nn.functional.adaptive_avg_pool2d(x, a.size)
+    train = ~test
+    print(f"turning steps {len(y)}: train {int(train.sum())}, held out {int(test.sum())}, left share {float(y.float().mean()):.3f}")
+    side = a.size // 8
+    net = nn.Sequential(nn.Conv2d(6, 32, 5, 2, 2), nn.ReLU(), nn.Conv2d(32, 64, 3, 2, 1), nn.ReLU(), nn.Conv2d(64, 64, 3, 2, 1),
+                        nn.ReLU(), nn.Flatten(), nn.Linear(64 * side * side, 128), nn.ReLU(), nn.Linear(128, 2))
+    opt = torch.optim.Adam(net.parameters(), 1e-3)
+    xt, yt, xh, yh = x[train], y[train], x[test], y[test]
+    for epoch in range(a.epochs):
+        order = torch.randperm(len(yt))
+        for i in range(0, len(order), 64):
+            b = order[i:i + 64]
+            loss = nn.functional.cross_entropy(net(xt[b]), yt[b])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        if epoch % 5 == 4:
+            with torch.no_grad():
+                acc_t = (net(xt).argmax(1) == yt).float().mean().item()
+                acc_h = (net(xh).argmax(1) == yh).float().mean().item()
+            print(f"epoch {epoch + 1}: train accuracy {acc_t:.3f}, held-out accuracy {acc_h:.3f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
