@@ -1,8 +1,7 @@
 #include "planner/augmentation.h"
 
-#include <cmath>
-
 #include <algorithm>
+#include <cmath>
 #include <numeric>
 
 #include "worldmodel/error.h"
