@@ -6,6 +6,7 @@
 #include "planner/sim_views.h"
 #include "planner/training_sequences.h"
 #include "worldmodel/error.h"
+#include "worldmodel/generation.h"
 #include "worldmodel/transformer.h"
 
 namespace uniwm::planner {
@@ -28,14 +29,7 @@ StopProbe probe_stop(const ModelBundle& m, const ProbeConfig& c) {
     const Prompt p = action_prompt(m.vocab, m.text, m.prompt_template, in);
     KvCache cache(tf.config(), static_cast<int>(p.tokens.size()));
     const RowMatrix logits = tf.forward(p.tokens, cache, nullptr, true);
-    const auto z = logits.row(logits.rows() - 1);
-    const Segment bins = m.vocab.action_dim(0);
-    double mx = z[m.vocab.stop()];
-    for (int i = bins.offset; i < bins.offset + bins.size; ++i) mx = std::max(mx, static_cast<double>(z[i]));
-    const double stop = std::exp(z[m.vocab.stop()] - mx);
-    double move = 0;
-    for (int i = bins.offset; i < bins.offset + bins.size; ++i) move += std::exp(z[i] - mx);
-    return stop / (stop + move);
+    return ActionConstraint(m.vocab).stop_share({logits.data() + (logits.rows() - 1) * logits.cols(), static_cast<std::size_t>(logits.cols())});
   };
   StopProbe r;
   for (const auto& e : eps) {

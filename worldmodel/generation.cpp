@@ -49,7 +49,8 @@ BinChoice bin_choice_from(const std::string& name, const std::string& where) {
 
 std::string to_string(BinChoice choice) { return choice == BinChoice::Median ? "median" : "mode"; }
 
-ActionConstraint::ActionConstraint(const Vocabulary& vocab, double stop_threshold, BinChoice bins) : vocab_(vocab), bins_(bins) {
+ActionConstraint::ActionConstraint(const Vocabulary& vocab, double stop_threshold, BinChoice bins)
+    : vocab_(vocab), stop_threshold_(stop_threshold), bins_(bins) {
   if (!(stop_threshold > 0.0 && stop_threshold < 1.0))
     throw Error("stop threshold " + std::to_string(stop_threshold) + " is not inside (0, 1)");
   // Stop wins when w * m_stop > m_move, i.e. when m_stop / (m_stop + m_move) > threshold.
@@ -67,17 +68,28 @@ AllowedIds ActionConstraint::allowed(std::span<const int> generated) const {
   return a;
 }
 
+double ActionConstraint::stop_share(std::span<const float> logits) const {
+  const Segment s = vocab_.action_dim(0);
+  if (s.offset + s.size > static_cast<int>(logits.size()) || vocab_.stop() >= static_cast<int>(logits.size()))
+    throw Error("action constraint: the logits row is shorter than the vocabulary");
+  double mx = logits[vocab_.stop()];
+  for (int id = s.offset; id < s.offset + s.size; ++id) mx = std::max(mx, static_cast<double>(logits[id]));
+  double move = 0;
+  for (int id = s.offset; id < s.offset + s.size; ++id) move += std::exp(logits[id] - mx);
+  const double stop = std::exp(logits[vocab_.stop()] - mx);
+  return stop / (stop + move);
+}
+
 std::optional<int> ActionConstraint::choose(std::span<const float> logits, std::span<const int> generated) const {
   if (bins_ == BinChoice::Mode) return std::nullopt;
   const int dim = static_cast<int>(generated.size());
+  if (dim == 0 && stop_share(logits) > stop_threshold_) return vocab_.stop();
   const Segment s = vocab_.action_dim(dim);
   if (s.offset + s.size > static_cast<int>(logits.size())) throw Error("action constraint: the logits row is shorter than the vocabulary");
   double mx = -1e30;
   for (int id = s.offset; id < s.offset + s.size; ++id) mx = std::max(mx, static_cast<double>(logits[id]));
-  if (dim == 0) mx = std::max(mx, static_cast<double>(logits[vocab_.stop()]));
   double move = 0;
   for (int id = s.offset; id < s.offset + s.size; ++id) move += std::exp(logits[id] - mx);
-  if (dim == 0 && stop_weight_ * std::exp(logits[vocab_.stop()] - mx) > move) return vocab_.stop();
   // Walk the bins in value order (most negative first) until half the mass is behind.
   const int n = vocab_.actions().bins_per_sign(dim);
   double behind = 0;

@@ -77,9 +77,13 @@ class ActionConstraint final : public DecodingConstraint {
   AllowedIds allowed(std::span<const int> generated) const override;
   bool done(std::span<const int> generated) const override;
   std::optional<int> choose(std::span<const float> logits, std::span<const int> generated) const override;
+  // Stop's share of the probability mass of Stop and the first dimension's bins: what the
+  // first position's decision compares with the threshold.
+  double stop_share(std::span<const float> logits) const;
 
  private:
   const Vocabulary& vocab_;
+  double stop_threshold_;
   double stop_weight_;
   BinChoice bins_;
 };

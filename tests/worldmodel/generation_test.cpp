@@ -184,6 +184,7 @@ TEST(Generation, StopThresholdMovesTheGroupDecision) {
   EXPECT_NE(greedy.sample(logits, ActionConstraint(f.vocab).allowed({})), f.vocab.stop());
   EXPECT_NE(greedy.sample(logits, ActionConstraint(f.vocab, 0.3).allowed({})), f.vocab.stop());
   EXPECT_EQ(greedy.sample(logits, ActionConstraint(f.vocab, 0.2).allowed({})), f.vocab.stop());
+  EXPECT_NEAR(ActionConstraint(f.vocab).stop_share(logits), std::exp(1.0) / (std::exp(1.0) + 8.0), 1e-6);
   // Later positions have no Stop, whatever the threshold.
   const int first = dx.offset;
   EXPECT_FALSE(ActionConstraint(f.vocab, 0.01).allowed(std::vector<int>{first}).allows(f.vocab.stop()));
