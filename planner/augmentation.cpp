@@ -12,10 +12,10 @@ using json = nlohmann::json;
 
 Augmentation Augmentation::from_json(const json& j, const std::string& where) {
   if (!j.is_object()) throw Error(where + ": field 'augment' is not an object");
+  static const char* const known[] = {"subgoal_fraction", "current_code_noise", "noise_neighbours", "pose_perturbation",
+                                      "stop_contrast",    "perturb_position",   "perturb_yaw",      "stop_radius"};
   for (auto it = j.begin(); it != j.end(); ++it)
-    if (it.key() != "subgoal_fraction" && it.key() != "current_code_noise" && it.key() != "noise_neighbours" &&
-        it.key() != "pose_perturbation" && it.key() != "stop_contrast" && it.key() != "perturb_position" && it.key() != "perturb_yaw" &&
-        it.key() != "stop_radius")
+    if (std::none_of(std::begin(known), std::end(known), [&](const char* k) { return it.key() == k; }))
       throw Error(where + ": unknown field 'augment." + it.key() + "'");
   Augmentation a;
   a.subgoal_fraction = j.value("subgoal_fraction", a.subgoal_fraction);
