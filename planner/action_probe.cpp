@@ -13,6 +13,29 @@ using namespace worldmodel;
 
 namespace {
 nlohmann::json vec(const Eigen::Vector3d& v) { return {v[0], v[1], v[2]}; }
+
+// Mass of the yaw dimension's predicted distribution above +margin and below -margin, with the
+// recorded dx and dy fed as the first two action tokens.
+std::pair<double, double> yaw_side_masses(const Transformer& transformer, const Vocabulary& vocab, std::vector<int> tokens,
+                                          const Eigen::Vector3d& recorded, double margin) {
+  const ActionBinTokenizer& bins = vocab.actions();
+  for (int d = 0; d + 1 < bins.dims(); ++d) tokens.push_back(vocab.action_token(bins.bin_of(d, recorded[d])));
+  KvCache cache(transformer.config(), static_cast<int>(tokens.size()));
+  const RowMatrix logits = transformer.forward(tokens, cache, nullptr, true);
+  const Segment yaw = vocab.action_dim(bins.dims() - 1);
+  const auto row = logits.row(logits.rows() - 1);
+  double top = -1e300;
+  for (int id = yaw.offset; id < yaw.offset + yaw.size; ++id) top = std::max(top, static_cast<double>(row[id]));
+  double total = 0, pos = 0, neg = 0;
+  for (int id = yaw.offset; id < yaw.offset + yaw.size; ++id) {
+    const double p = std::exp(row[id] - top);
+    const double v = bins.value_of(vocab.action_bin(id));
+    total += p;
+    if (v > margin) pos += p;
+    if (v < -margin) neg += p;
+  }
+  return {pos / total, neg / total};
+}
 }  // namespace
 
 nlohmann::json ActionProbe::to_json() const {
@@ -27,6 +50,11 @@ nlohmann::json ActionProbe::to_json() const {
           {"turn_steps", turn_steps},
           {"turn_sign_agreement", turn_steps > 0 ? static_cast<double>(turn_sign_agrees) / turn_steps : 0.0},
           {"turn_threshold", turn_threshold},
+          {"turn_mass_agreement", turn_mass_steps > 0 ? static_cast<double>(turn_mass_agrees) / turn_mass_steps : 0.0},
+          {"turn_side_mass", turn_side_mass},
+          {"other_side_mass", other_side_mass},
+          {"turn_mass_steps", turn_mass_steps},
+          {"turn_mass_margin", turn_mass_margin},
           {"units", "dx, dy in steps of the dataset's step length; dyaw in radians"}};
 }
 
@@ -34,6 +62,7 @@ ActionProbe probe_actions(const ModelBundle& m, const ProbeConfig& c, bool direc
   const std::vector<dataset::Episode> eps = probe_tasks(c, "action probe");
   CodeCache codes(*m.images);
   LocalBackbone backbone(*m.model, m.vocab, m.images->tokens_per_image(), m.stop_threshold, m.bin_choice);
+  const Transformer transformer(*m.model);
   std::vector<Eigen::Vector3d> truth, predicted;
   ActionProbe r;
   for (const auto& e : eps) {
@@ -42,6 +71,15 @@ ActionProbe probe_actions(const ModelBundle& m, const ProbeConfig& c, bool direc
       const Prompt p = action_prompt(m.vocab, m.text, m.prompt_template, in);
       const std::vector<int> act = backbone.generate(p.tokens, Role::Action, SamplingParams{}, nullptr);
       ++r.steps;
+      const Eigen::Vector3d& recorded = e.actions[static_cast<std::size_t>(t)];
+      if (std::abs(recorded[2]) > r.turn_threshold) {
+        const auto [pos, neg] = yaw_side_masses(transformer, m.vocab, p.tokens, recorded, r.turn_mass_margin);
+        const double same = recorded[2] > 0 ? pos : neg, other = recorded[2] > 0 ? neg : pos;
+        ++r.turn_mass_steps;
+        r.turn_side_mass += same;
+        r.other_side_mass += other;
+        if (same > other) ++r.turn_mass_agrees;
+      }
       if (act.empty() || act[0] == m.vocab.stop()) {
         ++r.false_stops;
         continue;
@@ -70,6 +108,10 @@ ActionProbe probe_actions(const ModelBundle& m, const ProbeConfig& c, bool direc
       ++r.turn_steps;
       if (predicted[i][2] * truth[i][2] > 0) ++r.turn_sign_agrees;
     }
+  }
+  if (r.turn_mass_steps > 0) {
+    r.turn_side_mass /= r.turn_mass_steps;
+    r.other_side_mass /= r.turn_mass_steps;
   }
   if (!truth.empty()) {
     const double n = static_cast<double>(truth.size());

@@ -21,6 +21,14 @@ struct ActionProbe {
   Eigen::Vector3d median_error = Eigen::Vector3d::Zero();
   int turn_steps = 0;        // recorded |dyaw| above turn_threshold
   int turn_sign_agrees = 0;  // ...where the predicted dyaw turns the same way
+  // ...where the predicted dyaw distribution (teacher-forced on the recorded dx, dy) holds more
+  // mass on the recorded turn's side than on the other, beyond +-turn_mass_margin: whether the
+  // planner knows the direction even when its most likely bin says straight.
+  int turn_mass_steps = 0;  // recorded turns, false stops included
+  int turn_mass_agrees = 0;
+  double turn_mass_margin = 0.05;
+  double turn_side_mass = 0.0;   // mean mass on the recorded turn's side (turning steps)
+  double other_side_mass = 0.0;  // mean mass on the other side
   double turn_threshold = 0.15;
   nlohmann::json to_json() const;
 };

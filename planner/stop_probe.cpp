@@ -1,11 +1,8 @@
 #include "planner/stop_probe.h"
 
-#include <cmath>
-
 #include "planner/action_prompt.h"
-#include "planner/sim_views.h"
+#include "planner/goal_views.h"
 #include "planner/training_sequences.h"
-#include "worldmodel/error.h"
 #include "worldmodel/generation.h"
 #include "worldmodel/transformer.h"
 
@@ -20,10 +17,11 @@ nlohmann::json StopProbe::to_json() const {
 
 StopProbe probe_stop(const ModelBundle& m, const ProbeConfig& c) {
   const std::vector<dataset::Episode> eps = probe_tasks(c, "stop probe");
-  SimViews views(c.data);
+  SimViews sim(c.data);
   CodeCache codes(*m.images);
   const Transformer tf(*m.model);
-  auto p_stop = [&](const dataset::Episode& e, std::span<const int> current) {
+  auto p_stop = [&](const dataset::Episode& e, const cv::Mat& current_view) {
+    const std::vector<int> current = m.images->encode(current_view);
     PromptInputs in = prompt_inputs(codes, e, 0, e.steps(), 0);
     in.current = current;
     const Prompt p = action_prompt(m.vocab, m.text, m.prompt_template, in);
@@ -33,18 +31,13 @@ StopProbe probe_stop(const ModelBundle& m, const ProbeConfig& c) {
   };
   StopProbe r;
   for (const auto& e : eps) {
-    const int T = e.steps();
-    r.at_goal += p_stop(e, codes.codes(e.frames[static_cast<std::size_t>(T)]));
-    r.before_goal += p_stop(e, codes.codes(e.frames[static_cast<std::size_t>(T - 1)]));
-    r.mid_path += p_stop(e, codes.codes(e.frames[static_cast<std::size_t>(T / 2)]));
-    if (views.covers(e)) {
-      const auto& g = e.poses[static_cast<std::size_t>(T)];
-      const sim::CameraPose at{g.x * e.step_length, g.y * e.step_length, g.yaw};
-      const sim::CameraPose off{at.x + 0.15 * std::cos(g.yaw + 1.0), at.y + 0.15 * std::sin(g.yaw + 1.0), g.yaw + 0.1};
-      if (const auto view = views.render(e, at, off)) {
-        r.near_goal += p_stop(e, m.images->encode(*view));
-        ++r.near_goal_views;
-      }
+    const GoalViews v = goal_views(sim, e);
+    r.at_goal += p_stop(e, v.goal);
+    r.before_goal += p_stop(e, v.before);
+    r.mid_path += p_stop(e, v.mid);
+    if (v.near) {
+      r.near_goal += p_stop(e, *v.near);
+      ++r.near_goal_views;
     }
     ++r.tasks;
   }

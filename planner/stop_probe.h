@@ -1,8 +1,8 @@
 #pragma once
 // Does the planner recognise its goal? P(Stop) against moving (the decoder's grouped decision)
-// on recorded tasks (start = first frame, goal = last) with the current view set to: the goal
-// view (Stop is right), the view one step before it (moving is right), a mid-path view, and, on
-// generated datasets, a view rendered 0.18 m and 0.1 rad off the goal pose (inside the success
+// on recorded tasks with the current view set to each of planner/goal_views.h: the goal view
+// (Stop is right), the view one step before it (moving is right), a mid-path view, and, on
+// generated datasets, a view rendered 0.15 m and 0.1 rad off the goal pose (inside the success
 // radius: Stop is right). A planner that recognises its goal shows a clear gap between the
 // first two; one that does not returns its base rate everywhere.
 #include <string>
