@@ -16,6 +16,7 @@ void add_eval_options(CLI::App& cmd, planner::EvalConfig& c) {
   cmd.add_option("--data", c.data, "dataset folders")->required();
   cmd.add_option("--out", c.out, "output folder")->required();
   cmd.add_option("--baseline", c.baseline, "direct-policy model folder (trained with planner_only)");
+  cmd.add_option("--predict-both", c.predict_both, "model folder trained with step_strategy predict_both, evaluated beside UniWM with the last --memory variant");
   cmd.add_option("--memory", c.memory_modes, "memory variants: none, intra, intra+cross")->capture_default_str();
   cmd.add_option("--max-steps", c.max_steps, "step limit per episode")->capture_default_str();
   cmd.add_option("--max-episodes", c.max_episodes, "episodes per dataset")->capture_default_str();

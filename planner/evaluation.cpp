@@ -120,8 +120,8 @@ json imagination(const ModelBundle& m, const ImageTokenizer& images, Backbone& b
       const auto bins = m.vocab.actions().encode(std::vector<double>(ep.actions[t].data(), ep.actions[t].data() + 3));
       auto imagine = [&](std::span<const int> cur) {
         pin.current = cur;
-        const Prompt vp = visualization_prompt(m.vocab, m.text, m.prompt_template, pin, bins);
-        const auto img = backbone.generate(vp.tokens, Role::Image, SamplingParams{}, nullptr);
+        const RolloutContext ctx{m.vocab, m.text, m.prompt_template};
+        const auto img = backbone.generate(image_prompt(ctx, m.step_strategy, pin, bins), Role::Image, SamplingParams{}, nullptr);
         std::vector<int> out;
         for (std::size_t k = 1; k + 1 < img.size(); ++k) out.push_back(m.vocab.image_code(img[k]));
         return out;
@@ -175,6 +175,7 @@ std::uint64_t episode_id(const std::string& dataset, const std::string& trajecto
 json evaluate(const EvalConfig& c, const EvalComponents& remote) {
   set_num_threads(c.threads);
   // Every input is checked before the long work.
+  if (c.memory_modes.empty()) throw UsageError("eval: --memory names no variant (none, intra, intra+cross)");
   ModelBundle main = ModelBundle::load(c.model);
   std::optional<ModelBundle> baseline;
   if (!c.baseline.empty()) baseline.emplace(ModelBundle::load(c.baseline));
@@ -185,17 +186,26 @@ json evaluate(const EvalConfig& c, const EvalComponents& remote) {
     pair_world.emplace(ModelBundle::load(c.pair_world));
     check_pair(*pair_planner, *pair_world, c.pair_planner, c.pair_world);
   }
+  std::optional<ModelBundle> both;
+  if (!c.predict_both.empty()) {
+    both.emplace(ModelBundle::load(c.predict_both));
+    if (both->step_strategy != StepStrategy::PredictBoth)
+      throw UsageError("eval: --predict-both " + c.predict_both + " was trained with step_strategy " + to_string(both->step_strategy) +
+                       " (its uniwm.json), not predict_both");
+  }
   if (c.stop_threshold) {
     if (!(*c.stop_threshold > 0.0 && *c.stop_threshold < 1.0))
       throw UsageError("eval: --stop-threshold " + std::to_string(*c.stop_threshold) + " is not inside (0, 1)");
     main.stop_threshold = *c.stop_threshold;
     if (baseline) baseline->stop_threshold = *c.stop_threshold;
     if (pair_planner) pair_planner->stop_threshold = *c.stop_threshold;
+    if (both) both->stop_threshold = *c.stop_threshold;
   }
   if (c.bin_choice) {
     main.bin_choice = *c.bin_choice;
     if (baseline) baseline->bin_choice = *c.bin_choice;
     if (pair_planner) pair_planner->bin_choice = *c.bin_choice;
+    if (both) both->bin_choice = *c.bin_choice;
   }
   struct Dataset {
     std::string name;
@@ -211,11 +221,23 @@ json evaluate(const EvalConfig& c, const EvalComponents& remote) {
     rc.memory = parse_memory_mode(mode);
     rc.memory_layers = main.memory.layers;
     rc.current_span_only = main.memory.current_span_only;
+    rc.step_strategy = main.step_strategy;
     variants.push_back({"uniwm/" + mode, &main, rc});
   }
   if (c.closed_loop) {
     RolloutConfig rc = variants.back().config;
     variants.push_back({"uniwm/" + memory_mode_name(rc.memory) + "/closed-loop", &main, rc, true});
+  }
+  if (both) {
+    RolloutConfig rc;
+    rc.max_steps = c.max_steps;
+    rc.memory = parse_memory_mode(c.memory_modes.back());
+    rc.memory_layers = both->memory.layers;
+    rc.current_span_only = both->memory.current_span_only;
+    rc.step_strategy = StepStrategy::PredictBoth;
+    const std::string name = "predict-both/" + memory_mode_name(rc.memory);
+    variants.push_back({name, &*both, rc});
+    if (c.closed_loop) variants.push_back({name + "/closed-loop", &*both, rc, true});
   }
   if (baseline) {
     RolloutConfig rc;
@@ -390,7 +412,7 @@ json evaluate(const EvalConfig& c, const EvalComponents& remote) {
   write_json_file(fs::path(c.out) / "metrics.json", metrics);
   // What produced these numbers, next to them.
   write_json_file(fs::path(c.out) / "settings.json",
-                  {{"model", c.model}, {"baseline", c.baseline}, {"data", c.data}, {"max_steps", c.max_steps}, {"task_steps", c.task_steps},
+                  {{"model", c.model}, {"baseline", c.baseline}, {"predict_both", c.predict_both}, {"data", c.data}, {"max_steps", c.max_steps}, {"task_steps", c.task_steps},
                    {"max_episodes", c.max_episodes}, {"test_fraction", c.test_fraction}, {"split_seed", c.split_seed},
                    {"training_split", c.training_split}, {"stop_threshold", main.stop_threshold},
                    {"bin_choice", worldmodel::to_string(main.bin_choice)}});

@@ -22,6 +22,9 @@ struct EvalConfig {
   // optional: the separate planner + world-model pair (trained with roles planner / world on
   // the same image tokenizer and data), evaluated as one more variant without memory
   std::string pair_planner, pair_world;
+  // optional: a model trained with step_strategy predict_both, evaluated beside UniWM's
+  // interleaved steps with the last memory variant (open loop, and closed loop when asked)
+  std::string predict_both;
   std::vector<std::string> memory_modes = {"none", "intra", "intra+cross"};
   int max_steps = 10;
   int max_episodes = 20;        // per dataset (evaluation time)

@@ -24,6 +24,8 @@ ModelBundle ModelBundle::load(const fs::path& dir) {
     b.prompt_template = worldmodel::parse_prompt_template(j.at("prompt_template").get<std::string>());
     b.memory = memory::MemoryConfig::from_json(j.at("memory"), (dir / "uniwm.json").string());
     b.step_length = j.value("step_length", 1.0);
+    if (j.contains("step_strategy"))
+      b.step_strategy = step_strategy_from(j.at("step_strategy").get<std::string>(), (dir / "uniwm.json").string() + ": field 'step_strategy'");
     if (j.contains("decoding")) {
       const auto& d = j.at("decoding");
       for (auto it = d.begin(); it != d.end(); ++it)
@@ -63,6 +65,7 @@ void ModelBundle::save(const fs::path& dir) const {
   const nlohmann::json j = {{"prompt_template", prompt_template == worldmodel::PromptTemplate::Compact ? "compact" : "paper"},
                             {"memory", memory.to_json()},
                             {"step_length", step_length},
+                            {"step_strategy", to_string(step_strategy)},
                             {"decoding", {{"stop_threshold", stop_threshold}, {"bin_choice", worldmodel::to_string(bin_choice)}}}};
   worldmodel::write_json_file(dir / "uniwm.json", j);
 }

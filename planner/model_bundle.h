@@ -6,6 +6,7 @@
 #include <memory>
 
 #include "memory/hierarchical_memory.h"
+#include "planner/step_strategy.h"
 #include "worldmodel/bpe_tokenizer.h"
 #include "worldmodel/generation.h"
 #include "worldmodel/image_tokenizer.h"
@@ -28,6 +29,8 @@ struct ModelBundle {
   double stop_threshold = 0.5;
   // decoding.bin_choice: how a bin is picked inside an action dimension ("mode" when absent).
   worldmodel::BinChoice bin_choice = worldmodel::BinChoice::Mode;
+  // step_strategy: how the model was trained to predict a step ("interleave" when absent).
+  StepStrategy step_strategy = StepStrategy::Interleave;
 
   static ModelBundle load(const std::filesystem::path& dir);
   void save(const std::filesystem::path& dir) const;

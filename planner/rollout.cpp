@@ -25,6 +25,13 @@ std::string memory_mode_name(MemoryMode m) {
   return "?";
 }
 
+std::vector<int> image_prompt(const RolloutContext& ctx, StepStrategy strategy, const PromptInputs& in, std::span<const ActionBin> bins) {
+  if (strategy == StepStrategy::Interleave) return visualization_prompt(ctx.vocab, ctx.text, ctx.prompt_template, in, bins).tokens;
+  std::vector<int> tokens = action_prompt(ctx.vocab, ctx.text, ctx.prompt_template, in).tokens;
+  for (const ActionBin& b : bins) tokens.push_back(ctx.vocab.action_token(b));
+  return tokens;
+}
+
 RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore& store, const RolloutInputs& in,
                       const RolloutConfig& config) {
   RolloutResult r;
@@ -79,8 +86,7 @@ RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore
     // Imagine the next observation with the same fused memory.
     if (config.imagine) {
       pin.current = current;
-      const Prompt vp = visualization_prompt(ctx.vocab, ctx.text, ctx.prompt_template, pin, bins);
-      const std::vector<int> img = backbone.generate(vp.tokens, Role::Image, config.sampling, mem);
+      const std::vector<int> img = backbone.generate(image_prompt(ctx, config.step_strategy, pin, bins), Role::Image, config.sampling, mem);
       for (std::size_t k = 1; k + 1 < img.size(); ++k) step.imagined.push_back(ctx.vocab.image_code(img[k]));
     }
     if (use_memory && config.memory == MemoryMode::IntraCross) store.append(in.episode, intra);

@@ -10,6 +10,7 @@
 
 #include "dataset/preprocess.h"
 #include "planner/interfaces.h"
+#include "planner/step_strategy.h"
 #include "worldmodel/bpe_tokenizer.h"
 #include "worldmodel/prompt.h"
 
@@ -26,6 +27,10 @@ struct RolloutConfig {
   bool imagine = true;                  // false: the direct policy (the current observation stays the start)
   bool current_span_only = false;       // memory attention only for the current-observation queries
   std::vector<int> memory_layers;
+  // Interleave: the image substep gets its own visualization prompt with the action. Predict
+  // both: it continues the action prompt right after the predicted move (the model must have
+  // been trained that way: ModelBundle::step_strategy).
+  StepStrategy step_strategy = StepStrategy::Interleave;
   std::function<void(int step, const struct RolloutStep&)> on_step;  // observer, after each step
 };
 
@@ -57,6 +62,11 @@ struct RolloutContext {
   const worldmodel::BpeTokenizer& text;
   worldmodel::PromptTemplate prompt_template;
 };
+
+// The tokens the image substep continues from, for a move given as bins: the visualization
+// prompt (interleave), or the action prompt followed by the move's bin tokens (predict both).
+std::vector<int> image_prompt(const RolloutContext& ctx, StepStrategy strategy, const worldmodel::PromptInputs& in,
+                              std::span<const worldmodel::ActionBin> bins);
 
 RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore& memory, const RolloutInputs& in,
                       const RolloutConfig& config);

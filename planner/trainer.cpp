@@ -24,7 +24,7 @@ using namespace worldmodel;
 TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
   static const char* const known[] = {"data", "test_fraction", "split_seed", "image_tokenizer", "tokenizer", "model",
                                       "prompt_template", "text_vocab", "steps", "batch", "optimizer", "loss", "augment", "distance",
-                                      "planner_only", "roles", "lora", "init_from", "seed", "threads", "out", "checkpoint_every", "memory"};
+                                      "planner_only", "roles", "step_strategy", "lora", "init_from", "seed", "threads", "out", "checkpoint_every", "memory"};
   if (!j.is_object()) throw Error(where + ": training config is not a JSON object");
   for (auto it = j.begin(); it != j.end(); ++it)
     if (std::none_of(std::begin(known), std::end(known), [&](const char* k) { return it.key() == k; }))
@@ -78,6 +78,7 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
     c.distance = j.value("distance", c.distance);
     c.planner_only = j.value("planner_only", c.planner_only);
     c.roles = j.value("roles", c.roles);
+    if (j.contains("step_strategy")) c.step_strategy = step_strategy_from(j["step_strategy"].get<std::string>(), where + ": field 'step_strategy'");
     if (j.contains("lora") && !j["lora"].is_null()) {
       LoraConfig lc;
       lc.rank = j["lora"].value("rank", lc.rank);
@@ -98,6 +99,8 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
   if (c.roles != "both" && c.roles != "planner" && c.roles != "world")
     throw Error(where + ": field 'roles' must be both, planner or world");
   if (c.planner_only && c.roles == "world") throw Error(where + ": 'planner_only' (the direct policy) cannot train the world role");
+  if (c.step_strategy == StepStrategy::PredictBoth && (c.planner_only || c.roles != "both"))
+    throw Error(where + ": field 'step_strategy' predict_both trains both roles in one sample; it cannot go with 'planner_only' or 'roles' " + c.roles);
   if (c.distance != "euclidean" && c.distance != "squared") throw Error(where + ": field 'distance' must be euclidean or squared");
   if (c.lora && c.init_from.empty()) throw Error(where + ": LoRA training needs 'init_from' (a base model folder)");
   parse_prompt_template(c.prompt_template);
@@ -115,7 +118,7 @@ json TrainConfig::to_json() const {
                            {"weight_decay", optimizer.weight_decay}, {"clip_norm", optimizer.clip_norm},
                            {"warmup_steps", optimizer.warmup_steps}, {"min_lr_ratio", optimizer.min_lr_ratio}}},
             {"loss", {{"plan", loss.plan}, {"world", loss.world}, {"label_smoothing", loss.label_smoothing}, {"stop_decision", loss.stop_decision}, {"stop_vs_move", loss.stop_vs_move}, {"turn_sign", loss.turn_sign}, {"turn_threshold", loss.turn_threshold}}},
-            {"augment", augment.to_json()}, {"distance", distance}, {"planner_only", planner_only}, {"roles", roles}, {"init_from", init_from}, {"seed", seed},
+            {"augment", augment.to_json()}, {"distance", distance}, {"planner_only", planner_only}, {"roles", roles}, {"step_strategy", to_string(step_strategy)}, {"init_from", init_from}, {"seed", seed},
             {"threads", threads}, {"out", out}, {"checkpoint_every", checkpoint_every}, {"memory", memory.to_json()}};
   j["lora"] = lora ? json{{"rank", lora->rank}, {"alpha", lora->alpha}, {"adapt_o_proj", lora->adapt_o_proj}} : json(nullptr);
   return j;
@@ -183,6 +186,7 @@ TrainProgress train(const TrainConfig& c, const std::function<void(const TrainPr
     return b;
   }();
   bundle.step_length = train_eps.front().step_length;
+  bundle.step_strategy = c.step_strategy;
   std::optional<LoraAdapters> lora;
   if (c.lora) lora.emplace(bundle.model->config(), *c.lora);
   ParameterSet& params = lora ? lora->params() : bundle.model->weights();
@@ -207,7 +211,8 @@ TrainProgress train(const TrainConfig& c, const std::function<void(const TrainPr
   std::vector<dataset::PlannerSample> plan, plan_sub;
   std::vector<dataset::WorldModelSample> world, world_sub;
   const bool relabel = c.augment.subgoal_fraction > 0.0;
-  const bool plans = c.roles != "world", worlds = c.roles != "planner" && !c.planner_only;
+  const bool both_in_one = c.step_strategy == StepStrategy::PredictBoth;
+  const bool plans = c.roles != "world", worlds = c.roles != "planner" && !c.planner_only && !both_in_one;
   for (const auto& e : train_eps) {
     if (plans)
       for (const auto& s : dataset::planner_samples(e)) plan.push_back(s);
@@ -307,8 +312,13 @@ TrainProgress train(const TrainConfig& c, const std::function<void(const TrainPr
       }
     }
     if (c.planner_only) return planner_sequence(bundle, codes, s, c.loss, true);
-    if (std::optional<CurrentOverride> off = off_path_view(s, d)) return planner_sequence(bundle, codes, s, c.loss, false, *off);
-    return planner_sequence(bundle, codes, s, c.loss, false, current_override(*s.episode, s.current, s.start, d, 31));
+    std::optional<CurrentOverride> off = off_path_view(s, d);
+    TrainingSequence seq =
+        planner_sequence(bundle, codes, s, c.loss, false, off ? *off : current_override(*s.episode, s.current, s.start, d, 31));
+    // Predict both: the move's target is followed by the observation it leads to (an off-path
+    // view's move also ends at the next recorded pose).
+    if (both_in_one && !s.stop) append_image_target(seq, bundle, codes.codes(s.episode->frames.at(s.current + 1)), distance, c.loss);
+    return seq;
   };
 
   ParameterSet grads = trained.zeros_like();
@@ -326,8 +336,17 @@ TrainProgress train(const TrainConfig& c, const std::function<void(const TrainPr
       const TrainingSequence seq = next_sequence(k, use_world);
       const auto v = forward_backward(*bundle.model, lora ? &*lora : nullptr, seq.tokens, seq.loss,
                                       lora ? Gradients{nullptr, &grads} : Gradients{&grads, nullptr});
-      (use_world ? world_loss : plan_loss) += v.total;
-      (use_world ? world_n : plan_n) += 1;
+      // L_world is the codebook terms, L_plan the rest (a predict-both sample carries both).
+      double world_part = 0;
+      for (double term : v.codebook) world_part += term;
+      if (!seq.loss.codebook.empty()) {
+        world_loss += world_part;
+        ++world_n;
+      }
+      if (seq.planner) {
+        plan_loss += v.total - world_part;
+        ++plan_n;
+      }
       tokens += static_cast<long>(seq.tokens.size());
     }
     scale_in_place(grads, 1.0f / static_cast<float>(c.batch));

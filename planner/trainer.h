@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "planner/augmentation.h"
+#include "planner/step_strategy.h"
 #include "planner/training_sequences.h"
 #include "worldmodel/lora.h"
 #include "worldmodel/optimizer.h"
@@ -37,6 +38,9 @@ struct TrainConfig {
   // separate planner + world-model pair ("planner": planner samples with the real current
   // observation; "world": world-model samples only).
   std::string roles = "both";
+  // interleave (UniWM: planner and world-model samples in turn) or predict_both (every sample
+  // is a planner sample whose move is followed by the next observation's image tokens).
+  StepStrategy step_strategy = StepStrategy::Interleave;
   std::optional<worldmodel::LoraConfig> lora;
   std::string init_from;                 // a model folder to start from (LoRA or fine-tuning)
   std::uint64_t seed = 0;

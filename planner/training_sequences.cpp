@@ -68,16 +68,20 @@ TrainingSequence world_sequence(const ModelBundle& m, CodeCache& codes, const da
   TrainingSequence seq;
   seq.planner = false;
   seq.tokens = visualization_prompt(m.vocab, m.text, m.prompt_template, in, bins).tokens;
+  append_image_target(seq, m, codes.codes(s.episode->frames.at(s.next)), distance, w);
+  return seq;
+}
+
+void append_image_target(TrainingSequence& seq, const ModelBundle& m, std::span<const int> codes, const RowMatrix& distance,
+                         const LossWeights& w) {
   seq.tokens.push_back(m.vocab.begin_image());
-  const std::vector<int>& next = codes.codes(s.episode->frames.at(s.next));
   CodebookDistanceTerm term{m.vocab.image(), &distance, {}, w.world};
-  for (int code : next) {
+  for (int code : codes) {
     term.targets.push_back({static_cast<int>(seq.tokens.size()) - 1, m.vocab.image_token(code), 1.0f});
     seq.tokens.push_back(m.vocab.image_token(code));
   }
   seq.tokens.push_back(m.vocab.end_image());
   seq.loss.codebook.push_back(std::move(term));
-  return seq;
 }
 
 }  // namespace uniwm::planner

@@ -60,6 +60,11 @@ struct CurrentOverride {
 // direct_policy: the baseline without imagination, whose current observation stays the start.
 TrainingSequence planner_sequence(const ModelBundle& m, CodeCache& codes, const dataset::PlannerSample& s,
                                   const LossWeights& w, bool direct_policy = false, const CurrentOverride& current = {});
+// Appends begin-of-image, the codes and end-of-image to seq, with the codebook-distance loss
+// (L_world) on the codes: the world-model target, after a visualization prompt or, predicting
+// both, right after the move.
+void append_image_target(TrainingSequence& seq, const ModelBundle& m, std::span<const int> codes,
+                         const worldmodel::RowMatrix& distance, const LossWeights& w);
 TrainingSequence world_sequence(const ModelBundle& m, CodeCache& codes, const dataset::WorldModelSample& s,
                                 const worldmodel::RowMatrix& distance, const LossWeights& w, const CurrentOverride& current = {});
 

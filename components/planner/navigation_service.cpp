@@ -51,6 +51,7 @@ NavigationServer::Answer NavigationService::handle(const uniwm::msg::NavigationR
   rc.max_steps = rq.max_steps();
   rc.memory_layers = bundle_.memory.layers;
   rc.current_span_only = bundle_.memory.current_span_only;
+  rc.step_strategy = bundle_.step_strategy;
 
   planner::RolloutInputs in;
   in.start = components_.tokenizer->encode(start);

@@ -17,6 +17,8 @@ namespace {
 // Records the calls the rollout makes, forwarding to the real in-process components.
 struct Recorder {
   std::vector<std::string> calls;
+  std::vector<std::string> generated;               // the calls of generate alone, as in calls
+  std::vector<std::vector<int>> prompts, outputs;  // ... and their prompts and outputs
 };
 
 class RecordingBackbone final : public Backbone {
@@ -29,7 +31,10 @@ class RecordingBackbone final : public Backbone {
   std::vector<int> generate(std::span<const int> p, Role role, const worldmodel::SamplingParams& sp,
                             const worldmodel::AttentionMemory* m) override {
     r_.calls.push_back(std::string(role == Role::Action ? "action" : "image") + (m ? "+memory" : ""));
-    return inner_.generate(p, role, sp, m);
+    r_.generated.push_back(r_.calls.back());
+    r_.prompts.emplace_back(p.begin(), p.end());
+    r_.outputs.push_back(inner_.generate(p, role, sp, m));
+    return r_.outputs.back();
   }
 
  private:
@@ -307,6 +312,64 @@ TEST_F(RolloutTest, SeparatePairRoutesRolesAndIsEvaluated) {
   EXPECT_THROW_WITH(evaluate(c), Error, "separate pair");
   c.pair_world.clear();
   EXPECT_THROW_WITH(evaluate(c), UsageError, "both a planner and a world model");
+}
+
+// Predict both: the image substep continues the action prompt right after the predicted move,
+// under the same memory, and the evaluation runs such a model as its own variant; a model
+// trained interleaved is refused there.
+TEST_F(RolloutTest, PredictBothContinuesTheActionPromptAndIsEvaluated) {
+  nlohmann::json tc = {{"data", {(dir_->path() / "campus").string()}},
+                       {"out", (dir_->path() / "both").string()},
+                       {"image_tokenizer", (dir_->path() / "m" / "image_tokenizer.safetensors").string()},
+                       {"model", {{"hidden_size", 32}, {"intermediate_size", 48}, {"num_hidden_layers", 3}, {"num_attention_heads", 2}}},
+                       {"step_strategy", "predict_both"}, {"steps", 2}, {"batch", 2}, {"threads", 1}};
+  train(TrainConfig::from_json(tc, "both"));
+  const ModelBundle both = ModelBundle::load(dir_->path() / "both");
+  ASSERT_EQ(both.step_strategy, StepStrategy::PredictBoth);
+  LocalBackbone local(*both.model, both.vocab, both.images->tokens_per_image());
+  LocalMemoryStore local_store(both.memory);
+  Recorder rec;
+  RecordingBackbone backbone(local, rec);
+  CodeCache codes(*both.images);
+  RolloutConfig rc;
+  rc.max_steps = 3;
+  rc.memory_layers = both.memory.layers;
+  rc.step_strategy = StepStrategy::PredictBoth;
+  rc.sampling.temperature = 1.0f;
+  rc.sampling.seed = 5;
+  const RolloutContext ctx{both.vocab, both.text, both.prompt_template};
+  const RolloutResult r = rollout(ctx, backbone, local_store, inputs(codes), rc);
+  int images = 0;
+  for (std::size_t i = 0; i < rec.generated.size(); ++i) {
+    if (rec.generated[i] != "image+memory") continue;
+    ++images;
+    ASSERT_GT(i, 0u);
+    ASSERT_EQ(rec.generated[i - 1], "action+memory");
+    std::vector<int> expected = rec.prompts[i - 1];
+    expected.insert(expected.end(), rec.outputs[i - 1].begin(), rec.outputs[i - 1].end());
+    EXPECT_EQ(rec.prompts[i], expected) << "the image continues the action prompt and the move";
+  }
+  EXPECT_EQ(images, static_cast<int>(r.steps.size()) - (r.stopped ? 1 : 0));
+  ASSERT_GT(images, 0) << "the sampled rollout should move at least once";
+  // Interleave: the image prompt is the visualization prompt.
+  worldmodel::PromptInputs pin;
+  pin.start = codes.codes(dataset::load_episodes(dir_->path() / "campus")[0].frames.front());
+  pin.goal = pin.current = pin.start;
+  const std::vector<worldmodel::ActionBin> bins = both.vocab.actions().encode(std::vector<double>{1.0, 0.0, 0.1});
+  EXPECT_EQ(image_prompt(ctx, StepStrategy::Interleave, pin, bins),
+            worldmodel::visualization_prompt(both.vocab, both.text, both.prompt_template, pin, bins).tokens);
+
+  EvalConfig c = quick_eval("eval-both", 1);
+  c.predict_both = (dir_->path() / "both").string();
+  const auto m = evaluate(c);
+  ASSERT_TRUE(m["campus"].contains("predict-both/none"));
+  EXPECT_EQ(m["campus"]["predict-both/none"]["episodes"], 1);
+  EXPECT_EQ(nlohmann::json::parse(test::read_bytes(dir_->path() / "eval-both" / "settings.json"))["predict_both"], c.predict_both);
+  c.predict_both = (dir_->path() / "m").string();
+  EXPECT_THROW_WITH(evaluate(c), UsageError, "--predict-both " + c.predict_both + " was trained with step_strategy interleave");
+  c.predict_both.clear();
+  c.memory_modes.clear();
+  EXPECT_THROW_WITH(evaluate(c), UsageError, "--memory names no variant");
 }
 
 }  // namespace

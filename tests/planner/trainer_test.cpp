@@ -242,6 +242,68 @@ TEST_F(TrainerTest, StopThresholdIsAModelDecodingSetting) {
   write(settings);
   EXPECT_DOUBLE_EQ(ModelBundle::load(dir).stop_threshold, 0.5);
   EXPECT_EQ(ModelBundle::load(dir).bin_choice, worldmodel::BinChoice::Mode);
+  // The step strategy: interleave when absent (as written before it existed), kept on save,
+  // and an unknown value names the field.
+  EXPECT_EQ(settings["step_strategy"], "interleave");
+  settings.erase("step_strategy");
+  write(settings);
+  EXPECT_EQ(ModelBundle::load(dir).step_strategy, StepStrategy::Interleave);
+  settings["step_strategy"] = "predict_both";
+  write(settings);
+  ModelBundle::load(dir).save(dir_->path() / "thr4");
+  EXPECT_EQ(ModelBundle::load(dir_->path() / "thr4").step_strategy, StepStrategy::PredictBoth);
+  settings["step_strategy"] = "both";
+  write(settings);
+  EXPECT_THROW_WITH(ModelBundle::load(dir), Error, "uniwm.json: field 'step_strategy' must be interleave or predict_both, not 'both'");
+}
+
+// Predict both: every sample is a planner sample, and a move's target is followed by the next
+// observation's image codes under L_world; the model folder records the strategy. It cannot go
+// with a single role or the direct policy.
+TEST_F(TrainerTest, PredictBothSamplesCarryTheMoveAndTheNextView) {
+  train(TrainConfig::from_json(config("both0", 1), "both0"));
+  const ModelBundle m = ModelBundle::load(dir_->path() / "both0");
+  CodeCache codes(*m.images);
+  const auto eps = dataset::load_episodes(dir_->path() / "park");
+  const dataset::PlannerSample move{&eps[0], 0, eps[0].steps(), 1, false, eps[0].actions[1]};
+  TrainingSequence seq = planner_sequence(m, codes, move, LossWeights{});
+  const std::size_t plan_tokens = seq.tokens.size();
+  const auto plan_loss = seq.loss;
+  const worldmodel::RowMatrix distance = worldmodel::codebook_distances(m.images->codebook(), false);
+  const std::vector<int>& next = codes.codes(eps[0].frames[2]);
+  append_image_target(seq, m, next, distance, LossWeights{});
+  ASSERT_EQ(seq.tokens.size(), plan_tokens + next.size() + 2);
+  EXPECT_EQ(seq.tokens[plan_tokens], m.vocab.begin_image());
+  EXPECT_EQ(seq.tokens.back(), m.vocab.end_image());
+  EXPECT_EQ(seq.loss.restricted.size(), plan_loss.restricted.size()) << "the move's terms stay";
+  ASSERT_EQ(seq.loss.codebook.size(), 1u);
+  ASSERT_EQ(seq.loss.codebook[0].targets.size(), next.size());
+  for (std::size_t i = 0; i < next.size(); ++i) {
+    const auto& t = seq.loss.codebook[0].targets[i];
+    EXPECT_EQ(t.position, static_cast<int>(plan_tokens + i)) << "code " << i << " is predicted from the token before it";
+    EXPECT_EQ(t.target, m.vocab.image_token(next[i]));
+    EXPECT_EQ(seq.tokens[plan_tokens + 1 + i], t.target);
+  }
+
+  auto c = config("both", 3);
+  c["step_strategy"] = "predict_both";
+  std::vector<TrainProgress> seen;
+  train(TrainConfig::from_json(c, "both"), [&](const TrainProgress& p) { seen.push_back(p); });
+  ASSERT_EQ(seen.size(), 3u);
+  for (const auto& p : seen) {
+    EXPECT_GT(p.plan_loss, 0.0);
+    EXPECT_GT(p.world_loss, 0.0) << "moves carry the next view";
+  }
+  EXPECT_EQ(ModelBundle::load(dir_->path() / "both").step_strategy, StepStrategy::PredictBoth);
+  EXPECT_EQ(nlohmann::json::parse(test::read_bytes(dir_->path() / "both" / "train_config.json"))["step_strategy"], "predict_both");
+  c["roles"] = "planner";
+  EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json"), Error, "cfg.json: field 'step_strategy' predict_both");
+  c.erase("roles");
+  c["planner_only"] = true;
+  EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json"), Error, "cannot go with 'planner_only'");
+  c.erase("planner_only");
+  c["step_strategy"] = "alternate";
+  EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json"), Error, "cfg.json: field 'step_strategy' must be interleave or predict_both");
 }
 
 // The simulator views a perturbation renders come from the trajectory's own world: from the
