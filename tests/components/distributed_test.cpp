@@ -261,7 +261,8 @@ TEST_F(Distributed, BackboneKilledMidEpisodeIsReplacedAndTheResultIsUnchanged) {
   ASSERT_TRUE(wait_for_appends(log, 2, std::chrono::seconds(60))) << nav.output();
   backbone.kill_hard();
   // Liveliness (1 s lease) tells the planner its backbone is gone before a replacement exists.
-  EXPECT_TRUE(nav.wait_for_output("backbone: no live server any more", std::chrono::seconds(5))) << nav.output();
+  // The wait is generous: under `ctest -j 2` the other test's training shares both cores.
+  EXPECT_TRUE(nav.wait_for_output("backbone: no live server any more", std::chrono::seconds(20))) << nav.output();
   ASSERT_FALSE(nav.wait_exit(std::chrono::milliseconds(10))) << "the episode ended before the backbone was replaced";
   start("backbone", {"--threads", "2"}, "backbone2.log");  // another thread count on purpose
   ASSERT_TRUE(nav.wait_exit(std::chrono::seconds(90))) << nav.output();
