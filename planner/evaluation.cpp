@@ -193,20 +193,16 @@ json evaluate(const EvalConfig& c, const EvalComponents& remote) {
       throw UsageError("eval: --predict-both " + c.predict_both + " was trained with step_strategy " + to_string(both->step_strategy) +
                        " (its uniwm.json), not predict_both");
   }
-  if (c.stop_threshold) {
-    if (!(*c.stop_threshold > 0.0 && *c.stop_threshold < 1.0))
-      throw UsageError("eval: --stop-threshold " + std::to_string(*c.stop_threshold) + " is not inside (0, 1)");
-    main.stop_threshold = *c.stop_threshold;
-    if (baseline) baseline->stop_threshold = *c.stop_threshold;
-    if (pair_planner) pair_planner->stop_threshold = *c.stop_threshold;
-    if (both) both->stop_threshold = *c.stop_threshold;
-  }
-  if (c.bin_choice) {
-    main.bin_choice = *c.bin_choice;
-    if (baseline) baseline->bin_choice = *c.bin_choice;
-    if (pair_planner) pair_planner->bin_choice = *c.bin_choice;
-    if (both) both->bin_choice = *c.bin_choice;
-  }
+  if (c.stop_threshold && !(*c.stop_threshold > 0.0 && *c.stop_threshold < 1.0))
+    throw UsageError("eval: --stop-threshold " + std::to_string(*c.stop_threshold) + " is not inside (0, 1)");
+  // Decoding overrides apply to every model that plans (the pair's world model never decides a move).
+  for (std::optional<ModelBundle>* b : {&baseline, &pair_planner, &both})
+    if (*b) {
+      if (c.stop_threshold) (*b)->stop_threshold = *c.stop_threshold;
+      if (c.bin_choice) (*b)->bin_choice = *c.bin_choice;
+    }
+  if (c.stop_threshold) main.stop_threshold = *c.stop_threshold;
+  if (c.bin_choice) main.bin_choice = *c.bin_choice;
   struct Dataset {
     std::string name;
     std::vector<dataset::Episode> episodes;

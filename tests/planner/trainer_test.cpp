@@ -46,6 +46,14 @@ class TrainerTest : public ::testing::Test {
             {"seed", 9},
             {"threads", 1}};
   }
+  // The diagnostics' tasks: the first 3 park trajectories, all in the test split.
+  static ProbeConfig probe_config() {
+    ProbeConfig c;
+    c.data = {(dir_->path() / "park").string()};
+    c.test_fraction = 1.0;
+    c.max_tasks = 3;
+    return c;
+  }
   static test::TempDir* dir_;
 };
 test::TempDir* TrainerTest::dir_ = nullptr;
@@ -349,10 +357,7 @@ TEST_F(TrainerTest, PosePerturbedTrainingIsDeterministic) {
 TEST_F(TrainerTest, StopProbeReportsProbabilitiesPerViewKind) {
   train(TrainConfig::from_json(config("probe", 1), "probe"));
   const ModelBundle m = ModelBundle::load(dir_->path() / "probe");
-  ProbeConfig c;
-  c.data = {(dir_->path() / "park").string()};
-  c.test_fraction = 1.0;  // every trajectory is a test one
-  c.max_tasks = 3;
+  ProbeConfig c = probe_config();
   const StopProbe p = probe_stop(m, c);
   EXPECT_EQ(p.tasks, 3);
   EXPECT_GT(p.near_goal_views, 0);
@@ -370,10 +375,7 @@ TEST_F(TrainerTest, StopProbeReportsProbabilitiesPerViewKind) {
 TEST_F(TrainerTest, ActionProbeComparesWithBlindPredictors) {
   train(TrainConfig::from_json(config("aprobe", 1), "aprobe"));
   const ModelBundle m = ModelBundle::load(dir_->path() / "aprobe");
-  ProbeConfig c;
-  c.data = {(dir_->path() / "park").string()};
-  c.test_fraction = 1.0;
-  c.max_tasks = 3;
+  ProbeConfig c = probe_config();
   const auto eps = probe_tasks(c, "test");
   int recorded = 0, turns = 0;
   for (const auto& e : eps) {
@@ -412,10 +414,7 @@ TEST_F(TrainerTest, ActionProbeComparesWithBlindPredictors) {
 TEST_F(TrainerTest, TokenProbeMeasuresViewsAgainstTheGoal) {
   train(TrainConfig::from_json(config("tprobe", 1), "tprobe"));
   const ModelBundle m = ModelBundle::load(dir_->path() / "tprobe");
-  ProbeConfig c;
-  c.data = {(dir_->path() / "park").string()};
-  c.test_fraction = 1.0;
-  c.max_tasks = 3;
+  ProbeConfig c = probe_config();
   const TokenProbe p = probe_tokens(*m.images, c);
   EXPECT_EQ(p.tasks, 3);
   EXPECT_EQ(p.codes_per_view, m.images->tokens_per_image());
