@@ -3,6 +3,7 @@
 #include <iostream>
 
 #include "cli/commands.h"
+#include "cli/eval_options.h"
 #include "planner/evaluation.h"
 #include "planner/action_probe.h"
 #include "planner/stop_probe.h"
@@ -10,40 +11,6 @@
 #include "worldmodel/image_tokenizer.h"
 
 namespace uniwm::cli {
-
-void add_eval_options(CLI::App& cmd, planner::EvalConfig& c) {
-  cmd.add_option("--model", c.model, "model folder")->required();
-  cmd.add_option("--data", c.data, "dataset folders")->required();
-  cmd.add_option("--out", c.out, "output folder")->required();
-  cmd.add_option("--baseline", c.baseline, "direct-policy model folder (trained with planner_only)");
-  cmd.add_option("--predict-both", c.predict_both, "model folder trained with step_strategy predict_both, evaluated beside UniWM with the last --memory variant");
-  cmd.add_option("--memory", c.memory_modes, "memory variants: none, intra, intra+cross")->capture_default_str();
-  cmd.add_option("--max-steps", c.max_steps, "step limit per episode")->capture_default_str();
-  cmd.add_option("--max-episodes", c.max_episodes, "episodes per dataset")->capture_default_str();
-  cmd.add_option("--image-episodes", c.image_episodes, "episodes per dataset for the imagination metrics")->capture_default_str();
-  cmd.add_option("--test-fraction", c.test_fraction, "test split of generated datasets")->capture_default_str();
-  cmd.add_option("--split-seed", c.split_seed, "seed of the split")->capture_default_str();
-  cmd.add_flag("--training-split", c.training_split,
-               "use the training split of generated datasets instead of the test split (to calibrate, e.g. --stop-threshold)");
-  cmd.add_option("--threads", c.threads, "threads")->capture_default_str();
-  cmd.add_option_function<std::vector<std::string>>(
-         "--pair",
-         [&c](const std::vector<std::string>& dirs) {
-           c.pair_planner = dirs.at(0);
-           c.pair_world = dirs.at(1);
-         },
-         "the separate planner + world-model pair: PLANNER_DIR WORLD_DIR (trained with roles planner / world)")
-      ->expected(2);
-  cmd.add_option("--stop-threshold", c.stop_threshold,
-                 "decide Stop when its probability against moving exceeds this (default: the model's decoding.stop_threshold)");
-  cmd.add_option_function<std::string>(
-      "--bin-choice", [&c](const std::string& name) { c.bin_choice = worldmodel::bin_choice_from(name, "--bin-choice"); },
-      "how a bin is picked inside an action dimension: mode or median (default: the model's decoding.bin_choice)");
-  cmd.add_option("--task-steps", c.task_steps,
-                 "cut longer test trajectories to tasks of this many steps (the paper's task-level rollouts: 10); 0: whole trajectories")
-      ->capture_default_str();
-  cmd.add_option("--closed-loop", c.closed_loop, "also run the last memory variant closed loop in the simulator")->capture_default_str();
-}
 
 void add_eval_command(CLI::App& app, Action& run) {
   auto* cmd = app.add_subcommand("eval", "Evaluate a model: SR/ATE/RPE per memory variant, SSIM/PSNR of imagination");
@@ -63,7 +30,7 @@ struct ProbeModel {
   std::string bin_choice;  // empty: the model's own
   planner::ModelBundle load() const {
     planner::ModelBundle m = planner::ModelBundle::load(dir);
-    if (!bin_choice.empty()) m.bin_choice = worldmodel::bin_choice_from(bin_choice, "--bin-choice");
+    if (!bin_choice.empty()) m.decoding.bins = worldmodel::bin_choice_from(bin_choice, "--bin-choice");
     return m;
   }
 };

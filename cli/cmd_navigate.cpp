@@ -4,6 +4,7 @@
 #include <iostream>
 
 #include "cli/commands.h"
+#include "cli/eval_options.h"
 #include "components/planner/remote_navigation.h"
 
 namespace uniwm::cli {

@@ -23,6 +23,5 @@ void add_navigate_command(CLI::App& app, Action& run);
 void add_replay_command(CLI::App& app, Action& run);
 void add_request_command(CLI::App& app, Action& run);
 // The options eval and navigate share.
-void add_eval_options(CLI::App& cmd, planner::EvalConfig& c);
 
 }  // namespace uniwm::cli

@@ -3,6 +3,7 @@
 # implementations of the rollout's interfaces (used by the planner and the CLI).
 add_library(uniwm_dds STATIC
   common/participant.cpp
+  common/shm_ports.cpp
   common/kv_blocks.cpp
   common/service.cpp
   common/conversions.cpp
@@ -23,11 +24,12 @@ foreach(node backbone memory tokenizer logger)
   add_executable(uniwm-${node} ${node}/main.cpp)
   target_link_libraries(uniwm-${node} PRIVATE uniwm_node_services)
 endforeach()
+target_link_libraries(uniwm-memory PRIVATE uniwm_cli_options)
 
 add_library(uniwm_remote_navigation STATIC planner/remote_navigation.cpp planner/navigation_service.cpp)
 target_link_libraries(uniwm_remote_navigation PUBLIC uniwm_dds)
 add_executable(uniwm-planner planner/main.cpp)
-target_link_libraries(uniwm-planner PRIVATE uniwm_remote_navigation)
+target_link_libraries(uniwm-planner PRIVATE uniwm_remote_navigation uniwm_cli_options)
 
 add_executable(uniwm-gateway gateway/main.cpp)
 target_link_libraries(uniwm-gateway PRIVATE uniwm_dds uniwm_gateway)

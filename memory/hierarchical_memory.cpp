@@ -4,6 +4,7 @@
 #include <cmath>
 #include <nlohmann/json.hpp>
 #include <numeric>
+#include <sstream>
 
 #include "worldmodel/error.h"
 
@@ -31,9 +32,68 @@ MemoryConfig MemoryConfig::from_json(const nlohmann::json& j, const std::string&
   } catch (const nlohmann::json::exception& e) {
     throw Error(where + ": invalid memory config: " + e.what());
   }
-  if (c.top_k < 0) throw Error(where + ": field 'top_k' must be >= 0");
-  if (!(c.gamma >= 0)) throw Error(where + ": field 'gamma' must be >= 0");
+  c.validate(where);
   return c;
+}
+
+void MemoryConfig::validate(const std::string& where) const {
+  if (top_k < 0) throw Error(where + ": field 'top_k' must be >= 0");
+  if (!(gamma >= 0)) throw Error(where + ": field 'gamma' must be >= 0");
+  if (!std::isfinite(history_scale) || !std::isfinite(current_scale)) throw Error(where + ": the scales must be finite");
+  for (int l : layers)
+    if (l < 0) throw Error(where + ": memory layer " + std::to_string(l) + " is negative");
+}
+
+namespace {
+
+template <class T>
+std::string text(const T& v) {
+  std::ostringstream s;
+  s << v;
+  return s.str();
+}
+
+std::string text(const std::vector<int>& v) {
+  std::string s = "[";
+  for (std::size_t i = 0; i < v.size(); ++i) s += (i ? ", " : "") + std::to_string(v[i]);
+  return s + "]";
+}
+
+std::string text(bool v) { return v ? "true" : "false"; }
+
+// Each field with its name and value as text, in declaration order.
+std::vector<std::pair<std::string, std::string>> fields(const MemoryConfig& c) {
+  return {{"layers", text(c.layers)},
+          {"top_k", text(c.top_k)},
+          {"gamma", text(c.gamma)},
+          {"history_scale", text(c.history_scale)},
+          {"current_scale", text(c.current_scale)},
+          {"current_span_only", text(c.current_span_only)}};
+}
+
+}  // namespace
+
+std::string MemoryConfig::describe() const {
+  std::string s;
+  for (const auto& [name, value] : fields(*this)) s += (s.empty() ? "" : ", ") + name + " " + value;
+  return s;
+}
+
+std::string first_difference(const MemoryConfig& a, const MemoryConfig& b) {
+  if (a == b) return {};
+  const auto fa = fields(a), fb = fields(b);
+  for (std::size_t i = 0; i < fa.size(); ++i)
+    if (fa[i].second != fb[i].second) return fa[i].first + ": " + fa[i].second + " against " + fb[i].second;
+  return "a value below the printed precision";
+}
+
+void MemoryOverrides::apply(MemoryConfig& c) const {
+  if (layers) c.layers = *layers;
+  if (top_k) c.top_k = *top_k;
+  if (gamma) c.gamma = *gamma;
+  if (history_scale) c.history_scale = *history_scale;
+  if (current_scale) c.current_scale = *current_scale;
+  if (current_span_only) c.current_span_only = *current_span_only;
 }
 
 MemoryConfig MemoryConfig::published_code() {
@@ -62,10 +122,14 @@ const LayerKv* IntraStepMemory::find(int layer) const {
   return nullptr;
 }
 
-void CrossStepBank::append(IntraStepMemory entry) {
+void CrossStepBank::check_next(const IntraStepMemory& entry) const {
   if (!entries_.empty() && entry.step <= entries_.back().step)
     throw Error("cross-step bank: step " + std::to_string(entry.step) + " appended after step " +
                 std::to_string(entries_.back().step) + " (steps must increase)");
+}
+
+void CrossStepBank::append(IntraStepMemory entry) {
+  check_next(entry);
   entries_.push_back(std::move(entry));
 }
 

@@ -6,6 +6,8 @@
 // the current entry. The result is what memory-augmented attention attends to.
 #include <cstdint>
 #include <nlohmann/json_fwd.hpp>
+#include <optional>
+#include <string>
 #include <vector>
 
 #include "worldmodel/kv_cache.h"
@@ -29,6 +31,23 @@ struct MemoryConfig {
   nlohmann::json to_json() const;
   static MemoryConfig from_json(const nlohmann::json& j, const std::string& where);
   static MemoryConfig published_code();  // layers {7, 13, 19, 25, 31}, gamma 0.3, 0.1 scaling
+  void validate(const std::string& where) const;  // throws naming the field
+  bool operator==(const MemoryConfig&) const = default;
+  std::string describe() const;  // "layers [0, 7], top_k 3, gamma 0.2, ..." for logs
+};
+
+// The first field in which two configs differ, with both values ("top_k: 3 against 1"); empty
+// when they are equal.
+std::string first_difference(const MemoryConfig& a, const MemoryConfig& b);
+
+// Values set on a command line that replace a model folder's memory settings.
+struct MemoryOverrides {
+  std::optional<std::vector<int>> layers;
+  std::optional<int> top_k;
+  std::optional<double> gamma;
+  std::optional<float> history_scale, current_scale;
+  std::optional<bool> current_span_only;
+  void apply(MemoryConfig& config) const;
 };
 
 // `count` layers spread over the depth: floor(i (L - 1) / (count - 1)); {0, 7, 15, 23, 31} for 32.
@@ -42,6 +61,8 @@ struct IntraStepMemory {
 
 class CrossStepBank {
  public:
+  // Steps must increase within an episode; throws uniwm::Error naming both steps otherwise.
+  void check_next(const IntraStepMemory& entry) const;
   void append(IntraStepMemory entry);
   void reset() { entries_.clear(); }
   const std::vector<IntraStepMemory>& entries() const { return entries_; }

@@ -156,22 +156,48 @@ void MemoryLog::replay() {
     const auto episode = get<std::uint64_t>(p + 8);
     const auto request = get<std::uint64_t>(p + 16);
     const auto step = get<std::int32_t>(p + 24);
-    if (request) applied_.insert(request);
-    if (kind == kEntry) {
-      banks_[episode].append(decode(p + kHeader, payload, step, where));
-      ++recovery_.entries;
-    } else if (kind == kReset) {
-      banks_[episode].reset();
-      ++recovery_.resets;
-    } else {
-      throw Error(where + ": unknown record kind " + std::to_string(kind));
+    try {
+      if (kind == kEntry) {
+        apply_entry(episode, p + kHeader, payload, step, where);
+      } else if (kind == kReset) {
+        banks_[episode].reset();
+        ++recovery_.resets;
+      } else {
+        throw Error(where + ": unknown record kind " + std::to_string(kind));
+      }
+      if (request) applied_.insert(request);
+    } catch (const Error& e) {
+      recovery_.skipped.push_back({at, e.what()});
     }
     at += length;
   }
   if (::lseek(fd_, 0, SEEK_END) < 0) throw Error(path_.string() + ": seek failed");
 }
 
+void MemoryLog::apply_entry(std::uint64_t episode, const char* payload, std::size_t bytes, int step, const std::string& where) {
+  IntraStepMemory entry = decode(payload, bytes, step, where);
+  auto it = banks_.find(episode);
+  try {
+    validate(entry, it == banks_.end() ? nullptr : &it->second);
+  } catch (const Error& e) {
+    throw Error(where + " (episode " + std::to_string(episode) + "): " + e.what() + "; skipped");
+  }
+  banks_[episode].append(std::move(entry));
+  ++recovery_.entries;
+}
+
+std::string LogRecovery::summary(const std::string& log_name) const {
+  std::string s = log_name + ": recovered " + std::to_string(entries) + " entries, " + std::to_string(resets) + " resets";
+  if (torn_bytes) s += ", cut off a torn final record of " + std::to_string(torn_bytes) + " bytes";
+  if (!skipped.empty()) {
+    s += ", skipped " + std::to_string(skipped.size()) + " record(s) that cannot be applied (kept in the file):";
+    for (const auto& r : skipped) s += " [" + r.reason + "]";
+  }
+  return s;
+}
+
 void MemoryLog::validate(const IntraStepMemory& e, const CrossStepBank* earlier) {
+  if (earlier) earlier->check_next(e);
   if (e.layers.empty()) throw Error("memory entry for step " + std::to_string(e.step) + " has no layers");
   const IntraStepMemory* first = earlier && earlier->size() ? &earlier->entries().front() : nullptr;
   if (first && first->layers.size() != e.layers.size())

@@ -4,6 +4,9 @@
 // an acknowledged entry survives a kill or power loss. Opening replays the file into per-episode
 // banks; a torn final record (a crash mid-append, never acknowledged) is cut off, while damage
 // followed by more records is an error that names the file and offset and truncates nothing.
+// A whole, intact record that cannot be applied (a step out of order, another layer layout:
+// written by an older version that validated less) is skipped and reported; every record
+// before and after it is kept, so one bad append never stops the store from starting.
 //
 // Record layout (little endian): u32 magic 'UWMR', u32 kind (1 entry, 2 reset), u64 episode,
 // u64 request id (0: none), i32 step, u32 payload bytes, payload, u32 CRC-32 of everything
@@ -15,15 +18,23 @@
 #include <map>
 #include <set>
 #include <string>
+#include <vector>
 
 #include "memory/hierarchical_memory.h"
 
 namespace uniwm::memory {
 
+struct SkippedRecord {
+  std::uint64_t offset = 0;
+  std::string reason;  // names the file, offset, episode and what was wrong
+};
+
 struct LogRecovery {
   std::size_t entries = 0;       // entry records replayed
   std::size_t resets = 0;        // reset records replayed
   std::uint64_t torn_bytes = 0;  // bytes of an incomplete final record that were cut off
+  std::vector<SkippedRecord> skipped;  // intact records that could not be applied (left in the file)
+  std::string summary(const std::string& log_name) const;  // one line for a node's startup log
 };
 
 class MemoryLog {
@@ -49,13 +60,16 @@ class MemoryLog {
   const LogRecovery& recovery() const { return recovery_; }
   const std::filesystem::path& path() const { return path_; }
 
-  // Rejects what must never enter the log (names the layer and the fault).
+  // The one rule for what may be appended to an episode (steps increase; finite values; K/V
+  // shapes equal; the same layers and widths as the episode's earlier entries). Rejects with
+  // the step, layer and fault named; append() calls it before anything is written.
   static void validate(const IntraStepMemory& entry, const CrossStepBank* earlier);
 
  private:
   void write_record(std::uint32_t kind, std::uint64_t episode, std::uint64_t request_id, std::int32_t step,
                     const std::string& payload);
   void replay();
+  void apply_entry(std::uint64_t episode, const char* payload, std::size_t bytes, int step, const std::string& where);
 
   std::filesystem::path path_;
   int fd_ = -1;

@@ -61,7 +61,7 @@ nlohmann::json ActionProbe::to_json() const {
 ActionProbe probe_actions(const ModelBundle& m, const ProbeConfig& c, bool direct_policy) {
   const std::vector<dataset::Episode> eps = probe_tasks(c, "action probe");
   CodeCache codes(*m.images);
-  LocalBackbone backbone(*m.model, m.vocab, m.images->tokens_per_image(), m.stop_threshold, m.bin_choice);
+  LocalBackbone backbone(*m.model, m.vocab, m.images->tokens_per_image());
   const Transformer transformer(*m.model);
   std::vector<Eigen::Vector3d> truth, predicted;
   ActionProbe r;
@@ -69,7 +69,7 @@ ActionProbe probe_actions(const ModelBundle& m, const ProbeConfig& c, bool direc
     for (int t = 0; t < e.steps(); ++t) {
       const PromptInputs in = prompt_inputs(codes, e, 0, e.steps(), direct_policy ? 0 : t);
       const Prompt p = action_prompt(m.vocab, m.text, m.prompt_template, in);
-      const std::vector<int> act = backbone.generate(p.tokens, Role::Action, SamplingParams{}, nullptr);
+      const std::vector<int> act = backbone.generate(p.tokens, Role::Action, m.decoding, nullptr);
       ++r.steps;
       const Eigen::Vector3d& recorded = e.actions[static_cast<std::size_t>(t)];
       if (std::abs(recorded[2]) > r.turn_threshold) {

@@ -9,8 +9,8 @@
 #include <string>
 #include <vector>
 
-#include "planner/model_bundle.h"
-#include "planner/rollout.h"
+#include "planner/episode_runner.h"
+#include "planner/eval_variants.h"
 
 namespace uniwm::planner {
 
@@ -38,25 +38,25 @@ struct EvalConfig {
   std::uint64_t split_seed = 0;
   int threads = 2;
   bool closed_loop = true;      // also execute the last memory variant in the simulator (generated datasets)
-  std::optional<worldmodel::BinChoice> bin_choice;  // overrides the models' decoding.bin_choice (in-process backbones)
-  std::optional<double> stop_threshold;  // overrides the models' decoding.stop_threshold (in-process backbones)
+  // Replace the models' uniwm.json decoding and memory settings (every model that plans); they
+  // travel with each request, so remote runs use them as in-process ones do.
+  worldmodel::DecodingOverrides decoding;
+  memory::MemoryOverrides memory;
 };
 
 // Components to run the main model's variants through instead of in-process ones (the
-// distributed system); null members fall back to the local implementations. Observers see every
-// step and episode as it happens (for publishing).
+// distributed system); null members fall back to the local implementations. The hooks see
+// every episode and step of those variants as it happens (for publishing).
 struct EvalComponents {
   Backbone* backbone = nullptr;
   MemoryStore* memory = nullptr;
   const worldmodel::ImageTokenizer* tokenizer = nullptr;
-  std::function<void(const nlohmann::json& episode_start)> on_episode_start;
-  std::function<void(std::uint64_t episode, int step, const RolloutStep& s)> on_step;
-  std::function<void(const nlohmann::json& episode_record)> on_episode_end;
+  EpisodeHooks hooks;
 };
 
-// A stable id for an episode of a variant on a dataset's trajectory (memory-store key, logs).
-std::uint64_t episode_id(const std::string& dataset, const std::string& trajectory, const std::string& variant);
-
+// `uniwm eval` and `uniwm navigate`: loads the models, then evaluates them.
 nlohmann::json evaluate(const EvalConfig& config, const EvalComponents& components = {});
+// The same with models already loaded (EvalModels::load applies the config's overrides).
+nlohmann::json evaluate(const EvalConfig& config, const EvalModels& models, const EvalComponents& components = {});
 
 }  // namespace uniwm::planner

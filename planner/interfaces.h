@@ -20,8 +20,9 @@ class Backbone {
   virtual std::vector<worldmodel::LayerKv> extract(std::span<const int> prompt, worldmodel::Segment span,
                                                    std::span<const int> layers) = 0;
   // Runs `prompt` (attending to `memory` when given) and decodes the role's constrained output:
-  // one bin per action dimension or Stop; or <boi>, the image codes, <eoi>.
-  virtual std::vector<int> generate(std::span<const int> prompt, Role role, const worldmodel::SamplingParams& sampling,
+  // one bin per action dimension or Stop; or <boi>, the image codes, <eoi>. `decoding` is
+  // whole in every call: an implementation keeps no decoding settings of its own.
+  virtual std::vector<int> generate(std::span<const int> prompt, Role role, const worldmodel::DecodingSettings& decoding,
                                     const worldmodel::AttentionMemory* memory) = 0;
 };
 

@@ -12,12 +12,13 @@ std::vector<LayerKv> LocalBackbone::extract(std::span<const int> prompt, Segment
   return transformer_.span_kv(cache, layers, span.offset, span.offset + span.size);
 }
 
-std::vector<int> LocalBackbone::generate(std::span<const int> prompt, Role role, const SamplingParams& sampling,
+std::vector<int> LocalBackbone::generate(std::span<const int> prompt, Role role, const DecodingSettings& decoding,
                                          const AttentionMemory* memory) {
   const int extra = role == Role::Action ? vocab_.actions().dims() + 1 : image_tokens_ + 3;
   KvCache cache(transformer_.config(), static_cast<int>(prompt.size()) + extra);
-  Sampler sampler(sampling);
-  if (role == Role::Action) return worldmodel::generate(transformer_, cache, prompt, ActionConstraint(vocab_, stop_threshold_, bins_), sampler, memory);
+  Sampler sampler(decoding.sampling);
+  if (role == Role::Action)
+    return worldmodel::generate(transformer_, cache, prompt, ActionConstraint(vocab_, decoding.stop_threshold, decoding.bins), sampler, memory);
   return worldmodel::generate(transformer_, cache, prompt, ImageConstraint(vocab_, image_tokens_), sampler, memory);
 }
 
@@ -25,10 +26,10 @@ std::vector<LayerKv> PairBackbone::extract(std::span<const int>, Segment, std::s
   throw Error("the separate planner + world-model pair runs without memory (its K/V would belong to one model only)");
 }
 
-std::vector<int> PairBackbone::generate(std::span<const int> prompt, Role role, const SamplingParams& sampling,
+std::vector<int> PairBackbone::generate(std::span<const int> prompt, Role role, const DecodingSettings& decoding,
                                         const AttentionMemory* memory) {
   if (memory) throw Error("the separate planner + world-model pair runs without memory");
-  return (role == Role::Action ? planner_ : world_).generate(prompt, role, sampling, nullptr);
+  return (role == Role::Action ? planner_ : world_).generate(prompt, role, decoding, nullptr);
 }
 
 }  // namespace uniwm::planner

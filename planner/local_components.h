@@ -9,21 +9,17 @@ namespace uniwm::planner {
 
 class LocalBackbone final : public Backbone {
  public:
-  // stop_threshold: see worldmodel::ActionConstraint (the model folder's decoding setting).
-  LocalBackbone(const worldmodel::Model& model, const worldmodel::Vocabulary& vocab, int image_tokens, double stop_threshold = 0.5,
-                worldmodel::BinChoice bins = worldmodel::BinChoice::Mode)
-      : transformer_(model), vocab_(vocab), image_tokens_(image_tokens), stop_threshold_(stop_threshold), bins_(bins) {}
+  LocalBackbone(const worldmodel::Model& model, const worldmodel::Vocabulary& vocab, int image_tokens)
+      : transformer_(model), vocab_(vocab), image_tokens_(image_tokens) {}
   std::vector<worldmodel::LayerKv> extract(std::span<const int> prompt, worldmodel::Segment span,
                                            std::span<const int> layers) override;
-  std::vector<int> generate(std::span<const int> prompt, Role role, const worldmodel::SamplingParams& sampling,
+  std::vector<int> generate(std::span<const int> prompt, Role role, const worldmodel::DecodingSettings& decoding,
                             const worldmodel::AttentionMemory* memory) override;
 
  private:
   worldmodel::Transformer transformer_;
   const worldmodel::Vocabulary& vocab_;
   int image_tokens_;
-  double stop_threshold_;
-  worldmodel::BinChoice bins_;
 };
 
 // The separate planner + world-model pair behind one Backbone: actions from one model, imagined
@@ -34,7 +30,7 @@ class PairBackbone final : public Backbone {
   PairBackbone(Backbone& planner, Backbone& world) : planner_(planner), world_(world) {}
   std::vector<worldmodel::LayerKv> extract(std::span<const int> prompt, worldmodel::Segment span,
                                            std::span<const int> layers) override;
-  std::vector<int> generate(std::span<const int> prompt, Role role, const worldmodel::SamplingParams& sampling,
+  std::vector<int> generate(std::span<const int> prompt, Role role, const worldmodel::DecodingSettings& decoding,
                             const worldmodel::AttentionMemory* memory) override;
 
  private:

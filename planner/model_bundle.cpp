@@ -30,11 +30,11 @@ ModelBundle ModelBundle::load(const fs::path& dir) {
       const auto& d = j.at("decoding");
       for (auto it = d.begin(); it != d.end(); ++it)
         if (it.key() != "stop_threshold" && it.key() != "bin_choice") throw Error((dir / "uniwm.json").string() + ": unknown field 'decoding." + it.key() + "'");
-      b.stop_threshold = d.value("stop_threshold", 0.5);
-      if (!(b.stop_threshold > 0.0 && b.stop_threshold < 1.0))
+      b.decoding.stop_threshold = d.value("stop_threshold", 0.5);
+      if (!(b.decoding.stop_threshold > 0.0 && b.decoding.stop_threshold < 1.0))
         throw Error((dir / "uniwm.json").string() + ": field 'decoding.stop_threshold' must be inside (0, 1)");
       if (d.contains("bin_choice"))
-        b.bin_choice = worldmodel::bin_choice_from(d.at("bin_choice").get<std::string>(), (dir / "uniwm.json").string() + ": field 'decoding.bin_choice'");
+        b.decoding.bins = worldmodel::bin_choice_from(d.at("bin_choice").get<std::string>(), (dir / "uniwm.json").string() + ": field 'decoding.bin_choice'");
     }
   } catch (const nlohmann::json::exception& e) {
     throw Error((dir / "uniwm.json").string() + ": " + e.what());
@@ -66,7 +66,7 @@ void ModelBundle::save(const fs::path& dir) const {
                             {"memory", memory.to_json()},
                             {"step_length", step_length},
                             {"step_strategy", to_string(step_strategy)},
-                            {"decoding", {{"stop_threshold", stop_threshold}, {"bin_choice", worldmodel::to_string(bin_choice)}}}};
+                            {"decoding", {{"stop_threshold", decoding.stop_threshold}, {"bin_choice", worldmodel::to_string(decoding.bins)}}}};
   worldmodel::write_json_file(dir / "uniwm.json", j);
 }
 

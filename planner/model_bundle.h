@@ -24,11 +24,10 @@ struct ModelBundle {
   worldmodel::PromptTemplate prompt_template = worldmodel::PromptTemplate::Compact;
   memory::MemoryConfig memory;
   double step_length = 1.0;  // metres per normalised unit of the training data (informative)
-  // Decoding: Stop when its probability against moving exceeds this (uniwm.json
-  // decoding.stop_threshold; 0.5, plain argmax, when absent).
-  double stop_threshold = 0.5;
-  // decoding.bin_choice: how a bin is picked inside an action dimension ("mode" when absent).
-  worldmodel::BinChoice bin_choice = worldmodel::BinChoice::Mode;
+  // uniwm.json decoding: stop_threshold (Stop when its probability against moving exceeds it;
+  // 0.5, plain argmax, when absent) and bin_choice (how a bin is picked inside an action
+  // dimension; "mode" when absent). Sampling stays greedy unless a run overrides it.
+  worldmodel::DecodingSettings decoding;
   // step_strategy: how the model was trained to predict a step ("interleave" when absent).
   StepStrategy step_strategy = StepStrategy::Interleave;
 

@@ -50,22 +50,23 @@ RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore
     // Intra-step memory of the current observation, fused with the cross-step bank.
     AttentionMemory fused;
     memory::IntraStepMemory intra;
-    const bool use_memory = config.memory != MemoryMode::None && !config.memory_layers.empty();
+    const std::vector<int>& layers = config.memory_config.layers;
+    const bool use_memory = config.memory != MemoryMode::None && !layers.empty();
     if (use_memory) {
       intra.step = t;
-      intra.layers = backbone.extract(ap.tokens, ap.current_span, config.memory_layers);
+      intra.layers = backbone.extract(ap.tokens, ap.current_span, layers);
       if (config.memory == MemoryMode::IntraCross) {
         fused = store.fuse(in.episode, intra);
       } else {
         fused.layers = intra.layers;
       }
-      if (config.current_span_only) {
+      if (config.memory_config.current_span_only) {
         fused.query_begin = ap.current_span.offset;
         fused.query_end = ap.current_span.offset + ap.current_span.size;
       }
     }
     const AttentionMemory* mem = use_memory ? &fused : nullptr;
-    const std::vector<int> act = backbone.generate(ap.tokens, Role::Action, config.sampling, mem);
+    const std::vector<int> act = backbone.generate(ap.tokens, Role::Action, config.decoding, mem);
     RolloutStep step;
     if (act.empty()) throw Error("rollout: the backbone returned no action tokens");
     if (act[0] == ctx.vocab.stop()) {
@@ -86,7 +87,7 @@ RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore
     // Imagine the next observation with the same fused memory.
     if (config.imagine) {
       pin.current = current;
-      const std::vector<int> img = backbone.generate(image_prompt(ctx, config.step_strategy, pin, bins), Role::Image, config.sampling, mem);
+      const std::vector<int> img = backbone.generate(image_prompt(ctx, config.step_strategy, pin, bins), Role::Image, config.decoding, mem);
       for (std::size_t k = 1; k + 1 < img.size(); ++k) step.imagined.push_back(ctx.vocab.image_code(img[k]));
     }
     if (use_memory && config.memory == MemoryMode::IntraCross) store.append(in.episode, intra);

@@ -23,10 +23,11 @@ std::string memory_mode_name(MemoryMode mode);
 struct RolloutConfig {
   int max_steps = 10;
   MemoryMode memory = MemoryMode::IntraCross;
-  worldmodel::SamplingParams sampling;  // greedy by default
-  bool imagine = true;                  // false: the direct policy (the current observation stays the start)
-  bool current_span_only = false;       // memory attention only for the current-observation queries
-  std::vector<int> memory_layers;
+  // The memory's settings whole (layers, top-k, gamma, scaling, current-span queries): the
+  // store that fuses must use the same ones (a remote store's are checked on every fuse).
+  memory::MemoryConfig memory_config;
+  worldmodel::DecodingSettings decoding;  // sent with every generate request
+  bool imagine = true;                    // false: the direct policy (the current observation stays the start)
   // Interleave: the image substep gets its own visualization prompt with the action. Predict
   // both: it continues the action prompt right after the predicted move (the model must have
   // been trained that way: ModelBundle::step_strategy).

@@ -1,5 +1,9 @@
 #include "recording/mcap.h"
 
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <cstring>
 
 #include "worldmodel/error.h"
@@ -57,7 +61,20 @@ class Cursor {
 
 }  // namespace
 
+std::filesystem::path next_free_recording(const std::filesystem::path& dir, const std::string& stem) {
+  for (int n = 0;; ++n) {
+    const auto path = dir / (n == 0 ? stem + ".mcap" : stem + "-" + std::to_string(n) + ".mcap");
+    if (!std::filesystem::exists(path)) return path;
+  }
+}
+
 McapWriter::McapWriter(const std::filesystem::path& path, const std::string& library) : path_(path) {
+  // Exclusive create: an earlier recording under this name is never truncated.
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
+  if (fd < 0)
+    throw Error(path.string() + (errno == EEXIST ? ": exists; an MCAP recording is never overwritten" : ": cannot create the MCAP file: ") +
+                (errno == EEXIST ? "" : std::strerror(errno)));
+  ::close(fd);
   out_.open(path, std::ios::binary | std::ios::trunc);
   if (!out_) throw Error(path.string() + ": cannot create the MCAP file");
   out_.write(kMagic, 8);

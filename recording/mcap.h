@@ -36,8 +36,13 @@ struct McapMessage {
   std::vector<std::uint8_t> data;  // the serialized payload as received
 };
 
+// The first of DIR/STEM.mcap, DIR/STEM-1.mcap, DIR/STEM-2.mcap, ... that does not exist: a
+// recorder restarted into the same folder starts a file of its own and keeps what is there.
+std::filesystem::path next_free_recording(const std::filesystem::path& dir, const std::string& stem);
+
 class McapWriter {
  public:
+  // Creates `path`; an existing file is never overwritten (throws, naming it).
   explicit McapWriter(const std::filesystem::path& path, const std::string& library = "uniwm");
   ~McapWriter();  // finishes the file if close() was not called
   std::uint16_t add_schema(const std::string& name, const std::string& encoding, const std::string& data);

@@ -49,6 +49,25 @@ BinChoice bin_choice_from(const std::string& name, const std::string& where) {
 
 std::string to_string(BinChoice choice) { return choice == BinChoice::Median ? "median" : "mode"; }
 
+void DecodingOverrides::apply(DecodingSettings& d) const {
+  if (stop_threshold) d.stop_threshold = *stop_threshold;
+  if (bins) d.bins = *bins;
+  if (temperature) d.sampling.temperature = *temperature;
+  if (top_p) d.sampling.top_p = *top_p;
+  if (top_k) d.sampling.top_k = *top_k;
+  if (seed) d.sampling.seed = *seed;
+}
+
+void DecodingSettings::validate(const std::string& prefix) const {
+  const auto field = [&](const char* name) { return "field '" + prefix + "." + name + "' "; };
+  if (!(stop_threshold > 0.0 && stop_threshold < 1.0))
+    throw Error(field("stop_threshold") + std::to_string(stop_threshold) + " is not inside (0, 1)");
+  if (!std::isfinite(sampling.temperature)) throw Error(field("sampling.temperature") + "is not finite");
+  if (sampling.top_k < 0) throw Error(field("sampling.top_k") + std::to_string(sampling.top_k) + " is negative");
+  if (!(sampling.top_p > 0.0f && sampling.top_p <= 1.0f))
+    throw Error(field("sampling.top_p") + std::to_string(sampling.top_p) + " is not inside (0, 1]");
+}
+
 ActionConstraint::ActionConstraint(const Vocabulary& vocab, double stop_threshold, BinChoice bins)
     : vocab_(vocab), stop_threshold_(stop_threshold), bins_(bins) {
   if (!(stop_threshold > 0.0 && stop_threshold < 1.0))

@@ -5,6 +5,7 @@
 #include <random>
 #include <optional>
 #include <span>
+#include <string>
 #include <vector>
 
 #include "worldmodel/transformer.h"
@@ -17,6 +18,7 @@ struct SamplingParams {
   int top_k = 0;             // 0: off
   float top_p = 1.0f;        // 1: off
   std::uint64_t seed = 0;
+  bool operator==(const SamplingParams&) const = default;
 };
 
 // A union of id ranges; empty means every id. Ranges may be put in groups: the sampler then
@@ -67,6 +69,27 @@ class DecodingConstraint {
 enum class BinChoice { Mode, Median };
 BinChoice bin_choice_from(const std::string& name, const std::string& where);  // "mode" | "median"
 std::string to_string(BinChoice choice);
+
+// Everything that decides how a role's output is decoded. It travels with every generate
+// request, so a remote backbone decodes exactly as an in-process one.
+struct DecodingSettings {
+  SamplingParams sampling;      // greedy by default
+  double stop_threshold = 0.5;  // see ActionConstraint
+  BinChoice bins = BinChoice::Mode;
+  // Throws naming the field as PREFIX.stop_threshold, PREFIX.sampling.top_p, ...
+  void validate(const std::string& prefix) const;
+  bool operator==(const DecodingSettings&) const = default;
+};
+
+// Values set on a command line that replace a model folder's decoding settings.
+struct DecodingOverrides {
+  std::optional<double> stop_threshold;
+  std::optional<BinChoice> bins;
+  std::optional<float> temperature, top_p;
+  std::optional<int> top_k;
+  std::optional<std::uint64_t> seed;
+  void apply(DecodingSettings& settings) const;
+};
 
 // The action substep: one bin token of each dimension in order, or Stop as the first token.
 class ActionConstraint final : public DecodingConstraint {

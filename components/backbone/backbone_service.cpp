@@ -23,7 +23,7 @@ std::size_t bytes_of(const std::vector<LayerKv>& layers) {
 }  // namespace
 
 BackboneService::BackboneService(const planner::ModelBundle& b, std::size_t cache_bytes)
-    : bundle_(b), backbone_(*b.model, b.vocab, b.images->tokens_per_image(), b.stop_threshold, b.bin_choice), cache_bytes_(cache_bytes) {}
+    : bundle_(b), backbone_(*b.model, b.vocab, b.images->tokens_per_image()), cache_bytes_(cache_bytes) {}
 
 void BackboneService::trim_caches() {
   // Oldest first; the memory cache only serves the request right after the one that brought it.
@@ -71,6 +71,12 @@ BackboneServer::Answer BackboneService::handle(const uniwm::msg::BackboneRequest
   }
   if (rq.op() != uniwm::msg::BACKBONE_GENERATE_ACTION && rq.op() != uniwm::msg::BACKBONE_GENERATE_IMAGE)
     throw Error("backbone request: unknown op " + std::to_string(rq.op()));
+  DecodingSettings decoding;
+  try {
+    decoding = from_msg(rq.decoding());
+  } catch (const Error& e) {
+    throw Error(std::string("backbone request: ") + e.what());
+  }
   AttentionMemory mem;
   for (auto& l : memory) {
     if (l.layer < 0 || l.layer >= cfg.num_hidden_layers)
@@ -94,7 +100,7 @@ BackboneServer::Answer BackboneService::handle(const uniwm::msg::BackboneRequest
     mem.layers = it->second.layers;
   }
   const auto role = rq.op() == uniwm::msg::BACKBONE_GENERATE_ACTION ? planner::Role::Action : planner::Role::Image;
-  const auto out = backbone_.generate(std::vector<int>(prompt.begin(), prompt.end()), role, from_msg(rq.sampling()),
+  const auto out = backbone_.generate(std::vector<int>(prompt.begin(), prompt.end()), role, decoding,
                                       mem.layers.empty() ? nullptr : &mem);
   a.reply.tokens(std::vector<int32_t>(out.begin(), out.end()));
   return a;

@@ -71,17 +71,49 @@ dataset::Pose2 from_pose_msg(const geometry_msgs::msg::PoseStamped& m) {
   return {m.pose().position().x(), m.pose().position().y(), yaw};
 }
 
-uniwm::msg::SamplingParams to_msg(const worldmodel::SamplingParams& s) {
-  uniwm::msg::SamplingParams m;
-  m.temperature(s.temperature);
-  m.top_k(s.top_k);
-  m.top_p(s.top_p);
-  m.seed(s.seed);
+uniwm::msg::DecodingSettings to_msg(const worldmodel::DecodingSettings& d) {
+  uniwm::msg::DecodingSettings m;
+  m.sampling().temperature(d.sampling.temperature);
+  m.sampling().top_k(d.sampling.top_k);
+  m.sampling().top_p(d.sampling.top_p);
+  m.sampling().seed(d.sampling.seed);
+  m.stop_threshold(d.stop_threshold);
+  m.bin_choice(d.bins == worldmodel::BinChoice::Median ? uniwm::msg::BIN_CHOICE_MEDIAN : uniwm::msg::BIN_CHOICE_MODE);
   return m;
 }
 
-worldmodel::SamplingParams from_msg(const uniwm::msg::SamplingParams& m) {
-  return {m.temperature(), m.top_k(), m.top_p(), m.seed()};
+worldmodel::DecodingSettings from_msg(const uniwm::msg::DecodingSettings& m) {
+  worldmodel::DecodingSettings d;
+  const auto& s = m.sampling();
+  d.sampling = {s.temperature(), s.top_k(), s.top_p(), s.seed()};
+  d.stop_threshold = m.stop_threshold();
+  if (m.bin_choice() != uniwm::msg::BIN_CHOICE_MODE && m.bin_choice() != uniwm::msg::BIN_CHOICE_MEDIAN)
+    throw Error("field 'decoding.bin_choice' " + std::to_string(m.bin_choice()) + " is neither mode (0) nor median (1)");
+  d.bins = m.bin_choice() == uniwm::msg::BIN_CHOICE_MEDIAN ? worldmodel::BinChoice::Median : worldmodel::BinChoice::Mode;
+  d.validate("decoding");
+  return d;
+}
+
+uniwm::msg::FusionSettings to_msg(const memory::MemoryConfig& c) {
+  uniwm::msg::FusionSettings m;
+  m.layers(std::vector<int32_t>(c.layers.begin(), c.layers.end()));
+  m.top_k(c.top_k);
+  m.gamma(c.gamma);
+  m.history_scale(c.history_scale);
+  m.current_scale(c.current_scale);
+  m.current_span_only(c.current_span_only);
+  return m;
+}
+
+memory::MemoryConfig from_msg(const uniwm::msg::FusionSettings& m) {
+  memory::MemoryConfig c;
+  c.layers.assign(m.layers().begin(), m.layers().end());
+  c.top_k = m.top_k();
+  c.gamma = m.gamma();
+  c.history_scale = m.history_scale();
+  c.current_scale = m.current_scale();
+  c.current_span_only = m.current_span_only();
+  return c;
 }
 
 }  // namespace uniwm::components

@@ -8,6 +8,7 @@
 #include <fastdds/rtps/transport/shared_mem/SharedMemTransportDescriptor.h>
 
 #include "components/common/raw_type.h"
+#include "components/common/shm_ports.h"
 #include "worldmodel/error.h"
 
 namespace uniwm::components {
@@ -58,6 +59,10 @@ Participant::Participant(const ParticipantOptions& o) : name_(o.name) {
     q = builtin_qos(o);
   }
   q.name(o.name);
+  // Never the shared-memory ports of a killed predecessor (see shm_ports.h); a profile that
+  // names an id keeps it.
+  if (q.wire_protocol().participant_id < 0)
+    if (const auto id = fresh_participant_id(o.domain)) q.wire_protocol().participant_id = *id;
   participant_ = factory->create_participant(o.domain, q);
   if (!participant_) throw Error("DDS: cannot create a participant on domain " + std::to_string(o.domain));
   publisher_ = participant_->create_publisher(PUBLISHER_QOS_DEFAULT);

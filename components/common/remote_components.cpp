@@ -49,7 +49,7 @@ std::vector<LayerKv> RemoteBackbone::extract(std::span<const int> prompt, Segmen
   return std::move(r.kv);
 }
 
-std::vector<int> RemoteBackbone::generate(std::span<const int> prompt, planner::Role role, const SamplingParams& sampling,
+std::vector<int> RemoteBackbone::generate(std::span<const int> prompt, planner::Role role, const DecodingSettings& decoding,
                                           const AttentionMemory* memory) {
   // Cheapest first: a memory composed of K/V the backbone extracted goes as parts; the memory of
   // the previous request by its id; anything else (or after a restart of the backbone) in full.
@@ -66,7 +66,7 @@ std::vector<int> RemoteBackbone::generate(std::span<const int> prompt, planner::
     rq.request_id(client_.next_request_id());
     rq.op(role == planner::Role::Action ? uniwm::msg::BACKBONE_GENERATE_ACTION : uniwm::msg::BACKBONE_GENERATE_IMAGE);
     rq.prompt(std::vector<int32_t>(prompt.begin(), prompt.end()));
-    rq.sampling(to_msg(sampling));
+    rq.decoding(to_msg(decoding));
     std::vector<uniwm::msg::KvBlock> blocks;
     if (memory) {
       if (as_parts) {
@@ -97,8 +97,8 @@ std::vector<int> RemoteBackbone::generate(std::span<const int> prompt, planner::
   }
 }
 
-RemoteMemoryStore::RemoteMemoryStore(Participant& p, int kv_heads, CallOptions o)
-    : client_(p, kMemoryService), kv_heads_(kv_heads), options_(o) {}
+RemoteMemoryStore::RemoteMemoryStore(Participant& p, int kv_heads, memory::MemoryConfig fusion, CallOptions o)
+    : client_(p, kMemoryService), kv_heads_(kv_heads), fusion_(std::move(fusion)), options_(o) {}
 
 MemoryClient::Response RemoteMemoryStore::call(std::uint8_t op, std::uint64_t episode, int step, const std::vector<LayerKv>& kv,
                                                bool want_kv, bool by_reference) {
@@ -112,6 +112,11 @@ MemoryClient::Response RemoteMemoryStore::call(std::uint8_t op, std::uint64_t ep
   rq.by_reference(by_reference);
   auto r = client_.call(rq, to_blocks(kv, {rq.request_id(), episode, step, 0, kv_heads_}), options_);
   if (!(by_reference && r.reply.status() == uniwm::msg::STATUS_MISSING_REFERENCE)) check(r.reply, "memory store");
+  // A store that fuses otherwise than this planner would silently change the trajectories.
+  const bool answered = r.reply.status() == uniwm::msg::STATUS_OK;
+  if (const std::string d = answered ? memory::first_difference(from_msg(r.reply.fusion()), fusion_) : ""; !d.empty())
+    throw Error("memory store (" + r.reply.server() + ") fuses with other settings than this planner, " + d +
+                " (the store's against the planner's; start both with the same model folder and memory options)");
   return r;
 }
 

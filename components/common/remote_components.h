@@ -32,7 +32,7 @@ class RemoteBackbone final : public planner::Backbone {
   RemoteBackbone(Participant& p, int kv_heads, CallOptions options = {});
   std::vector<worldmodel::LayerKv> extract(std::span<const int> prompt, worldmodel::Segment span,
                                            std::span<const int> layers) override;
-  std::vector<int> generate(std::span<const int> prompt, planner::Role role, const worldmodel::SamplingParams& sampling,
+  std::vector<int> generate(std::span<const int> prompt, planner::Role role, const worldmodel::DecodingSettings& decoding,
                             const worldmodel::AttentionMemory* memory) override;
   BackboneClient& client() { return client_; }
 
@@ -49,7 +49,9 @@ class RemoteBackbone final : public planner::Backbone {
 
 class RemoteMemoryStore final : public planner::MemoryStore {
  public:
-  RemoteMemoryStore(Participant& p, int kv_heads, CallOptions options = {});
+  // `fusion`: the settings this client fuses with; a store that states others in a reply is
+  // refused (uniwm::Error naming the field and both values).
+  RemoteMemoryStore(Participant& p, int kv_heads, memory::MemoryConfig fusion, CallOptions options = {});
   void reset(std::uint64_t episode) override;
   worldmodel::AttentionMemory fuse(std::uint64_t episode, const memory::IntraStepMemory& current) override;
   void append(std::uint64_t episode, const memory::IntraStepMemory& entry) override;
@@ -62,6 +64,7 @@ class RemoteMemoryStore final : public planner::MemoryStore {
                               bool want_kv = false, bool by_reference = false);
   MemoryClient client_;
   int kv_heads_;
+  memory::MemoryConfig fusion_;
   CallOptions options_;
   // This client's copy of the entries the store acknowledged for its current episode: a fusion
   // plan is applied to it instead of receiving the fused tensors. The store stays the system of

@@ -34,7 +34,8 @@ struct Recorder::Subscription : public DataReaderListener {
   }
 };
 
-Recorder::Recorder(Participant& p, const std::filesystem::path& dir) : participant_(p), mcap_(dir / "uniwm.mcap", "uniwm-logger") {
+Recorder::Recorder(Participant& p, const std::filesystem::path& dir)
+    : participant_(p), path_(recording::next_free_recording(dir, "uniwm")), mcap_(path_, "uniwm-logger") {
   text_.open(dir / "trajectory.log", std::ios::app);
   std::map<std::string, std::uint16_t> schemas;
   for (const auto& t : all_topics()) {

@@ -15,7 +15,10 @@ namespace uniwm::components {
 
 class Recorder {
  public:
+  // Records to the first free out_dir/uniwm[-N].mcap: a restarted logger keeps what its
+  // predecessors recorded.
   Recorder(Participant& p, const std::filesystem::path& out_dir);
+  const std::filesystem::path& path() const { return path_; }
   ~Recorder();
   std::uint64_t messages() const;
   void close();  // finishes the MCAP file
@@ -25,6 +28,7 @@ class Recorder {
   void on_sample(std::uint16_t channel, const std::string& topic, std::vector<unsigned char>&& bytes, std::uint64_t publish_ns);
 
   Participant& participant_;
+  std::filesystem::path path_;
   mutable std::mutex mutex_;
   recording::McapWriter mcap_;
   std::ofstream text_;

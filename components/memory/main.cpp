@@ -1,4 +1,5 @@
 // uniwm-memory: the memory-bank store, the system of record for cross-step memory.
+#include "cli/eval_options.h"
 #include "components/common/node_runtime.h"
 #include "components/memory/memory_service.h"
 #include "worldmodel/json_file.h"
@@ -14,16 +15,19 @@ int main(int argc, char** argv) {
   std::string model = "models/default", log = "uniwm-memory.log";
   app.add_option("--model", model, "model folder (memory settings and K/V heads)")->check(CLI::ExistingDirectory);
   app.add_option("--log", log, "append-only memory log (created if missing, recovered if present)");
+  memory::MemoryOverrides overrides;
+  cli::add_memory_options(app, overrides);
   add_participant_options(app, po);
   return run_node("uniwm-memory", app, argc, argv, [&] {
     const std::filesystem::path dir(model);
     const auto config = worldmodel::ModelConfig::load(dir / "config.json");
     const auto settings = worldmodel::read_json_file(dir / "uniwm.json", "model settings");
-    const auto memory_config = memory::MemoryConfig::from_json(settings.at("memory"), (dir / "uniwm.json").string());
+    auto memory_config = memory::MemoryConfig::from_json(settings.at("memory"), (dir / "uniwm.json").string());
+    overrides.apply(memory_config);
+    memory_config.validate("uniwm-memory options");
     MemoryService service(log, memory_config, config.num_key_value_heads);
-    const auto& r = service.log().recovery();
-    log_line("uniwm-memory", log + ": recovered " + std::to_string(r.entries) + " entries, " + std::to_string(r.resets) + " resets" +
-                                 (r.torn_bytes ? ", cut off a torn final record of " + std::to_string(r.torn_bytes) + " bytes" : ""));
+    log_line("uniwm-memory", "fusion settings: " + memory_config.describe());
+    log_line("uniwm-memory", service.log().recovery().summary(log));
     Participant p(po);
     MemoryServer server(p, kMemoryService, [&](const auto& rq, auto&& kv) { return service.handle(rq, std::move(kv)); });
     server.on_error = [](const std::string& m) { log_line("uniwm-memory", "request failed: " + m); };

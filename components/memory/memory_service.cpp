@@ -1,5 +1,6 @@
 #include "components/memory/memory_service.h"
 
+#include "components/common/conversions.h"
 #include "worldmodel/error.h"
 
 namespace uniwm::components {
@@ -58,6 +59,7 @@ MemoryServer::Answer MemoryService::handle(const uniwm::msg::MemoryRequest& rq, 
       throw Error("memory request: unknown op " + std::to_string(rq.op()));
   }
   a.reply.entries(static_cast<uint32_t>(log_.bank(ep).size()));
+  a.reply.fusion(to_msg(config_));
   return a;
 }
 

@@ -15,6 +15,7 @@ class MemoryService {
   MemoryService(const std::filesystem::path& log, memory::MemoryConfig config, int kv_heads);
   MemoryServer::Answer handle(const uniwm::msg::MemoryRequest& rq, std::vector<worldmodel::LayerKv>&& kv);
   const memory::MemoryLog& log() const { return log_; }
+  const memory::MemoryConfig& fusion() const { return config_; }
 
  private:
   memory::MemoryLog log_;

@@ -5,6 +5,7 @@
 #include <fstream>
 #include <iostream>
 
+#include "cli/eval_options.h"
 #include "components/common/node_runtime.h"
 #include "components/planner/navigation_service.h"
 
@@ -17,15 +18,9 @@ int main(int argc, char** argv) {
   RemoteNavigationOptions o;
   o.participant.name = "uniwm-planner";
   bool serve = false;
-  app.add_option("--model", c.model, "model folder (the same one the nodes serve)")->required();
+  // The same options as `uniwm navigate`; --data and --out only for benchmark episodes.
+  cli::add_eval_options(app, c, false);
   app.add_flag("--serve", serve, "answer navigation requests from the gateway instead of running benchmark episodes");
-  app.add_option("--data", c.data, "dataset folders (benchmark episodes)");
-  app.add_option("--out", c.out, "output folder (benchmark episodes)");
-  app.add_option("--memory", c.memory_modes, "memory variants: none, intra, intra+cross");
-  app.add_option("--max-steps", c.max_steps, "step limit per episode");
-  app.add_option("--max-episodes", c.max_episodes, "episodes per dataset");
-  app.add_option("--image-episodes", c.image_episodes, "episodes per dataset for the imagination metrics");
-  app.add_option("--closed-loop", c.closed_loop, "also run the last memory variant closed loop in the simulator");
   add_remote_options(app, o);
   return run_node("uniwm-planner", app, argc, argv, [&] {
     if (!serve) {
@@ -34,7 +29,8 @@ int main(int argc, char** argv) {
       std::cout << std::ifstream(c.out + "/table.md").rdbuf();
       return;
     }
-    const auto bundle = planner::ModelBundle::load(c.model);
+    planner::ModelBundle bundle = planner::ModelBundle::load(c.model);
+    planner::apply_overrides(bundle, c, c.model);
     RemoteSystem system(bundle, o);
     NavigationService service(bundle, system);
     NavigationServer server(system.participant(), kPlannerService, [&](const auto& rq, auto&&) { return service.handle(rq); });

@@ -33,9 +33,9 @@ NavigationServer::Answer NavigationService::handle(const uniwm::msg::NavigationR
   if (rq.max_steps() < 1 || rq.max_steps() > kMaxSteps)
     throw Error("navigation request: field 'max_steps' must be in [1, " + std::to_string(kMaxSteps) + "] (got " +
                 std::to_string(rq.max_steps()) + ")");
-  planner::RolloutConfig rc;
+  planner::MemoryMode mode;
   try {
-    rc.memory = planner::parse_memory_mode(rq.memory().empty() ? "intra+cross" : rq.memory());
+    mode = planner::parse_memory_mode(rq.memory().empty() ? "intra+cross" : rq.memory());
   } catch (const Error& e) {
     throw Error(std::string("navigation request: field 'memory': ") + e.what());
   }
@@ -48,24 +48,20 @@ NavigationServer::Answer NavigationService::handle(const uniwm::msg::NavigationR
     throw Error(std::string("navigation request: field 'start_pose': ") + e.what());
   }
   const double scale = rq.step_length();
-  rc.max_steps = rq.max_steps();
-  rc.memory_layers = bundle_.memory.layers;
-  rc.current_span_only = bundle_.memory.current_span_only;
-  rc.step_strategy = bundle_.step_strategy;
+  planner::RolloutConfig rc = planner::rollout_config(bundle_, mode, rq.max_steps());
 
   planner::RolloutInputs in;
   in.start = components_.tokenizer->encode(start);
   in.goal = components_.tokenizer->encode(goal);
   in.start_pose = {pose.x / scale, pose.y / scale, pose.yaw};
   in.episode = planner::episode_id("request", std::to_string(rq.request_id()), rq.client());
-  const std::string variant = "uniwm/" + planner::memory_mode_name(rc.memory);
-  const json record = {{"dataset", "request"},
-                       {"trajectory", rq.client().empty() ? std::to_string(rq.request_id()) : rq.client()},
-                       {"variant", variant},
-                       {"episode", in.episode},
-                       {"start", {pose.x, pose.y, pose.yaw}},
-                       {"goal", nullptr},
-                       {"step_length", scale}};
+  planner::EpisodeRecord record;
+  record.dataset = "request";
+  record.trajectory = rq.client().empty() ? std::to_string(rq.request_id()) : rq.client();
+  record.variant = "uniwm/" + planner::memory_mode_name(rc.memory);
+  record.episode = in.episode;
+  record.start = pose;
+  record.step_length = scale;
   rc.on_step = [&](int t, const planner::RolloutStep& s) { system_.step_done(in.episode, t, s); };
   system_.episode_started(record);
   const planner::RolloutContext ctx{bundle_.vocab, bundle_.text, bundle_.prompt_template};

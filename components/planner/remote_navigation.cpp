@@ -25,7 +25,7 @@ RemoteSystem::RemoteSystem(const planner::ModelBundle& bundle, const RemoteNavig
   participant_ = std::make_unique<Participant>(o.participant);
   Participant& p = *participant_;
   backbone_ = std::make_unique<RemoteBackbone>(p, heads, call);
-  memory_ = std::make_unique<RemoteMemoryStore>(p, heads, call);
+  memory_ = std::make_unique<RemoteMemoryStore>(p, heads, bundle.memory, call);
   tokenizer_ = std::make_unique<RemoteImageTokenizer>(p, bundle.images, call);
   // Durable records: a logger or gateway that matches late still receives the episode so far.
   episodes_ = std::make_unique<Writer<uniwm::msg::EpisodeControlPubSubType>>(p, "uniwm/episode", Channel::Record);
@@ -47,26 +47,23 @@ RemoteSystem::RemoteSystem(const planner::ModelBundle& bundle, const RemoteNavig
   require(memory_->client().wait_for_server(wait), "uniwm-memory");
 }
 
-void RemoteSystem::control(const json& j, std::uint8_t command) {
+void RemoteSystem::control(const planner::EpisodeRecord& r, std::uint8_t command) {
   uniwm::msg::EpisodeControl m;
   m.header().stamp(now_stamp());
   m.header().frame_id("map");
-  m.episode(j.at("episode").get<std::uint64_t>());
+  m.episode(r.episode);
   m.command(command);
-  m.dataset(j.at("dataset").get<std::string>());
-  m.trajectory(j.at("trajectory").get<std::string>());
-  m.variant(j.at("variant").get<std::string>());
-  if (j.contains("start")) {
-    const auto s = j["start"], g = j["goal"];
-    m.start_pose(to_pose_msg({s[0], s[1], s[2]}));
-    if (!g.is_null()) m.goal_pose(to_pose_msg({g[0], g[1], g[2]}));
-  }
+  m.dataset(r.dataset);
+  m.trajectory(r.trajectory);
+  m.variant(r.variant);
+  m.start_pose(to_pose_msg(r.start));
+  if (r.goal) m.goal_pose(to_pose_msg(*r.goal));
   episodes_->write(m);
 }
 
-void RemoteSystem::episode_started(const json& j) {
-  scale_ = j.at("step_length").get<double>();
-  control(j, uniwm::msg::EPISODE_START);
+void RemoteSystem::episode_started(const planner::EpisodeRecord& r) {
+  scale_ = r.step_length;
+  control(r, uniwm::msg::EPISODE_START);
 }
 
 void RemoteSystem::step_done(std::uint64_t episode, int t, const planner::RolloutStep& s) {
@@ -92,24 +89,25 @@ void RemoteSystem::step_done(std::uint64_t episode, int t, const planner::Rollou
   }
 }
 
-void RemoteSystem::episode_ended(const json& j) { control(j, uniwm::msg::EPISODE_END); }
+void RemoteSystem::episode_ended(const planner::EpisodeRecord& r) { control(r, uniwm::msg::EPISODE_END); }
 
 planner::EvalComponents RemoteSystem::components() {
   planner::EvalComponents comps;
   comps.backbone = backbone_.get();
   comps.memory = memory_.get();
   comps.tokenizer = tokenizer_.get();
-  comps.on_episode_start = [this](const json& j) { episode_started(j); };
-  comps.on_step = [this](std::uint64_t episode, int t, const planner::RolloutStep& s) { step_done(episode, t, s); };
-  comps.on_episode_end = [this](const json& j) { episode_ended(j); };
+  comps.hooks.on_start = [this](const planner::EpisodeRecord& r) { episode_started(r); };
+  comps.hooks.on_step = [this](std::uint64_t episode, int t, const planner::RolloutStep& s) { step_done(episode, t, s); };
+  comps.hooks.on_end = [this](const planner::EpisodeRecord& r) { episode_ended(r); };
   return comps;
 }
 
 json navigate_remote(const planner::EvalConfig& config, const RemoteNavigationOptions& o) {
   if (!config.baseline.empty()) throw UsageError("--baseline runs in process only (the backbone node hosts one model)");
-  const auto bundle = planner::ModelBundle::load(config.model);
-  RemoteSystem system(bundle, o);
-  return planner::evaluate(config, system.components());
+  worldmodel::set_num_threads(config.threads);
+  const auto models = planner::EvalModels::load(config);
+  RemoteSystem system(models.main, o);
+  return planner::evaluate(config, models, system.components());
 }
 
 }  // namespace uniwm::components

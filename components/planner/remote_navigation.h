@@ -26,21 +26,22 @@ struct RemoteNavigationOptions {
 void add_remote_options(CLI::App& cmd, RemoteNavigationOptions& o);
 
 // The planner's side of the system: one participant, the remote components and the record
-// writers. The constructor waits for the backbone and the memory store.
+// writers. The constructor waits for the backbone and the memory store. `bundle` is the model
+// with the run's overrides applied: its memory settings are what the store must fuse with.
 class RemoteSystem {
  public:
   RemoteSystem(const planner::ModelBundle& bundle, const RemoteNavigationOptions& options);
   Participant& participant() { return *participant_; }
   // The remote components with the publishers wired to the episode hooks.
   planner::EvalComponents components();
-  // Episode records as planner::evaluate reports them (episode, dataset, trajectory, variant,
-  // start and goal in metres, step_length).
-  void episode_started(const nlohmann::json& record);
+  // Publishes episode control (start, end) and one trajectory record, pose and imagined view
+  // per step.
+  void episode_started(const planner::EpisodeRecord& record);
   void step_done(std::uint64_t episode, int step, const planner::RolloutStep& s);
-  void episode_ended(const nlohmann::json& record);
+  void episode_ended(const planner::EpisodeRecord& record);
 
  private:
-  void control(const nlohmann::json& record, std::uint8_t command);
+  void control(const planner::EpisodeRecord& record, std::uint8_t command);
 
   std::unique_ptr<Participant> participant_;
   std::unique_ptr<RemoteBackbone> backbone_;

@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include "../test_util.h"
+#include "components/common/conversions.h"
 #include "components/common/remote_components.h"
 #include "memory/memory_log.h"
 #include "recording/mcap.h"
@@ -17,6 +18,8 @@
 #include "UniwmPubSubTypes.h"
 #include <cstring>
 #include <map>
+#include <random>
+#include <set>
 #include "node_process.h"
 #include "planner/action_prompt.h"
 #include "planner/model_bundle.h"
@@ -69,9 +72,9 @@ class Distributed : public ::testing::Test {
     run_command("/usr/bin/fastdds shm clean > /dev/null 2>&1");
   }
 
-  static std::string common_args(const fs::path& out) {
-    return "--model " + kModel + " --data " + data_ + " --out " + out.string() +
-           " --max-episodes 2 --max-steps 8 --memory intra+cross --closed-loop false --image-episodes 1 --test-fraction 1";
+  static std::string common_args(const fs::path& out, const std::string& data = data_, int episodes = 2) {
+    return "--model " + kModel + " --data " + data + " --out " + out.string() + " --max-episodes " + std::to_string(episodes) +
+           " --max-steps 8 --memory intra+cross --closed-loop false --image-episodes 1 --test-fraction 1";
   }
   std::vector<std::string> dds_args() const {
     return {"--domain", std::to_string(domain_), "--profiles", kProfiles};
@@ -87,11 +90,12 @@ class Distributed : public ::testing::Test {
     EXPECT_TRUE(p.wait_for_output("serving", std::chrono::seconds(20))) << p.output();
     return p;
   }
-  NodeProcess& navigate(const fs::path& out) {
+  NodeProcess& navigate(const fs::path& out, const std::vector<std::string>& extra = {}, const std::string& args = "") {
     std::vector<std::string> argv = {UNIWM_CLI, "navigate", "--remote", "--discovery-timeout", "20", "--resend-after", "3"};
-    std::istringstream words(common_args(out));
+    std::istringstream words(args.empty() ? common_args(out) : args);
     for (std::string w; words >> w;) argv.push_back(w);
     for (auto& a : dds_args()) argv.push_back(a);
+    for (auto& a : extra) argv.push_back(a);
     nodes_.push_back(std::make_unique<NodeProcess>(argv, work_->path() / "navigate.log"));
     return *nodes_.back();
   }
@@ -113,11 +117,25 @@ class Distributed : public ::testing::Test {
     }
     return false;
   }
-  void expect_same_as_reference(const fs::path& out) {
-    const auto got = episodes_of(out), want = episodes_of(reference_);
+  void expect_same_as_reference(const fs::path& out, const fs::path& reference = reference_) {
+    const auto got = episodes_of(out), want = episodes_of(reference);
     ASSERT_EQ(got.size(), want.size());
     for (std::size_t i = 0; i < got.size(); ++i) EXPECT_EQ(got[i], want[i]) << "episode " << i;
-    EXPECT_EQ(read_bytes(out / ("imagination_office.png")), read_bytes(reference_ / "imagination_office.png"));
+    EXPECT_EQ(read_bytes(out / ("imagination_office.png")), read_bytes(reference / "imagination_office.png"));
+  }
+  // The shared-memory ports a process has mapped that are some participant's unicast ports in
+  // this domain (not the shared discovery ports).
+  std::set<int> unicast_ports_mapped_by(pid_t pid) const {
+    std::set<int> ports;
+    std::ifstream maps("/proc/" + std::to_string(pid) + "/maps");
+    const int base = 7400 + 250 * domain_;
+    for (std::string line; std::getline(maps, line);) {
+      const auto at = line.find("/fastrtps_port");
+      if (at == std::string::npos) continue;
+      const int port = std::atoi(line.c_str() + at + 14);
+      if (port >= base + 10 && port < base + 250) ports.insert(port);
+    }
+    return ports;
   }
 
   static TempDir* dir_;
@@ -290,6 +308,113 @@ TEST_F(Distributed, MemoryStoreKilledAndRestartedRecoversEveryAcknowledgedEntry)
   expect_same_as_reference(out);
 }
 
+// Fast DDS 2.9 hands a node restarted after SIGKILL its predecessor's participant id, and with
+// it the same shared-memory ports: it unlinks the dead segments and creates new ones under the
+// same names, while a long-lived peer keeps writing into its mapping of the deleted ones (no
+// request ever arrives; see components/common/shm_ports.h). A restarted node must listen on
+// ports of its own.
+TEST_F(Distributed, ARestartedNodeNeverTakesTheSharedMemoryPortsOfItsKilledPredecessor) {
+  std::set<int> before;
+  for (int round = 0; round < 3; ++round) {
+    NodeProcess& node = start("tokenizer", {}, "tokenizer" + std::to_string(round) + ".log");
+    const std::set<int> ports = unicast_ports_mapped_by(node.pid());
+    ASSERT_EQ(ports.size(), 2u) << "metatraffic and user unicast ports of one participant";
+    for (int port : ports) EXPECT_EQ(before.count(port), 0u) << "port " << port << " of a killed predecessor taken again";
+    before.insert(ports.begin(), ports.end());
+    node.kill_hard();
+  }
+}
+
+// Kill and restart the backbone, the memory store and the tokenizer at random (seeded) times
+// while the planner runs its episodes with shared memory on: every restart must be survived,
+// and the episodes must be those of the in-process run. Before the port fix about half of such
+// runs stalled ("no reply to request N within 120 s").
+TEST_F(Distributed, RepeatedRandomRestartsUnderLoadNeverStallThePlanner) {
+  const fs::path log = work_->path() / "memory.log";
+  std::map<std::string, std::vector<std::string>> args = {
+      {"backbone", {"--threads", "1"}}, {"memory", {"--log", log.string()}}, {"tokenizer", {}}};
+  std::map<std::string, NodeProcess*> live;
+  int generation = 0;
+  auto launch = [&](const std::string& node) { live[node] = &start(node, args[node], node + std::to_string(generation++) + ".log"); };
+  // Eight episodes: enough steps for ten restarts at these intervals.
+  const std::string data = (work_->path() / "office").string();
+  const auto gen = run_command(std::string(UNIWM_CLI) + " sim generate --style office --trajectories 8 --seed 5 --out " + data + " 2>&1");
+  ASSERT_EQ(gen.exit_code, 0) << gen.out;
+  const fs::path reference = work_->path() / "reference", out = work_->path() / "remote";
+  const auto ref = run_command(std::string(UNIWM_CLI) + " navigate " + common_args(reference, data, 8) + " --threads 1 2>&1");
+  ASSERT_EQ(ref.exit_code, 0) << ref.out;
+  for (const auto& [node, a] : args) launch(node);
+  NodeProcess& nav = navigate(out, {}, common_args(out, data, 8));
+  std::mt19937 rng(20261215);
+  std::uniform_real_distribution<double> every(0.4, 1.6), pause(0.1, 1.2);
+  const std::vector<std::string> victims = {"backbone", "memory", "tokenizer"};
+  int restarts = 0;
+  const auto ms = [](double s) { return std::chrono::milliseconds(static_cast<int>(s * 1000)); };
+  while (restarts < 10 && !nav.wait_exit(ms(every(rng)))) {
+    const std::string victim = victims[rng() % victims.size()];
+    live[victim]->kill_hard();
+    std::this_thread::sleep_for(ms(pause(rng)));
+    launch(victim);
+    ++restarts;
+  }
+  ASSERT_TRUE(nav.wait_exit(std::chrono::seconds(100))) << "stalled after " << restarts << " restarts:\n" << nav.output();
+  ASSERT_EQ(nav.exit_code(), 0) << nav.output();
+  EXPECT_GE(restarts, 6) << "the episodes ended before enough restarts happened";
+  expect_same_as_reference(out, reference);
+}
+
+// A logger killed and restarted into the same folder keeps what its predecessor recorded (a
+// file of its own per start) and says so.
+TEST_F(Distributed, ARestartedLoggerKeepsItsPredecessorsRecording) {
+  const fs::path rec = work_->path() / "recording";
+  NodeProcess& first = start("logger", {"--out", rec.string()}, "logger.log");
+  first.kill_hard();
+  ASSERT_TRUE(fs::exists(rec / "uniwm.mcap"));
+  const auto size = fs::file_size(rec / "uniwm.mcap");
+  EXPECT_GT(size, 0u);
+  NodeProcess& second = start("logger", {"--out", rec.string()}, "logger2.log");
+  EXPECT_NE(second.output().find("uniwm-1.mcap"), std::string::npos) << second.output();
+  EXPECT_NE(second.output().find("kept"), std::string::npos) << second.output();
+  second.stop();
+  EXPECT_EQ(fs::file_size(rec / "uniwm.mcap"), size) << "the first recording was touched";
+  EXPECT_EQ(recording::read_mcap(rec / "uniwm-1.mcap").channels.size(), recording::read_mcap(rec / "uniwm-1.mcap").channels.size());
+  EXPECT_FALSE(recording::read_mcap(rec / "uniwm-1.mcap").channels.empty());
+}
+
+// Decoding and memory settings other than the model folder's travel with the requests: the
+// distributed run equals the in-process one with the same settings (and differs from the
+// defaults, so the settings are not silently dropped). A store that fuses otherwise is refused,
+// naming both values.
+TEST_F(Distributed, NonDefaultDecodingAndMemorySettingsGiveTheInProcessResult) {
+  const std::vector<std::string> decoding = {"--stop-threshold", "0.3", "--bin-choice", "median"};
+  const std::vector<std::string> fusion = {"--memory-top-k", "1", "--memory-gamma", "0.5"};
+  std::vector<std::string> settings = decoding;
+  settings.insert(settings.end(), fusion.begin(), fusion.end());
+  const fs::path reference = work_->path() / "reference-settings";
+  std::string cmd = std::string(UNIWM_CLI) + " navigate " + common_args(reference) + " --threads 1";
+  for (const auto& a : settings) cmd += " " + a;
+  const auto ref = run_command(cmd + " 2>&1");
+  ASSERT_EQ(ref.exit_code, 0) << ref.out;
+  ASSERT_NE(episodes_of(reference), episodes_of(reference_)) << "these settings do not change the episodes; pick others";
+
+  start("backbone", {"--threads", "1"}, "backbone.log");
+  std::vector<std::string> memory_args = {"--log", (work_->path() / "memory.log").string()};
+  memory_args.insert(memory_args.end(), fusion.begin(), fusion.end());
+  NodeProcess& store = start("memory", memory_args, "memory.log.txt");
+  EXPECT_NE(store.output().find("top_k 1, gamma 0.5"), std::string::npos) << store.output();
+  start("tokenizer", {}, "tokenizer.log");
+  NodeProcess& nav = navigate(work_->path() / "remote", settings);
+  ASSERT_TRUE(nav.wait_exit(std::chrono::seconds(90))) << nav.output();
+  ASSERT_EQ(nav.exit_code(), 0) << nav.output();
+  expect_same_as_reference(work_->path() / "remote", reference);
+
+  NodeProcess& mismatch = navigate(work_->path() / "mismatch", decoding);  // the model's own memory settings
+  ASSERT_TRUE(mismatch.wait_exit(std::chrono::seconds(60))) << mismatch.output();
+  EXPECT_NE(mismatch.exit_code(), 0);
+  for (const char* part : {"fuses with other settings", "top_k: 1 against 3"})
+    EXPECT_NE(mismatch.output().find(part), std::string::npos) << mismatch.output();
+}
+
 TEST_F(Distributed, BadRequestsGetErrorRepliesAndTheNodesKeepServing) {
   start("backbone", {"--threads", "1"}, "backbone.log");
   const fs::path log = work_->path() / "memory.log";
@@ -303,7 +428,7 @@ TEST_F(Distributed, BadRequestsGetErrorRepliesAndTheNodesKeepServing) {
   const auto& cfg = bundle.model->config();
   components::CallOptions call;
   call.timeout = std::chrono::seconds(30);
-  components::RemoteMemoryStore store(p, cfg.num_key_value_heads, call);
+  components::RemoteMemoryStore store(p, cfg.num_key_value_heads, bundle.memory, call);
   components::RemoteBackbone backbone(p, cfg.num_key_value_heads, call);
   ASSERT_TRUE(store.client().wait_for_server(std::chrono::seconds(20)));
   ASSERT_TRUE(backbone.client().wait_for_server(std::chrono::seconds(20)));
@@ -318,9 +443,12 @@ TEST_F(Distributed, BadRequestsGetErrorRepliesAndTheNodesKeepServing) {
   nan.layers[0].v(2, 3) = std::numeric_limits<float>::quiet_NaN();
   expect_error_containing([&] { store.append(7, nan); }, {"NaN"});
   memory::IntraStepMemory narrow = entry;
+  narrow.step = 1;
   narrow.layers[0].k = worldmodel::RowMatrix::Zero(4, cfg.kv_dim() / 2);
   narrow.layers[0].v = worldmodel::RowMatrix::Zero(4, cfg.kv_dim() / 2);
   expect_error_containing([&] { store.append(7, narrow); }, {"width"});
+  // The same step twice (two planners deriving one episode id): refused before it is written.
+  expect_error_containing([&] { store.append(7, entry); }, {"step 0 appended after step 0"});
   EXPECT_EQ(store.entries(7), 1u);  // nothing bad was stored, nothing good was lost
 
   const std::vector<int> bad_prompt = {1, 2, cfg.vocab_size + 5};
@@ -337,6 +465,17 @@ TEST_F(Distributed, BadRequestsGetErrorRepliesAndTheNodesKeepServing) {
   by_ref.request_id(backbone.client().next_request_id());
   by_ref.op(uniwm::msg::BACKBONE_GENERATE_ACTION);
   by_ref.prompt(std::vector<int32_t>(prompt.begin(), prompt.end()));
+  // Decoding settings travel whole; a request without valid ones is refused, naming the field.
+  const auto no_decoding = backbone.client().call(by_ref, {}, call);
+  EXPECT_EQ(status_of(no_decoding), uniwm::msg::STATUS_BAD_REQUEST);
+  EXPECT_NE(no_decoding.reply.error().find("decoding.stop_threshold"), std::string::npos) << no_decoding.reply.error();
+  by_ref.request_id(backbone.client().next_request_id());
+  by_ref.decoding(components::to_msg(worldmodel::DecodingSettings{}));
+  by_ref.decoding().bin_choice(7);
+  const auto bad_bins = backbone.client().call(by_ref, {}, call);
+  EXPECT_NE(bad_bins.reply.error().find("decoding.bin_choice"), std::string::npos) << bad_bins.reply.error();
+  by_ref.request_id(backbone.client().next_request_id());
+  by_ref.decoding(components::to_msg(worldmodel::DecodingSettings{}));
   by_ref.memory_ref(123456789);
   EXPECT_EQ(status_of(backbone.client().call(by_ref, {}, call)), uniwm::msg::STATUS_MISSING_REFERENCE);
   uniwm::msg::BackboneRequest parts = by_ref;

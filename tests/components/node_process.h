@@ -37,6 +37,7 @@ class NodeProcess {
   NodeProcess& operator=(const NodeProcess&) = delete;
 
   bool started() const { return pid_ > 0; }
+  pid_t pid() const { return pid_; }
   void kill_hard() { signal_and_reap(SIGKILL); }
   // SIGTERM, then SIGKILL if it has not exited within 5 s.
   void stop() {

@@ -8,6 +8,7 @@
 
 #include "../test_util.h"
 #include "components/backbone/backbone_service.h"
+#include "components/common/conversions.h"
 #include "components/memory/memory_service.h"
 
 namespace uniwm::test {
@@ -114,6 +115,7 @@ TEST(BackboneService, MemoryComposedOfItsOwnExtractsActsLikeTheTensorsAndEvictio
     rq.request_id(id);
     rq.op(uniwm::msg::BACKBONE_GENERATE_ACTION);
     rq.prompt(std::vector<int32_t>(prompt.begin(), prompt.end()));
+    rq.decoding(components::to_msg(worldmodel::DecodingSettings{}));
     std::vector<LayerKv> kv;
     if (m && as_parts) {
       components::put_memory_parts(rq, *m);
@@ -129,6 +131,7 @@ TEST(BackboneService, MemoryComposedOfItsOwnExtractsActsLikeTheTensorsAndEvictio
   again.request_id(203);
   again.op(uniwm::msg::BACKBONE_GENERATE_ACTION);
   again.prompt(std::vector<int32_t>(prompt.begin(), prompt.end()));
+  again.decoding(components::to_msg(worldmodel::DecodingSettings{}));
   again.memory_ref(202);
   EXPECT_EQ(service.handle(again, {}).reply.tokens(), generate(204, &fused, false));
 
@@ -149,6 +152,7 @@ TEST(BackboneService, MemoryComposedOfItsOwnExtractsActsLikeTheTensorsAndEvictio
   gone.request_id(303);
   gone.op(uniwm::msg::BACKBONE_GENERATE_ACTION);
   gone.prompt(std::vector<int32_t>(prompt.begin(), prompt.end()));
+  gone.decoding(components::to_msg(worldmodel::DecodingSettings{}));
   gone.memory_layers(1);
   uniwm::msg::MemoryPart part;
   part.layer(0);

@@ -158,5 +158,65 @@ TEST(MemoryLog, InvalidEntriesAreRejectedAndNothingIsStored) {
   EXPECT_EQ(again.episodes(), 0u);
 }
 
+// Two planners that derive the same episode id append its step 1 twice. The second append
+// must be refused before it is written: once it was fsync'ed and then rejected by the bank, and
+// every restart of the store failed on it ("step 1 appended after step 1").
+TEST(MemoryLog, AStepAppendedTwiceIsRefusedBeforeItIsWrittenAndTheStoreStillOpens) {
+  test::TempDir dir;
+  const auto path = dir / "memory.log";
+  {
+    MemoryLog log(path);
+    log.append(5, entry(0, 1));
+    log.append(5, entry(1, 2));
+    const auto size = std::filesystem::file_size(path);
+    test::expect_error_containing([&] { log.append(5, entry(1, 3), 77); }, {"step 1", "after step 1"});
+    EXPECT_EQ(std::filesystem::file_size(path), size) << "the refused append reached the file";
+    EXPECT_FALSE(log.applied(77));
+    log.append(5, entry(2, 4));
+  }
+  MemoryLog again(path);
+  EXPECT_EQ(again.recovery().entries, 3u);
+  EXPECT_TRUE(again.recovery().skipped.empty());
+  ASSERT_EQ(again.bank(5).size(), 3u);
+  expect_same(again.bank(5).entries()[2], entry(2, 4));
+}
+
+// A log written by a version that validated less holds an intact record the bank cannot take
+// (the duplicated step above). Replay keeps every record before and after it, reports it with
+// its offset and episode, and the store starts.
+TEST(MemoryLog, ReplaySkipsAnIntactRecordItCannotApplyReportsItAndKeepsTheRest) {
+  test::TempDir dir;
+  const auto path = dir / "memory.log";
+  std::uint64_t step1_at = 0, step1_end = 0;
+  {
+    MemoryLog log(path);
+    log.append(5, entry(0, 1));
+    step1_at = std::filesystem::file_size(path);
+    log.append(5, entry(1, 2), 41);
+    step1_end = std::filesystem::file_size(path);
+  }
+  // Today's bug as bytes: the step-1 record once more (CRC intact), then more appends.
+  const std::string bytes = test::read_bytes(path);
+  test::write_bytes(path, bytes + bytes.substr(step1_at, step1_end - step1_at));
+  {
+    MemoryLog log(path);
+    ASSERT_EQ(log.recovery().skipped.size(), 1u);
+    EXPECT_EQ(log.recovery().skipped[0].offset, step1_end);
+    for (const char* part : {"offset", "episode 5", "step 1 appended after step 1"})
+      EXPECT_NE(log.recovery().skipped[0].reason.find(part), std::string::npos) << log.recovery().skipped[0].reason;
+    EXPECT_NE(log.recovery().summary("memory.log").find("skipped 1 record"), std::string::npos);
+    EXPECT_EQ(log.bank(5).size(), 2u);
+    EXPECT_TRUE(log.applied(41));
+    log.append(5, entry(2, 3));
+    log.append(6, entry(0, 4));
+  }
+  MemoryLog again(path);
+  EXPECT_EQ(again.recovery().entries, 4u);
+  EXPECT_EQ(again.recovery().skipped.size(), 1u);
+  EXPECT_EQ(again.bank(5).size(), 3u);
+  EXPECT_EQ(again.bank(6).size(), 1u);
+  EXPECT_GE(std::filesystem::file_size(path), bytes.size() + (step1_end - step1_at)) << "replay dropped bytes";
+}
+
 }  // namespace
 }  // namespace uniwm::memory

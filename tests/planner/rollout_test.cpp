@@ -28,7 +28,7 @@ class RecordingBackbone final : public Backbone {
     r_.calls.push_back("extract");
     return inner_.extract(p, s, l);
   }
-  std::vector<int> generate(std::span<const int> p, Role role, const worldmodel::SamplingParams& sp,
+  std::vector<int> generate(std::span<const int> p, Role role, const worldmodel::DecodingSettings& sp,
                             const worldmodel::AttentionMemory* m) override {
     r_.calls.push_back(std::string(role == Role::Action ? "action" : "image") + (m ? "+memory" : ""));
     r_.generated.push_back(r_.calls.back());
@@ -124,9 +124,9 @@ TEST_F(RolloutTest, FollowsAlgorithmOneStepForStep) {
   CodeCache codes(*bundle_->images);
   RolloutConfig rc;
   rc.max_steps = 3;
-  rc.memory_layers = bundle_->memory.layers;
-  rc.sampling.temperature = 1.0f;  // an untrained model: sample so that it moves
-  rc.sampling.seed = 5;
+  rc.memory_config = bundle_->memory;
+  rc.decoding.sampling.temperature = 1.0f;  // an untrained model: sample so that it moves
+  rc.decoding.sampling.seed = 5;
   const RolloutContext ctx{bundle_->vocab, bundle_->text, bundle_->prompt_template};
   const auto r = rollout(ctx, backbone, store, inputs(codes), rc);
   ASSERT_FALSE(r.steps.empty());
@@ -161,7 +161,7 @@ TEST_F(RolloutTest, MemoryModesAndTheDirectPolicy) {
     RolloutConfig rc;
     rc.max_steps = 2;
     rc.memory = mode;
-    rc.memory_layers = bundle_->memory.layers;
+    rc.memory_config = bundle_->memory;
     rc.imagine = mode == MemoryMode::Intra;
     rollout(ctx, backbone, store, inputs(codes), rc);
     for (const auto& c : rec.calls) {
@@ -221,7 +221,7 @@ TEST_F(RolloutTest, EvaluationPoolsDatasetsAndHonoursTheStopThreshold) {
   EvalConfig c = quick_eval("eval-pooled", 2);
   c.data.push_back((dir_->path() / "campus2").string());
   for (double threshold : {1e-6, 1.0 - 1e-6}) {
-    c.stop_threshold = threshold;
+    c.decoding.stop_threshold = threshold;
     const auto m = evaluate(c);
     EXPECT_FALSE(m["campus"].contains("imagination"));
     ASSERT_TRUE(m.contains("pooled"));
@@ -238,7 +238,7 @@ TEST_F(RolloutTest, EvaluationPoolsDatasetsAndHonoursTheStopThreshold) {
   c.training_split = true;
   EXPECT_THROW_WITH(evaluate(c), Error, "no usable trajectory to evaluate");
   c.training_split = false;
-  c.stop_threshold = 1.5;
+  c.decoding.stop_threshold = 1.5;
   EXPECT_THROW_WITH(evaluate(c), UsageError, "--stop-threshold");
 }
 
@@ -248,7 +248,7 @@ TEST_F(RolloutTest, TaskStepsCutTrajectoriesAndSettingsAreRecorded) {
   EvalConfig c = quick_eval("eval-task", 2);
   c.task_steps = 2;
   c.max_steps = 3;
-  c.bin_choice = worldmodel::BinChoice::Median;
+  c.decoding.bins = worldmodel::BinChoice::Median;
   evaluate(c);
   std::ifstream lines(dir_->path() / "eval-task" / "trajectories.jsonl");
   int rows = 0;
@@ -258,7 +258,7 @@ TEST_F(RolloutTest, TaskStepsCutTrajectoriesAndSettingsAreRecorded) {
   EXPECT_EQ(settings["task_steps"], 2);
   EXPECT_EQ(settings["max_steps"], 3);
   EXPECT_EQ(settings["bin_choice"], "median");
-  EXPECT_DOUBLE_EQ(settings["stop_threshold"].get<double>(), bundle_->stop_threshold);
+  EXPECT_DOUBLE_EQ(settings["stop_threshold"].get<double>(), bundle_->decoding.stop_threshold);
   c.task_steps = -1;
   EXPECT_THROW_WITH(evaluate(c), UsageError, "--task-steps");
 }
@@ -333,10 +333,10 @@ TEST_F(RolloutTest, PredictBothContinuesTheActionPromptAndIsEvaluated) {
   CodeCache codes(*both.images);
   RolloutConfig rc;
   rc.max_steps = 3;
-  rc.memory_layers = both.memory.layers;
+  rc.memory_config = both.memory;
   rc.step_strategy = StepStrategy::PredictBoth;
-  rc.sampling.temperature = 1.0f;
-  rc.sampling.seed = 5;
+  rc.decoding.sampling.temperature = 1.0f;
+  rc.decoding.sampling.seed = 5;
   const RolloutContext ctx{both.vocab, both.text, both.prompt_template};
   const RolloutResult r = rollout(ctx, backbone, local_store, inputs(codes), rc);
   int images = 0;

@@ -223,15 +223,15 @@ TEST_F(TrainerTest, CurrentOverrideReplacesOnlyTheCurrentObservation) {
 TEST_F(TrainerTest, StopThresholdIsAModelDecodingSetting) {
   train(TrainConfig::from_json(config("thr", 1), "thr"));
   const fs::path dir = dir_->path() / "thr";
-  EXPECT_DOUBLE_EQ(ModelBundle::load(dir).stop_threshold, 0.5);
+  EXPECT_DOUBLE_EQ(ModelBundle::load(dir).decoding.stop_threshold, 0.5);
   auto settings = nlohmann::json::parse(test::read_bytes(dir / "uniwm.json"));
   auto write = [&](const nlohmann::json& j) { std::ofstream(dir / "uniwm.json") << j.dump(); };
   settings["decoding"] = {{"stop_threshold", 0.3}};
   write(settings);
   ModelBundle m = ModelBundle::load(dir);
-  EXPECT_DOUBLE_EQ(m.stop_threshold, 0.3);
+  EXPECT_DOUBLE_EQ(m.decoding.stop_threshold, 0.3);
   m.save(dir_->path() / "thr2");
-  EXPECT_DOUBLE_EQ(ModelBundle::load(dir_->path() / "thr2").stop_threshold, 0.3);
+  EXPECT_DOUBLE_EQ(ModelBundle::load(dir_->path() / "thr2").decoding.stop_threshold, 0.3);
   settings["decoding"] = {{"stop_threshold", 1.5}};
   write(settings);
   EXPECT_THROW_WITH(ModelBundle::load(dir), Error, "decoding.stop_threshold");
@@ -240,16 +240,16 @@ TEST_F(TrainerTest, StopThresholdIsAModelDecodingSetting) {
   EXPECT_THROW_WITH(ModelBundle::load(dir), Error, "unknown field 'decoding.stop_treshold'");
   settings["decoding"] = {{"bin_choice", "median"}};
   write(settings);
-  EXPECT_EQ(ModelBundle::load(dir).bin_choice, worldmodel::BinChoice::Median);
+  EXPECT_EQ(ModelBundle::load(dir).decoding.bins, worldmodel::BinChoice::Median);
   ModelBundle::load(dir).save(dir_->path() / "thr3");
-  EXPECT_EQ(ModelBundle::load(dir_->path() / "thr3").bin_choice, worldmodel::BinChoice::Median);
+  EXPECT_EQ(ModelBundle::load(dir_->path() / "thr3").decoding.bins, worldmodel::BinChoice::Median);
   settings["decoding"] = {{"bin_choice", "average"}};
   write(settings);
   EXPECT_THROW_WITH(ModelBundle::load(dir), Error, "decoding.bin_choice");
   settings.erase("decoding");  // folders written before the setting existed
   write(settings);
-  EXPECT_DOUBLE_EQ(ModelBundle::load(dir).stop_threshold, 0.5);
-  EXPECT_EQ(ModelBundle::load(dir).bin_choice, worldmodel::BinChoice::Mode);
+  EXPECT_DOUBLE_EQ(ModelBundle::load(dir).decoding.stop_threshold, 0.5);
+  EXPECT_EQ(ModelBundle::load(dir).decoding.bins, worldmodel::BinChoice::Mode);
   // The step strategy: interleave when absent (as written before it existed), kept on save,
   // and an unknown value names the field.
   EXPECT_EQ(settings["step_strategy"], "interleave");

@@ -47,5 +47,21 @@ TEST(Mcap, TruncatedOrForeignFilesAreErrorsNamingTheOffset) {
   test::expect_error_containing([&] { read_mcap(dir / "x.mcap"); }, {"x.mcap", "magic"});
 }
 
+// A restarted logger records into the same folder: what its predecessor wrote must stay.
+TEST(Mcap, AnExistingRecordingIsNeverOverwrittenAndTheNextFreeNameIsTaken) {
+  test::TempDir dir;
+  EXPECT_EQ(next_free_recording(dir.path(), "uniwm"), dir / "uniwm.mcap");
+  write_sample(dir / "uniwm.mcap");
+  const std::string first = test::read_bytes(dir / "uniwm.mcap");
+  test::expect_error_containing([&] { McapWriter w(dir / "uniwm.mcap"); }, {"uniwm.mcap", "never overwritten"});
+  EXPECT_EQ(test::read_bytes(dir / "uniwm.mcap"), first);
+  const auto second = next_free_recording(dir.path(), "uniwm");
+  EXPECT_EQ(second, dir / "uniwm-1.mcap");
+  write_sample(second);
+  EXPECT_EQ(next_free_recording(dir.path(), "uniwm"), dir / "uniwm-2.mcap");
+  EXPECT_EQ(read_mcap(dir / "uniwm.mcap").messages.size(), 3u);
+  EXPECT_EQ(read_mcap(second).messages.size(), 3u);
+}
+
 }  // namespace
 }  // namespace uniwm::recording

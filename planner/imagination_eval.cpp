@@ -1,0 +1,74 @@
+#include "planner/imagination_eval.h"
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "planner/metrics.h"
+#include "planner/rollout.h"
+
+namespace uniwm::planner {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+using namespace worldmodel;
+
+// One-step and @5 imagination under ground-truth actions, and the tokenizer's upper bound.
+json imagination(const ModelBundle& m, const ImageTokenizer& images, Backbone& backbone, CodeCache& codes, const std::vector<dataset::Episode>& eps,
+                 int max_episodes, const fs::path& strip_png) {
+  std::vector<cv::Mat> strip_real, strip_one, strip_open;
+  double s1 = 0, p1 = 0, s5 = 0, p5 = 0, st = 0, pt = 0;
+  int n1 = 0, n5 = 0;
+  for (int e = 0; e < std::min<int>(max_episodes, static_cast<int>(eps.size())); ++e) {
+    const auto& ep = eps[e];
+    std::vector<int> current = codes.codes(ep.frames[0]);
+    for (int t = 0; t < ep.steps() && t < 5; ++t) {
+      PromptInputs pin = prompt_inputs(codes, ep, 0, ep.steps(), t);
+      const std::vector<int> gt_current = codes.codes(ep.frames[t]);
+      const auto bins = m.vocab.actions().encode(std::vector<double>(ep.actions[t].data(), ep.actions[t].data() + 3));
+      auto imagine = [&](std::span<const int> cur) {
+        pin.current = cur;
+        const RolloutContext ctx{m.vocab, m.text, m.prompt_template};
+        const auto img = backbone.generate(image_prompt(ctx, m.step_strategy, pin, bins), Role::Image, m.decoding, nullptr);
+        std::vector<int> out;
+        for (std::size_t k = 1; k + 1 < img.size(); ++k) out.push_back(m.vocab.image_code(img[k]));
+        return out;
+      };
+      const cv::Mat truth = images.preprocess(read_image(ep.frames[t + 1]));
+      const cv::Mat one = images.decode(imagine(gt_current));
+      s1 += ssim(one, truth);
+      p1 += std::min(psnr(one, truth), 100.0);
+      const cv::Mat rec = images.decode(codes.codes(ep.frames[t + 1]));
+      st += ssim(rec, truth);
+      pt += std::min(psnr(rec, truth), 100.0);
+      ++n1;
+      current = imagine(current);  // open loop: feed back the imagination
+      if (e == 0) {
+        strip_real.push_back(truth);
+        strip_one.push_back(one);
+        strip_open.push_back(images.decode(current));
+      }
+      if (t == 4) {
+        const cv::Mat five = images.decode(current);
+        s5 += ssim(five, truth);
+        p5 += std::min(psnr(five, truth), 100.0);
+        ++n5;
+      }
+    }
+  }
+  if (!strip_real.empty()) {
+    // Rows: real next frames, one-step imagination, open-loop imagination.
+    cv::Mat a, b, d, sheet;
+    cv::hconcat(strip_real, a);
+    cv::hconcat(strip_one, b);
+    cv::hconcat(strip_open, d);
+    cv::vconcat(std::vector<cv::Mat>{a, b, d}, sheet);
+    cv::resize(sheet, sheet, {}, 2.0, 2.0, cv::INTER_NEAREST);
+    cv::imwrite(strip_png.string(), sheet);
+  }
+  json j = {{"frames", n1}, {"ssim_1", n1 ? s1 / n1 : 0}, {"psnr_1", n1 ? p1 / n1 : 0},
+            {"tokenizer_ssim", n1 ? st / n1 : 0}, {"tokenizer_psnr", n1 ? pt / n1 : 0}, {"episodes_at_5", n5}};
+  if (n5) j["ssim_5"] = s5 / n5, j["psnr_5"] = p5 / n5;
+  return j;
+}
+
+}  // namespace uniwm::planner
