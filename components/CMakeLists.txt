@@ -5,6 +5,7 @@ add_library(uniwm_dds STATIC
   common/participant.cpp
   common/shm_ports.cpp
   common/kv_blocks.cpp
+  common/kv_provenance.cpp
   common/service.cpp
   common/conversions.cpp
   common/remote_components.cpp

@@ -206,12 +206,9 @@ worldmodel::AttentionMemory apply_fusion(const IntraStepMemory& current, const C
     throw Error("fusion plan: " + std::to_string(plan.per_layer.size()) + " layers for a current entry of " +
                 std::to_string(current.layers.size()));
   worldmodel::AttentionMemory out;
-  bool traced = true;  // every block has an origin: record the composition
   for (std::size_t li = 0; li < current.layers.size(); ++li) {
     const LayerKv& cur = current.layers[li];
     const auto& picks = plan.per_layer[li];
-    std::vector<worldmodel::MemoryPart> parts{{cur.origin, plan.current_factor}};
-    traced &= cur.origin != 0;
     const Eigen::Index rows = cur.k.rows() * static_cast<Eigen::Index>(1 + picks.size());
     LayerKv fused{cur.layer, RowMatrix(rows, cur.k.cols()), RowMatrix(rows, cur.v.cols())};
     fused.k.topRows(cur.k.rows()) = cur.k * plan.current_factor;
@@ -224,13 +221,9 @@ worldmodel::AttentionMemory apply_fusion(const IntraStepMemory& current, const C
         throw Error("cross-step bank: step " + std::to_string(picks[m].step) + " layer " + std::to_string(cur.layer) + " has another shape");
       fused.k.middleRows(cur.k.rows() * static_cast<Eigen::Index>(m + 1), cur.k.rows()) = kv->k * picks[m].factor;
       fused.v.middleRows(cur.v.rows() * static_cast<Eigen::Index>(m + 1), cur.v.rows()) = kv->v * picks[m].factor;
-      parts.push_back({kv->origin, picks[m].factor});
-      traced &= kv->origin != 0;
     }
     out.layers.push_back(std::move(fused));
-    out.parts.push_back(std::move(parts));
   }
-  if (!traced) out.parts.clear();
   return out;
 }
 

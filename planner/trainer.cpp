@@ -326,6 +326,7 @@ TrainProgress train(const TrainConfig& c, const std::function<void(const TrainPr
   p.steps = c.steps;
   const auto t0 = std::chrono::steady_clock::now();
   long tokens = 0;
+  const Transformer transformer(*bundle.model);  // weights resolved once; updated in place by the optimizer
   for (int step = start_step; step < c.steps; ++step) {
     zero(grads);
     double plan_loss = 0, world_loss = 0;
@@ -334,7 +335,7 @@ TrainProgress train(const TrainConfig& c, const std::function<void(const TrainPr
       const long k = static_cast<long>(step) * c.batch + b;
       const bool use_world = plan.empty() || (!world.empty() && b % 2 == 1);
       const TrainingSequence seq = next_sequence(k, use_world);
-      const auto v = forward_backward(*bundle.model, lora ? &*lora : nullptr, seq.tokens, seq.loss,
+      const auto v = forward_backward(transformer, lora ? &*lora : nullptr, seq.tokens, seq.loss,
                                       lora ? Gradients{nullptr, &grads} : Gradients{&grads, nullptr});
       // L_world is the codebook terms, L_plan the rest (a predict-both sample carries both).
       double world_part = 0;

@@ -1,7 +1,7 @@
 add_library(uniwm_worldmodel STATIC
   action_tokenizer.cpp
   atomic_write.cpp
-  backprop.cpp
+  backprop.cpp block.cpp
   bpe_tokenizer.cpp
   dtype.cpp
   generation.cpp

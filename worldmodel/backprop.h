@@ -15,7 +15,13 @@ struct Gradients {
   ParameterSet* lora = nullptr;   // LoRA training: the adapters only (the base stays frozen)
 };
 
-// Loss of the sequence under `spec`; backward runs when any gradient buffer is given.
+class Transformer;
+
+// Loss of the sequence under `spec`; backward runs when any gradient buffer is given. The
+// forward is Transformer::forward_sequence (the one block forward of inference).
+LossValues forward_backward(const Transformer& transformer, const LoraAdapters* lora, std::span<const int> tokens,
+                            const LossSpec& spec, Gradients grads = {});
+// The same, resolving the model's weights for this one call.
 LossValues forward_backward(const Model& model, const LoraAdapters* lora, std::span<const int> tokens,
                             const LossSpec& spec, Gradients grads = {});
 

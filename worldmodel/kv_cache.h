@@ -35,15 +35,6 @@ struct LayerKv {
   int layer = 0;
   RowMatrix k;  // [tokens, kv_dim]
   RowMatrix v;
-  // Non-zero: an id under which the producer (a remote backbone) still holds these very values,
-  // so they can be referenced instead of sent back. 0 for values computed here.
-  std::uint64_t origin = 0;
-};
-
-// One row block of a fused memory layer: `factor` times the values of `origin` at that layer.
-struct MemoryPart {
-  std::uint64_t origin = 0;
-  float factor = 1.0f;
 };
 
 // Extra keys/values that queries at chosen layers also attend to (the paper's fused memory,
@@ -53,9 +44,6 @@ struct AttentionMemory {
   std::vector<LayerKv> layers;
   int query_begin = 0;
   int query_end = 1 << 30;
-  // How each layer was composed (row blocks in order), when every block has an origin; empty
-  // otherwise. A holder of the origins rebuilds the same bits from it.
-  std::vector<std::vector<MemoryPart>> parts;
   const LayerKv* find(int layer) const {
     for (const auto& l : layers)
       if (l.layer == layer) return &l;

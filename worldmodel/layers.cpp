@@ -1,5 +1,6 @@
 #include "worldmodel/layers.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -129,29 +130,49 @@ void swiglu_backward(const RowMatrix& da, const RowMatrix& g, const RowMatrix& u
   }
 }
 
-void attention_forward(const RowMatrix& q, const RowMatrix& k, const RowMatrix& v, int heads, int kv_heads,
-                       RowMatrix& out, std::vector<RowMatrix>& p) {
-  const Eigen::Index T = q.rows();
-  const int d = static_cast<int>(q.cols()) / heads;
-  const int group = heads / kv_heads;
+void causal_attention(const RowMatrix& q, const RowMatrix& k, const RowMatrix& v, int first, const MemoryKv& memory, int heads,
+                      int kv_heads, RowMatrix& out, std::vector<RowMatrix>* probs) {
+  const int T = static_cast<int>(q.rows());
+  const int n = first + T;
+  const int d = static_cast<int>(q.cols()) / heads, group = heads / kv_heads;
   const float scale = 1.0f / std::sqrt(static_cast<float>(d));
+  const RowMatrix* mk = memory.k && memory.k->rows() > 0 ? memory.k : nullptr;  // empty memory: exactly the plain pass
+  const int M = mk ? static_cast<int>(mk->rows()) : 0;
   out.resize(T, q.cols());
-  p.resize(heads);
+  if (probs) probs->resize(heads);
   // Heads write disjoint columns: parallel and still bit-identical for any thread count.
 #pragma omp parallel for schedule(static)
   for (int h = 0; h < heads; ++h) {
     const int g = h / group;
-    RowMatrix s = (q.middleCols(h * d, d) * k.middleCols(g * d, d).transpose()) * scale;
-    for (Eigen::Index i = 0; i < T; ++i) {
-      const float m = s.row(i).head(i + 1).maxCoeff();
+    RowMatrix s = (q.middleCols(h * d, d) * k.block(0, g * d, n, d).transpose()) * scale;
+    RowMatrix sm;
+    if (mk) sm = (q.middleCols(h * d, d) * mk->middleCols(g * d, d).transpose()) * scale;
+    for (int i = 0; i < T; ++i) {
+      const int visible = first + i + 1;
+      const int pos = first + i;
+      const bool sees_memory = mk && pos >= memory.query_begin && pos < memory.query_end;
+      float m = s.row(i).head(visible).maxCoeff();
+      if (sees_memory) m = std::max(m, sm.row(i).maxCoeff());
       float sum = 0.0f;
-      for (Eigen::Index j = 0; j <= i; ++j) sum += (s(i, j) = std::exp(s(i, j) - m));
-      s.row(i).head(i + 1) /= sum;
-      s.row(i).tail(T - i - 1).setZero();
+      for (int j = 0; j < visible; ++j) sum += (s(i, j) = std::exp(s(i, j) - m));
+      if (sees_memory)
+        for (int j = 0; j < M; ++j) sum += (sm(i, j) = std::exp(sm(i, j) - m));
+      else if (mk)
+        sm.row(i).setZero();
+      const float inv = 1.0f / sum;
+      s.row(i).head(visible) *= inv;
+      s.row(i).tail(n - visible).setZero();
+      if (sees_memory) sm.row(i) *= inv;
     }
-    out.middleCols(h * d, d).noalias() = s * v.middleCols(g * d, d);
-    p[h] = std::move(s);
+    out.middleCols(h * d, d).noalias() = s * v.block(0, g * d, n, d);
+    if (mk) out.middleCols(h * d, d).noalias() += sm * memory.v->middleCols(g * d, d);
+    if (probs) (*probs)[h] = std::move(s);
   }
+}
+
+void attention_forward(const RowMatrix& q, const RowMatrix& k, const RowMatrix& v, int heads, int kv_heads,
+                       RowMatrix& out, std::vector<RowMatrix>& p) {
+  causal_attention(q, k, v, 0, {}, heads, kv_heads, out, &p);
 }
 
 void attention_backward(const RowMatrix& dout, const RowMatrix& q, const RowMatrix& k, const RowMatrix& v, int heads,

@@ -36,8 +36,22 @@ void rope_apply(RowMatrix& x, int heads, std::span<const int> positions, double 
 void swiglu_forward(const RowMatrix& g, const RowMatrix& u, RowMatrix& a);
 void swiglu_backward(const RowMatrix& da, const RowMatrix& g, const RowMatrix& u, RowMatrix& dg, RowMatrix& du);
 
-// Causal self-attention of a full sequence with grouped-query heads. p keeps the softmax
-// probabilities ([heads] x [T, T]) for backward.
+// Memory K/V that queries at positions [query_begin, query_end) attend to besides the sequence
+// (the paper's memory-augmented attention); null k: none.
+struct MemoryKv {
+  const RowMatrix* k = nullptr;
+  const RowMatrix* v = nullptr;
+  int query_begin = 0, query_end = 0;
+};
+
+// The one attention kernel of inference and training: T queries (rows of q) at positions
+// first ... first + T - 1 attend causally to rows [0, first + T) of k and v (a KV cache may hold
+// more rows; they are ignored) and, where memory says so, to the memory rows; grouped-query
+// heads. probs (when given) keeps each head's probabilities over the sequence, [T, first + T].
+void causal_attention(const RowMatrix& q, const RowMatrix& k, const RowMatrix& v, int first, const MemoryKv& memory, int heads,
+                      int kv_heads, RowMatrix& out, std::vector<RowMatrix>* probs);
+// Causal self-attention of a full sequence (first = 0, no memory), keeping the probabilities
+// ([heads] x [T, T]) for backward.
 void attention_forward(const RowMatrix& q, const RowMatrix& k, const RowMatrix& v, int heads, int kv_heads,
                        RowMatrix& out, std::vector<RowMatrix>& p);
 void attention_backward(const RowMatrix& dout, const RowMatrix& q, const RowMatrix& k, const RowMatrix& v, int heads,

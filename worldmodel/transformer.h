@@ -6,6 +6,7 @@
 #include <span>
 #include <vector>
 
+#include "worldmodel/block.h"
 #include "worldmodel/kv_cache.h"
 #include "worldmodel/model.h"
 
@@ -16,16 +17,29 @@ namespace uniwm::worldmodel {
 void set_num_threads(int threads);
 int num_threads();
 
+// The model's weights resolved once (block.h); the model must outlive it and keep its layout.
 class Transformer {
  public:
-  explicit Transformer(const Model& model) : model_(model) {}
+  explicit Transformer(const Model& model) : model_(model), weights_(model) {}
   const ModelConfig& config() const { return model_.config(); }
   const Model& model() const { return model_; }
+  const ModelWeights& weights() const { return weights_; }
 
   // Runs tokens at positions cache.length() ... and appends their K/V to the cache. Returns
   // logits [T, vocab], or only the last row when last_only.
   RowMatrix forward(std::span<const int> tokens, KvCache& cache, const AttentionMemory* memory = nullptr,
                     bool last_only = false) const;
+
+  // The training pass's forward over one whole sequence from position 0: the same blocks,
+  // attending within the sequence, adapted by `lora` when given; keeps every layer's
+  // activations (and the final norm's input) in `acts` for backward when given. Returns the
+  // logits [T, vocab], equal to forward()'s on the same tokens.
+  struct TrainingActivations {
+    std::vector<BlockActivations> layers;
+    RowMatrix final_in, final_normed;
+    Vector final_rstd;
+  };
+  RowMatrix forward_sequence(std::span<const int> tokens, const LoraWeights* lora = nullptr, TrainingActivations* acts = nullptr) const;
 
   // The K and V of positions [begin, end) at the given layers, as attention used them
   // (after q/k norm and RoPE): the paper's intra-step memory extraction (Eq. 7).
@@ -37,7 +51,11 @@ class Transformer {
               RowMatrix& out) const;
 
  private:
+  // Embeds tokens after checking them ("forward" or "training" names the caller in errors).
+  RowMatrix embed(std::span<const int> tokens, int first, const char* who) const;
+
   const Model& model_;
+  ModelWeights weights_;
 };
 
 }  // namespace uniwm::worldmodel

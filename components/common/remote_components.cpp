@@ -17,10 +17,10 @@ void check(const Reply& r, const std::string& service) {
 
 }  // namespace
 
-void put_memory_parts(uniwm::msg::BackboneRequest& rq, const AttentionMemory& memory) {
+void put_memory_parts(uniwm::msg::BackboneRequest& rq, const AttentionMemory& memory, const MemoryComposition& parts) {
   rq.memory_layers(static_cast<uint32_t>(memory.layers.size()));
-  for (std::size_t i = 0; i < memory.parts.size(); ++i)
-    for (const auto& part : memory.parts[i]) {
+  for (std::size_t i = 0; i < parts.size(); ++i)
+    for (const auto& part : parts[i]) {
       uniwm::msg::MemoryPart p;
       p.layer_index(static_cast<uint32_t>(i));
       p.layer(memory.layers[i].layer);
@@ -30,8 +30,8 @@ void put_memory_parts(uniwm::msg::BackboneRequest& rq, const AttentionMemory& me
     }
 }
 
-RemoteBackbone::RemoteBackbone(Participant& p, int kv_heads, CallOptions o)
-    : client_(p, kBackboneService), kv_heads_(kv_heads), options_(o) {}
+RemoteBackbone::RemoteBackbone(Participant& p, int kv_heads, KvProvenance* provenance, CallOptions o)
+    : client_(p, kBackboneService), kv_heads_(kv_heads), provenance_(provenance), options_(o) {}
 
 std::vector<LayerKv> RemoteBackbone::extract(std::span<const int> prompt, Segment span, std::span<const int> layers) {
   uniwm::msg::BackboneRequest rq;
@@ -45,7 +45,7 @@ std::vector<LayerKv> RemoteBackbone::extract(std::span<const int> prompt, Segmen
   check(r.reply, "backbone");
   if (r.kv.size() != layers.size())
     throw Error("backbone returned K/V of " + std::to_string(r.kv.size()) + " layers, " + std::to_string(layers.size()) + " requested");
-  for (auto& l : r.kv) l.origin = rq.request_id();  // the backbone keeps them under this id
+  if (provenance_) provenance_->extracted(rq.request_id(), r.kv);  // the backbone keeps them under this id
   return std::move(r.kv);
 }
 
@@ -53,9 +53,10 @@ std::vector<int> RemoteBackbone::generate(std::span<const int> prompt, planner::
                                           const AttentionMemory* memory) {
   // Cheapest first: a memory composed of K/V the backbone extracted goes as parts; the memory of
   // the previous request by its id; anything else (or after a restart of the backbone) in full.
-  bool composed = memory && !memory->parts.empty() && memory->parts.size() == memory->layers.size();
+  const MemoryComposition* parts = memory && provenance_ ? provenance_->composition_of(*memory) : nullptr;
+  bool composed = parts != nullptr;
   if (composed)  // K/V extracted before the backbone was replaced is not held by the new one
-    for (const auto& layer : memory->parts)
+    for (const auto& layer : *parts)
       for (const auto& part : layer) composed &= part.origin >= first_held_origin_;
   const bool repeat = memory && sent_memory_id_ != 0 && memory->query_begin == sent_memory_.query_begin &&
                       memory->query_end == sent_memory_.query_end && same_kv(memory->layers, sent_memory_.layers);
@@ -70,7 +71,7 @@ std::vector<int> RemoteBackbone::generate(std::span<const int> prompt, planner::
     std::vector<uniwm::msg::KvBlock> blocks;
     if (memory) {
       if (as_parts) {
-        put_memory_parts(rq, *memory);
+        put_memory_parts(rq, *memory, *parts);
       } else if (by_reference) {
         rq.memory_ref(sent_memory_id_);
       } else {
@@ -97,8 +98,8 @@ std::vector<int> RemoteBackbone::generate(std::span<const int> prompt, planner::
   }
 }
 
-RemoteMemoryStore::RemoteMemoryStore(Participant& p, int kv_heads, memory::MemoryConfig fusion, CallOptions o)
-    : client_(p, kMemoryService), kv_heads_(kv_heads), fusion_(std::move(fusion)), options_(o) {}
+RemoteMemoryStore::RemoteMemoryStore(Participant& p, int kv_heads, memory::MemoryConfig fusion, KvProvenance* provenance, CallOptions o)
+    : client_(p, kMemoryService), kv_heads_(kv_heads), fusion_(std::move(fusion)), provenance_(provenance), options_(o) {}
 
 MemoryClient::Response RemoteMemoryStore::call(std::uint8_t op, std::uint64_t episode, int step, const std::vector<LayerKv>& kv,
                                                bool want_kv, bool by_reference) {
@@ -123,6 +124,7 @@ MemoryClient::Response RemoteMemoryStore::call(std::uint8_t op, std::uint64_t ep
 void RemoteMemoryStore::reset(std::uint64_t episode) {
   call(uniwm::msg::MEMORY_RESET, episode, 0, {});
   mirror_.reset();
+  mirror_extracts_.clear();
   mirror_episode_ = episode;
   mirror_valid_ = true;
   fused_current_.reset();
@@ -157,7 +159,27 @@ AttentionMemory RemoteMemoryStore::fuse(std::uint64_t episode, const memory::Int
     m.layers = call(uniwm::msg::MEMORY_FUSE, episode, current.step, current.layers, true).kv;
     return m;
   }
-  return memory::apply_fusion(current, mirror_, plan);
+  m = memory::apply_fusion(current, mirror_, plan);
+  note_composition(m, current, plan);
+  return m;
+}
+
+void RemoteMemoryStore::note_composition(const AttentionMemory& fused, const memory::IntraStepMemory& current,
+                                         const memory::FusionPlan& plan) {
+  if (!provenance_) return;
+  const auto origin = provenance_->extract_of(current.layers);
+  if (!origin) return;
+  MemoryComposition parts;
+  for (const auto& picks : plan.per_layer) {
+    auto& layer = parts.emplace_back();
+    layer.push_back({*origin, plan.current_factor});
+    for (const auto& p : picks) {
+      const auto it = mirror_extracts_.find(p.step);
+      if (it == mirror_extracts_.end()) return;  // a past entry of unknown origin: the memory goes in full
+      layer.push_back({it->second, p.factor});
+    }
+  }
+  provenance_->composed(fused, std::move(parts));
 }
 
 void RemoteMemoryStore::append(std::uint64_t episode, const memory::IntraStepMemory& entry) {
@@ -175,6 +197,7 @@ void RemoteMemoryStore::append(std::uint64_t episode, const memory::IntraStepMem
   if (mirror_valid_ && mirror_episode_ == episode) {
     try {
       mirror_.append(entry);
+      if (const auto origin = provenance_ ? provenance_->extract_of(entry.layers) : std::nullopt) mirror_extracts_[entry.step] = *origin;
     } catch (const Error&) {
       mirror_valid_ = false;  // out of order for our copy: fall back to fused tensors
     }

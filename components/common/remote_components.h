@@ -4,6 +4,9 @@
 // with the server's message; a dead server is replaced transparently (see service.h).
 #include <optional>
 
+#include <map>
+
+#include "components/common/kv_provenance.h"
 #include "components/common/service.h"
 #include "planner/interfaces.h"
 #include "worldmodel/image_tokenizer.h"
@@ -23,13 +26,15 @@ inline constexpr const char* kPlannerService = "uniwm/planner";
 using NavigationClient = ServiceClient<uniwm::msg::NavigationRequestPubSubType, uniwm::msg::NavigationReplyPubSubType>;
 using NavigationServer = ServiceServer<uniwm::msg::NavigationRequestPubSubType, uniwm::msg::NavigationReplyPubSubType>;
 
-// Names a composed memory (memory.parts, one entry per layer) in a generate request instead of
+// Names a composed memory (one entry of parts per memory layer) in a generate request instead of
 // sending its tensors.
-void put_memory_parts(uniwm::msg::BackboneRequest& rq, const worldmodel::AttentionMemory& memory);
+void put_memory_parts(uniwm::msg::BackboneRequest& rq, const worldmodel::AttentionMemory& memory, const MemoryComposition& parts);
 
+// `provenance` (shared with the RemoteMemoryStore of the same planner; may be null) lets a fused
+// memory made of this backbone's own extracts go by reference.
 class RemoteBackbone final : public planner::Backbone {
  public:
-  RemoteBackbone(Participant& p, int kv_heads, CallOptions options = {});
+  RemoteBackbone(Participant& p, int kv_heads, KvProvenance* provenance = nullptr, CallOptions options = {});
   std::vector<worldmodel::LayerKv> extract(std::span<const int> prompt, worldmodel::Segment span,
                                            std::span<const int> layers) override;
   std::vector<int> generate(std::span<const int> prompt, planner::Role role, const worldmodel::DecodingSettings& decoding,
@@ -39,6 +44,7 @@ class RemoteBackbone final : public planner::Backbone {
  private:
   BackboneClient client_;
   int kv_heads_;
+  KvProvenance* provenance_;
   CallOptions options_;
   // The memory sent with the last generate request: the same memory again goes by reference.
   worldmodel::AttentionMemory sent_memory_;
@@ -51,7 +57,9 @@ class RemoteMemoryStore final : public planner::MemoryStore {
  public:
   // `fusion`: the settings this client fuses with; a store that states others in a reply is
   // refused (uniwm::Error naming the field and both values).
-  RemoteMemoryStore(Participant& p, int kv_heads, memory::MemoryConfig fusion, CallOptions options = {});
+  // `provenance`: see RemoteBackbone; fused memory applied here is noted with its composition.
+  RemoteMemoryStore(Participant& p, int kv_heads, memory::MemoryConfig fusion, KvProvenance* provenance = nullptr,
+                    CallOptions options = {});
   void reset(std::uint64_t episode) override;
   worldmodel::AttentionMemory fuse(std::uint64_t episode, const memory::IntraStepMemory& current) override;
   void append(std::uint64_t episode, const memory::IntraStepMemory& entry) override;
@@ -60,11 +68,13 @@ class RemoteMemoryStore final : public planner::MemoryStore {
   MemoryClient& client() { return client_; }
 
  private:
+  void note_composition(const worldmodel::AttentionMemory& fused, const memory::IntraStepMemory& current, const memory::FusionPlan& plan);
   MemoryClient::Response call(std::uint8_t op, std::uint64_t episode, int step, const std::vector<worldmodel::LayerKv>& kv,
                               bool want_kv = false, bool by_reference = false);
   MemoryClient client_;
   int kv_heads_;
   memory::MemoryConfig fusion_;
+  KvProvenance* provenance_;
   CallOptions options_;
   // This client's copy of the entries the store acknowledged for its current episode: a fusion
   // plan is applied to it instead of receiving the fused tensors. The store stays the system of
@@ -72,6 +82,7 @@ class RemoteMemoryStore final : public planner::MemoryStore {
   std::uint64_t mirror_episode_ = 0;
   bool mirror_valid_ = false;
   memory::CrossStepBank mirror_;
+  std::map<int, std::uint64_t> mirror_extracts_;  // step -> the backbone extract it came from, where known
   // The current entry of the last fuse: appending that same entry goes by reference.
   std::uint64_t fused_episode_ = 0;
   std::optional<memory::IntraStepMemory> fused_current_;

@@ -24,8 +24,8 @@ RemoteSystem::RemoteSystem(const planner::ModelBundle& bundle, const RemoteNavig
   call.resend_after = std::chrono::milliseconds(static_cast<long>(o.resend_seconds * 1000));
   participant_ = std::make_unique<Participant>(o.participant);
   Participant& p = *participant_;
-  backbone_ = std::make_unique<RemoteBackbone>(p, heads, call);
-  memory_ = std::make_unique<RemoteMemoryStore>(p, heads, bundle.memory, call);
+  backbone_ = std::make_unique<RemoteBackbone>(p, heads, &provenance_, call);
+  memory_ = std::make_unique<RemoteMemoryStore>(p, heads, bundle.memory, &provenance_, call);
   tokenizer_ = std::make_unique<RemoteImageTokenizer>(p, bundle.images, call);
   // Durable records: a logger or gateway that matches late still receives the episode so far.
   episodes_ = std::make_unique<Writer<uniwm::msg::EpisodeControlPubSubType>>(p, "uniwm/episode", Channel::Record);

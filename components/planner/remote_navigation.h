@@ -44,6 +44,7 @@ class RemoteSystem {
   void control(const planner::EpisodeRecord& record, std::uint8_t command);
 
   std::unique_ptr<Participant> participant_;
+  KvProvenance provenance_;  // shared by the backbone and memory clients
   std::unique_ptr<RemoteBackbone> backbone_;
   std::unique_ptr<RemoteMemoryStore> memory_;
   std::unique_ptr<RemoteImageTokenizer> tokenizer_;

@@ -428,8 +428,8 @@ TEST_F(Distributed, BadRequestsGetErrorRepliesAndTheNodesKeepServing) {
   const auto& cfg = bundle.model->config();
   components::CallOptions call;
   call.timeout = std::chrono::seconds(30);
-  components::RemoteMemoryStore store(p, cfg.num_key_value_heads, bundle.memory, call);
-  components::RemoteBackbone backbone(p, cfg.num_key_value_heads, call);
+  components::RemoteMemoryStore store(p, cfg.num_key_value_heads, bundle.memory, nullptr, call);
+  components::RemoteBackbone backbone(p, cfg.num_key_value_heads, nullptr, call);
   ASSERT_TRUE(store.client().wait_for_server(std::chrono::seconds(20)));
   ASSERT_TRUE(backbone.client().wait_for_server(std::chrono::seconds(20)));
 

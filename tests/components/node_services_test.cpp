@@ -102,13 +102,24 @@ TEST(BackboneService, MemoryComposedOfItsOwnExtractsActsLikeTheTensorsAndEvictio
     return decode(service.handle(rq, {}).blocks, id, 2);
   };
   auto a = extract(101, 20), b = extract(102, 30);
-  for (auto& l : a) l.origin = 101;
-  for (auto& l : b) l.origin = 102;
   memory::CrossStepBank bank;
   memory::IntraStepMemory past{0, a}, cur{1, b};
   bank.append(past);
-  const auto fused = memory::fuse(cur, bank, memory::MemoryConfig::published_code());
-  ASSERT_EQ(fused.parts.size(), 2u);  // every block has an origin: the composition is known
+  const auto plan = memory::plan_fusion(cur, bank, memory::MemoryConfig::published_code());
+  const auto fused = memory::apply_fusion(cur, bank, plan);
+  // The planner's provenance registry knows both extracts, so it can name the fused memory.
+  components::KvProvenance provenance;
+  provenance.extracted(101, a);
+  provenance.extracted(102, b);
+  EXPECT_EQ(provenance.extract_of(b), std::optional<std::uint64_t>(102));
+  components::MemoryComposition composition;
+  for (const auto& picks : plan.per_layer) {
+    composition.push_back({{102, plan.current_factor}});
+    for (const auto& p : picks) composition.back().push_back({p.step == 0 ? 101u : 0u, p.factor});
+  }
+  provenance.composed(fused, composition);
+  ASSERT_NE(provenance.composition_of(fused), nullptr);
+  EXPECT_EQ(provenance.composition_of(worldmodel::AttentionMemory{}), nullptr);
 
   auto generate = [&](std::uint64_t id, const worldmodel::AttentionMemory* m, bool as_parts) {
     uniwm::msg::BackboneRequest rq;
@@ -118,7 +129,7 @@ TEST(BackboneService, MemoryComposedOfItsOwnExtractsActsLikeTheTensorsAndEvictio
     rq.decoding(components::to_msg(worldmodel::DecodingSettings{}));
     std::vector<LayerKv> kv;
     if (m && as_parts) {
-      components::put_memory_parts(rq, *m);
+      components::put_memory_parts(rq, *m, *provenance.composition_of(*m));
     } else if (m) {
       kv = m->layers;
       rq.kv_blocks(static_cast<uint32_t>(kv.size()));

@@ -34,6 +34,31 @@ RowMatrix full_logits(const Model& m, std::span<const int> tokens) {
   return Transformer(m).forward(tokens, cache);
 }
 
+// One block forward serves inference and training: the training pass's logits (activations
+// kept for backward) are bit for bit those of the inference pass over the KV cache, for
+// pre-norm and swin-norm blocks, MHA and GQA.
+TEST(Transformer, TheTrainingForwardGivesTheInferenceLogitsBitForBit) {
+  for (bool swin : {false, true})
+    for (int kv_heads : {4, 2}) {
+      const Model m = Model::random(tiny(swin, kv_heads), 21, 0.3f, 0.3f);
+      const Transformer tf(m);
+      Transformer::TrainingActivations acts;
+      const RowMatrix trained = tf.forward_sequence(kTokens, nullptr, &acts);
+      const RowMatrix inferred = full_logits(m, kTokens);
+      ASSERT_EQ(trained.rows(), inferred.rows());
+      EXPECT_TRUE(trained.cwiseEqual(inferred).all()) << "swin " << swin << " kv_heads " << kv_heads << ": max |diff| "
+                                                       << (trained - inferred).cwiseAbs().maxCoeff();
+      EXPECT_TRUE(tf.forward_sequence(kTokens).cwiseEqual(inferred).all()) << "without kept activations";
+      ASSERT_EQ(acts.layers.size(), 3u);
+      EXPECT_EQ(acts.layers[0].probs.size(), 4u);
+      // The cache holds what the training pass's attention saw.
+      KvCache cache(m.config(), 64);
+      tf.forward(kTokens, cache);
+      EXPECT_TRUE(cache.keys(2).topRows(kTokens.size()).cwiseEqual(acts.layers[2].kn).all());
+      EXPECT_TRUE(cache.values(2).topRows(kTokens.size()).cwiseEqual(acts.layers[2].qkv[kVProj]).all());
+    }
+}
+
 // The PyTorch reference (tests/worldmodel/chameleon_reference.py) agrees with `uniwm forward`,
 // full and incremental, for pre-norm and swin-norm blocks, MHA and GQA, F32 and BF16 storage.
 TEST(Transformer, MatchesTheIndependentPyTorchReference) {
