@@ -12,7 +12,9 @@ add_library(uniwm_dds STATIC
   common/node_runtime.cpp
   common/raw_type.cpp)
 target_include_directories(uniwm_dds PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(uniwm_dds PUBLIC uniwm_idl uniwm_planner CLI11::CLI11 Threads::Threads)
+# Where the endpoint QoS profiles are when neither --qos-profiles nor UNIWM_QOS_PROFILES names them.
+target_compile_definitions(uniwm_dds PRIVATE UNIWM_DEFAULT_QOS_PROFILES="${PROJECT_SOURCE_DIR}/deploy/fastdds/qos.xml")
+target_link_libraries(uniwm_dds PUBLIC uniwm_idl uniwm_planner uniwm_gateway CLI11::CLI11 Threads::Threads)
 
 add_library(uniwm_node_services STATIC
   backbone/backbone_service.cpp

@@ -68,5 +68,7 @@ uniwm_test(components_tests SOURCES components/kv_blocks_test.cpp components/nod
   LOCK dds_nodes)
 target_compile_definitions(components_tests PRIVATE UNIWM_NODE_DIR="$<TARGET_FILE_DIR:uniwm-backbone>")
 add_dependencies(components_tests uniwm uniwm-backbone uniwm-memory uniwm-tokenizer uniwm-logger uniwm-gateway uniwm-planner)
+# The participant alone (no node processes): QoS profiles, shared-memory port ids.
+uniwm_test(dds_tests SOURCES components/participant_test.cpp LIBS uniwm_dds)
 uniwm_test(recording_tests SOURCES recording/mcap_test.cpp LIBS uniwm_recording)
-uniwm_test(gateway_tests SOURCES gateway/visited_space_test.cpp LIBS uniwm_gateway)
+uniwm_test(gateway_tests SOURCES gateway/visited_space_test.cpp gateway/episode_tracker_test.cpp LIBS uniwm_gateway)

@@ -116,4 +116,28 @@ memory::MemoryConfig from_msg(const uniwm::msg::FusionSettings& m) {
   return c;
 }
 
+gateway::NavigationRequestFields request_fields(const uniwm::msg::NavigationRequest& rq) {
+  auto shape = [](const sensor_msgs::msg::Image& m) { return gateway::ImageShape{m.width(), m.height(), m.encoding(), m.data().size(), m.step()}; };
+  const auto& q = rq.start_pose().pose().orientation();
+  const double yaw = std::atan2(2 * (q.w() * q.z() + q.x() * q.y()), 1 - 2 * (q.y() * q.y() + q.z() * q.z()));
+  return {shape(rq.start()), shape(rq.goal()), rq.start_pose().pose().position().x(), rq.start_pose().pose().position().y(), yaw,
+          rq.step_length(), rq.max_steps(), rq.memory()};
+}
+
+uniwm::msg::Diagnostic to_msg(const gateway::EpisodeDiagnostic& d) {
+  uniwm::msg::Diagnostic m;
+  m.header().stamp(now_stamp());
+  m.header().frame_id("map");
+  m.level(0);
+  m.name(d.name);
+  m.message(d.message);
+  for (const auto& [key, value] : d.values()) {
+    uniwm::msg::KeyValue e;
+    e.key(key);
+    e.value(value);
+    m.values().push_back(e);
+  }
+  return m;
+}
+
 }  // namespace uniwm::components

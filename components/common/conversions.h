@@ -6,6 +6,8 @@
 #include "Ros2MsgsPubSubTypes.h"
 #include "UniwmPubSubTypes.h"
 #include "dataset/preprocess.h"
+#include "gateway/episode_tracker.h"
+#include "gateway/navigation_request.h"
 #include "memory/hierarchical_memory.h"
 #include "worldmodel/generation.h"
 
@@ -21,6 +23,8 @@ uniwm::msg::DecodingSettings to_msg(const worldmodel::DecodingSettings& d);
 // Throws uniwm::Error naming the field ('decoding.stop_threshold', ...) when a value is invalid.
 worldmodel::DecodingSettings from_msg(const uniwm::msg::DecodingSettings& m);
 uniwm::msg::FusionSettings to_msg(const memory::MemoryConfig& c);
+gateway::NavigationRequestFields request_fields(const uniwm::msg::NavigationRequest& rq);
+uniwm::msg::Diagnostic to_msg(const gateway::EpisodeDiagnostic& d);
 memory::MemoryConfig from_msg(const uniwm::msg::FusionSettings& m);
 
 }  // namespace uniwm::components

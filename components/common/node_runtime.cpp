@@ -26,6 +26,9 @@ void add_participant_options(CLI::App& app, ParticipantOptions& o) {
   app.add_option("--lease", o.lease_seconds, "participant lease in seconds (how fast peers notice this node is gone)")
       ->check(CLI::Range(0.2, 3600.0));
   app.add_flag("--loopback", o.loopback_only, "UDP on 127.0.0.1 only");
+  app.add_option("--qos-profiles", o.qos_profiles_file,
+                 "Fast DDS XML file with the endpoint profiles uniwm_<channel>_writer/_reader (default: $UNIWM_QOS_PROFILES or deploy/fastdds/qos.xml)")
+      ->check(CLI::ExistingFile);
 }
 
 const std::atomic<bool>& stop_requested() { return g_stop; }

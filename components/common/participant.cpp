@@ -67,7 +67,15 @@ Participant::Participant(const ParticipantOptions& o) : name_(o.name) {
   if (!participant_) throw Error("DDS: cannot create a participant on domain " + std::to_string(o.domain));
   publisher_ = participant_->create_publisher(PUBLISHER_QOS_DEFAULT);
   subscriber_ = participant_->create_subscriber(SUBSCRIBER_QOS_DEFAULT);
-  if (!publisher_ || !subscriber_) throw Error("DDS: cannot create a publisher or subscriber");
+  try {
+    if (!publisher_ || !subscriber_) throw Error("DDS: cannot create a publisher or subscriber");
+    load_endpoint_profiles(o);
+  } catch (...) {
+    participant_->delete_contained_entities();
+    factory->delete_participant(participant_);
+    participant_ = nullptr;
+    throw;
+  }
 }
 
 Participant::~Participant() {
@@ -90,62 +98,42 @@ Topic* Participant::create_topic(const std::string& name, const std::string& typ
   return t;
 }
 
-namespace {
-
-template <class Qos>
-void apply(Qos& q, Channel c) {
-  // Writers assert liveliness automatically; a reader learns within a second that the writer's
-  // process is gone (sooner than the participant lease), which is how clients notice a dead
-  // server. Offered and requested lease are equal, so every pair stays compatible.
-  q.liveliness().kind = AUTOMATIC_LIVELINESS_QOS;
-  q.liveliness().lease_duration = Duration_t(1, 0);
-  q.liveliness().announcement_period = Duration_t(0, 250000000);
-  q.reliability().kind = RELIABLE_RELIABILITY_QOS;
-  q.reliability().max_blocking_time = Duration_t(10, 0);
-  const bool durable = c == Channel::State || c == Channel::Record;
-  q.durability().kind = durable ? TRANSIENT_LOCAL_DURABILITY_QOS : VOLATILE_DURABILITY_QOS;
-  if (durable) {
-    q.history().kind = KEEP_LAST_HISTORY_QOS;
-    q.history().depth = c == Channel::State ? 1 : 1000;
-  } else {
-    q.history().kind = KEEP_ALL_HISTORY_QOS;
-  }
-  if (c == Channel::Bulk) {
-    // Data-sharing needs preallocated history; the pool holds max_samples chunks.
-    q.endpoint().history_memory_policy = eprosima::fastrtps::rtps::PREALLOCATED_WITH_REALLOC_MEMORY_MODE;
-    q.resource_limits().max_samples = 32;
-    q.resource_limits().allocated_samples = 4;
-    q.resource_limits().max_instances = 1;
-    q.resource_limits().max_samples_per_instance = 32;
-  }
+std::string endpoint_profile(Channel c, bool writer, bool recorder) {
+  const char* kind = c == Channel::Control ? "control" : c == Channel::Bulk ? "bulk" : c == Channel::State ? "state" : "record";
+  if (recorder && !writer && c == Channel::Bulk) return "uniwm_bulk_recorder_reader";
+  return std::string("uniwm_") + kind + (writer ? "_writer" : "_reader");
 }
 
-}  // namespace
+void Participant::load_endpoint_profiles(const ParticipantOptions& o) {
+  // A profiles file that defines the endpoint profiles itself replaces qos.xml whole.
+  DataWriterQos probe;
+  if (from_profiles_ && publisher_->get_datawriter_qos_from_profile(endpoint_profile(Channel::Control, true), probe) == ReturnCode_t::RETCODE_OK) {
+    qos_source_ = o.profiles_file.empty() ? std::string(std::getenv("FASTRTPS_DEFAULT_PROFILES_FILE")) : o.profiles_file;
+    return;
+  }
+  const char* env = std::getenv("UNIWM_QOS_PROFILES");
+  qos_source_ = !o.qos_profiles_file.empty() ? o.qos_profiles_file : env && *env ? env : UNIWM_DEFAULT_QOS_PROFILES;
+  if (DomainParticipantFactory::get_instance()->load_XML_profiles_file(qos_source_) != ReturnCode_t::RETCODE_OK)
+    throw Error(qos_source_ + ": Fast DDS could not load the endpoint QoS profiles (give them with --qos-profiles or UNIWM_QOS_PROFILES)");
+}
 
 DataWriter* Participant::create_writer(Topic* topic, Channel c, DataWriterListener* listener) {
-  DataWriterQos q = publisher_->get_default_datawriter_qos();
-  apply(q, c);
-  if (c == Channel::Bulk) {
-    q.data_sharing().automatic();
-    // Frequent heartbeats so readers acknowledge soon and the bounded history drains.
-    q.reliable_writer_qos().times.heartbeatPeriod = Duration_t(0, 50000000);
-  }
+  DataWriterQos q;
+  const std::string profile = endpoint_profile(c, true);
+  if (publisher_->get_datawriter_qos_from_profile(profile, q) != ReturnCode_t::RETCODE_OK)
+    throw Error(qos_source_ + ": no data_writer profile named '" + profile + "' (for topic '" + topic->get_name() + "')");
   DataWriter* w = publisher_->create_datawriter(topic, q, listener);
-  if (!w) throw Error("DDS: cannot create a writer on '" + topic->get_name() + "'");
+  if (!w) throw Error("DDS: cannot create a writer on '" + topic->get_name() + "' with profile " + profile);
   return w;
 }
 
-DataReader* Participant::create_reader(Topic* topic, Channel c, DataReaderListener* listener, bool best_effort) {
-  DataReaderQos q = subscriber_->get_default_datareader_qos();
-  apply(q, c);
-  if (best_effort) q.reliability().kind = BEST_EFFORT_RELIABILITY_QOS;
-  if (c == Channel::Bulk) {
-    q.data_sharing().automatic();
-    q.resource_limits().max_samples = 64;
-    q.resource_limits().max_samples_per_instance = 64;
-  }
+DataReader* Participant::create_reader(Topic* topic, Channel c, DataReaderListener* listener, bool recorder) {
+  DataReaderQos q;
+  const std::string profile = endpoint_profile(c, false, recorder);
+  if (subscriber_->get_datareader_qos_from_profile(profile, q) != ReturnCode_t::RETCODE_OK)
+    throw Error(qos_source_ + ": no data_reader profile named '" + profile + "' (for topic '" + topic->get_name() + "')");
   DataReader* r = subscriber_->create_datareader(topic, q, listener);
-  if (!r) throw Error("DDS: cannot create a reader on '" + topic->get_name() + "'");
+  if (!r) throw Error("DDS: cannot create a reader on '" + topic->get_name() + "' with profile " + profile);
   return r;
 }
 

@@ -1,9 +1,11 @@
 #pragma once
-// One DDS participant per process, with typed writers and readers. QoS comes from a Fast DDS
-// XML profiles file when one is given (or FASTRTPS_DEFAULT_PROFILES_FILE is set); otherwise
-// from the built-in defaults below: a shared-memory transport sized for the largest KV sample
-// plus UDPv4, built-in transports off, and a short participant lease so that a killed
-// component is noticed within seconds.
+// One DDS participant per process, with typed writers and readers. The participant's QoS
+// (transports, discovery, lease) comes from a Fast DDS XML profiles file when one is given (or
+// FASTRTPS_DEFAULT_PROFILES_FILE is set), otherwise from the built-in defaults below: a
+// shared-memory transport sized for the largest KV sample plus UDPv4, built-in transports off,
+// and a short participant lease so that a killed component is noticed within seconds.
+// Every endpoint's QoS comes from XML profiles picked by name, uniwm_<channel>_writer and
+// uniwm_<channel>_reader (deploy/fastdds/qos.xml, or the profiles file when it defines them).
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/publisher/DataWriter.hpp>
 #include <fastdds/dds/publisher/Publisher.hpp>
@@ -24,6 +26,7 @@ struct ParticipantOptions {
   std::string profiles_file;        // Fast DDS XML; empty: $FASTRTPS_DEFAULT_PROFILES_FILE or built-in
   double lease_seconds = 2.0;       // participant lease: how fast a dead peer is noticed
   bool loopback_only = false;       // UDP on 127.0.0.1 only (tests)
+  std::string qos_profiles_file;    // endpoint profiles; empty: $UNIWM_QOS_PROFILES or deploy/fastdds/qos.xml
 };
 
 // How an endpoint's samples are kept and delivered.
@@ -57,9 +60,10 @@ class Participant {
 
   eprosima::fastdds::dds::DataWriter* create_writer(eprosima::fastdds::dds::Topic* topic, Channel channel,
                                                     eprosima::fastdds::dds::DataWriterListener* listener);
-  // best_effort: a reader that never holds writers back (recorders of bulk topics).
+  // recorder: the logger's reader (for bulk topics best effort, so it never holds writers back:
+  // profile uniwm_bulk_recorder_reader).
   eprosima::fastdds::dds::DataReader* create_reader(eprosima::fastdds::dds::Topic* topic, Channel channel,
-                                                    eprosima::fastdds::dds::DataReaderListener* listener, bool best_effort = false);
+                                                    eprosima::fastdds::dds::DataReaderListener* listener, bool recorder = false);
   void delete_writer(eprosima::fastdds::dds::DataWriter* writer);
   void delete_reader(eprosima::fastdds::dds::DataReader* reader);
 
@@ -68,15 +72,20 @@ class Participant {
 
  private:
   eprosima::fastdds::dds::Topic* create_topic(const std::string& name, const std::string& type);
+  void load_endpoint_profiles(const ParticipantOptions& options);
 
   std::string name_;
   bool from_profiles_ = false;
+  std::string qos_source_;  // the file the endpoint profiles came from (for errors)
   eprosima::fastdds::dds::DomainParticipant* participant_ = nullptr;
   eprosima::fastdds::dds::Publisher* publisher_ = nullptr;
   eprosima::fastdds::dds::Subscriber* subscriber_ = nullptr;
   std::mutex mutex_;
   std::map<std::string, eprosima::fastdds::dds::Topic*> topics_;
 };
+
+// The profile names of a channel's endpoints: "uniwm_bulk_writer", "uniwm_record_reader", ...
+std::string endpoint_profile(Channel channel, bool writer, bool recorder = false);
 
 // Largest serialized sample the built-in transport must carry (a full KV chunk plus header).
 constexpr std::uint32_t kMaxSampleBytes = 4u * 1024 * 1024 + 64 * 1024;

@@ -18,12 +18,13 @@ struct TopicInfo {
 inline const std::vector<TopicInfo>& all_topics() {
   static const std::vector<TopicInfo> topics = [] {
     std::vector<TopicInfo> t;
-    for (const char* svc : {"backbone", "memory", "tokenizer"}) {
-      std::string cap = svc;
-      cap[0] = static_cast<char>(std::toupper(cap[0]));
-      const std::string base = std::string("uniwm/") + svc;
-      t.push_back({"rq/" + base + "Request", "uniwm::msg::" + cap + "Request", "uniwm::msg::" + cap + "Request", Channel::Control});
-      t.push_back({"rr/" + base + "Reply", "uniwm::msg::" + cap + "Reply", "uniwm::msg::" + cap + "Reply", Channel::Control});
+    // Every request/reply service (its Kv topics too), with the stem of its IDL types.
+    const std::pair<const char*, const char*> services[] = {
+        {"backbone", "Backbone"}, {"memory", "Memory"}, {"tokenizer", "Tokenizer"}, {"navigate", "Navigation"}, {"planner", "Navigation"}};
+    for (const auto& [svc, stem] : services) {
+      const std::string base = std::string("uniwm/") + svc, type = std::string("uniwm::msg::") + stem;
+      t.push_back({"rq/" + base + "Request", type + "Request", type + "Request", Channel::Control});
+      t.push_back({"rr/" + base + "Reply", type + "Reply", type + "Reply", Channel::Control});
       t.push_back({"rq/" + base + "Kv", "uniwm::msg::KvBlock", "uniwm::msg::KvBlock", Channel::Bulk});
       t.push_back({"rr/" + base + "Kv", "uniwm::msg::KvBlock", "uniwm::msg::KvBlock", Channel::Bulk});
     }

@@ -12,8 +12,6 @@ using json = nlohmann::json;
 
 namespace {
 
-constexpr int kMaxSteps = 1000;
-
 cv::Mat image_field(const sensor_msgs::msg::Image& m, const char* field) {
   try {
     return from_image_msg(m);
@@ -28,11 +26,7 @@ NavigationService::NavigationService(const planner::ModelBundle& bundle, RemoteS
     : bundle_(bundle), system_(system), components_(system.components()) {}
 
 NavigationServer::Answer NavigationService::handle(const uniwm::msg::NavigationRequest& rq) {
-  if (!std::isfinite(rq.step_length()) || rq.step_length() <= 0)
-    throw Error("navigation request: field 'step_length' must be a positive number of metres (got " + std::to_string(rq.step_length()) + ")");
-  if (rq.max_steps() < 1 || rq.max_steps() > kMaxSteps)
-    throw Error("navigation request: field 'max_steps' must be in [1, " + std::to_string(kMaxSteps) + "] (got " +
-                std::to_string(rq.max_steps()) + ")");
+  gateway::check_navigation_request(request_fields(rq));
   planner::MemoryMode mode;
   try {
     mode = planner::parse_memory_mode(rq.memory().empty() ? "intra+cross" : rq.memory());
