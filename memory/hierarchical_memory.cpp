@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "worldmodel/error.h"
+#include "worldmodel/json_file.h"
 
 namespace uniwm::memory {
 
@@ -17,10 +18,7 @@ nlohmann::json MemoryConfig::to_json() const {
 }
 
 MemoryConfig MemoryConfig::from_json(const nlohmann::json& j, const std::string& where) {
-  static const char* const known[] = {"layers", "top_k", "gamma", "history_scale", "current_scale", "current_span_only"};
-  for (auto it = j.begin(); it != j.end(); ++it)
-    if (std::find_if(std::begin(known), std::end(known), [&](const char* k) { return it.key() == k; }) == std::end(known))
-      throw Error(where + ": unknown memory field '" + it.key() + "'");
+  worldmodel::reject_unknown_keys(j, {"layers", "top_k", "gamma", "history_scale", "current_scale", "current_span_only"}, where, "memory");
   MemoryConfig c;
   try {
     c.layers = j.value("layers", c.layers);

@@ -1,4 +1,5 @@
 #include "planner/augmentation.h"
+#include "worldmodel/json_file.h"
 
 #include <algorithm>
 #include <cmath>
@@ -12,11 +13,8 @@ using json = nlohmann::json;
 
 Augmentation Augmentation::from_json(const json& j, const std::string& where) {
   if (!j.is_object()) throw Error(where + ": field 'augment' is not an object");
-  static const char* const known[] = {"subgoal_fraction", "current_code_noise", "noise_neighbours", "pose_perturbation",
-                                      "stop_contrast",    "perturb_position",   "perturb_yaw",      "stop_radius"};
-  for (auto it = j.begin(); it != j.end(); ++it)
-    if (std::none_of(std::begin(known), std::end(known), [&](const char* k) { return it.key() == k; }))
-      throw Error(where + ": unknown field 'augment." + it.key() + "'");
+  worldmodel::reject_unknown_keys(j, {"subgoal_fraction", "current_code_noise", "noise_neighbours", "pose_perturbation",
+                                      "stop_contrast",    "perturb_position",   "perturb_yaw",      "stop_radius"}, where, "augment");
   Augmentation a;
   a.subgoal_fraction = j.value("subgoal_fraction", a.subgoal_fraction);
   a.current_code_noise = j.value("current_code_noise", a.current_code_noise);

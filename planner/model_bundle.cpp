@@ -28,8 +28,7 @@ ModelBundle ModelBundle::load(const fs::path& dir) {
       b.step_strategy = step_strategy_from(j.at("step_strategy").get<std::string>(), (dir / "uniwm.json").string() + ": field 'step_strategy'");
     if (j.contains("decoding")) {
       const auto& d = j.at("decoding");
-      for (auto it = d.begin(); it != d.end(); ++it)
-        if (it.key() != "stop_threshold" && it.key() != "bin_choice") throw Error((dir / "uniwm.json").string() + ": unknown field 'decoding." + it.key() + "'");
+      worldmodel::reject_unknown_keys(d, {"stop_threshold", "bin_choice"}, (dir / "uniwm.json").string(), "decoding");
       b.decoding.stop_threshold = d.value("stop_threshold", 0.5);
       if (!(b.decoding.stop_threshold > 0.0 && b.decoding.stop_threshold < 1.0))
         throw Error((dir / "uniwm.json").string() + ": field 'decoding.stop_threshold' must be inside (0, 1)");

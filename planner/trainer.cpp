@@ -22,13 +22,11 @@ using json = nlohmann::json;
 using namespace worldmodel;
 
 TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
-  static const char* const known[] = {"data", "test_fraction", "split_seed", "image_tokenizer", "tokenizer", "model",
-                                      "prompt_template", "text_vocab", "steps", "batch", "optimizer", "loss", "augment", "distance",
-                                      "planner_only", "roles", "step_strategy", "lora", "init_from", "seed", "threads", "out", "checkpoint_every", "memory"};
   if (!j.is_object()) throw Error(where + ": training config is not a JSON object");
-  for (auto it = j.begin(); it != j.end(); ++it)
-    if (std::none_of(std::begin(known), std::end(known), [&](const char* k) { return it.key() == k; }))
-      throw Error(where + ": unknown field '" + it.key() + "'");
+  reject_unknown_keys(j, {"data", "test_fraction", "split_seed", "image_tokenizer", "tokenizer", "model", "prompt_template", "text_vocab",
+                          "steps", "batch", "optimizer", "loss", "augment", "distance", "planner_only", "roles", "step_strategy", "lora",
+                          "init_from", "seed", "threads", "out", "checkpoint_every", "memory"},
+                      where);
   TrainConfig c;
   try {
     c.data = j.at("data").get<std::vector<std::string>>();
@@ -38,6 +36,7 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
     c.image_tokenizer = j.value("image_tokenizer", c.image_tokenizer);
     if (j.contains("tokenizer")) {
       const json& t = j["tokenizer"];
+      reject_unknown_keys(t, {"image_size", "patch_size", "codebook_size", "kmeans_iterations", "seed"}, where, "tokenizer");
       c.tokenizer.image_size = t.value("image_size", c.tokenizer.image_size);
       c.tokenizer.patch_size = t.value("patch_size", c.tokenizer.patch_size);
       c.tokenizer.codebook_size = t.value("codebook_size", c.tokenizer.codebook_size);
@@ -51,6 +50,7 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
     c.batch = j.value("batch", c.batch);
     if (j.contains("optimizer")) {
       const json& o = j["optimizer"];
+      reject_unknown_keys(o, {"lr", "beta1", "beta2", "eps", "weight_decay", "clip_norm", "warmup_steps", "min_lr_ratio"}, where, "optimizer");
       c.optimizer.lr = o.value("lr", c.optimizer.lr);
       c.optimizer.beta1 = o.value("beta1", c.optimizer.beta1);
       c.optimizer.beta2 = o.value("beta2", c.optimizer.beta2);
@@ -62,6 +62,7 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
     }
     if (j.contains("loss")) {
       const json& l = j["loss"];
+      reject_unknown_keys(l, {"plan", "world", "label_smoothing", "stop_decision", "stop_vs_move", "turn_sign", "turn_threshold"}, where, "loss");
       c.loss.plan = l.value("plan", c.loss.plan);
       c.loss.world = l.value("world", c.loss.world);
       c.loss.label_smoothing = l.value("label_smoothing", c.loss.label_smoothing);
@@ -69,10 +70,6 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
       c.loss.stop_vs_move = l.value("stop_vs_move", c.loss.stop_vs_move);
       c.loss.turn_sign = l.value("turn_sign", c.loss.turn_sign);
       c.loss.turn_threshold = l.value("turn_threshold", c.loss.turn_threshold);
-      static const char* const loss_keys[] = {"plan", "world", "label_smoothing", "stop_decision", "stop_vs_move", "turn_sign", "turn_threshold"};
-      for (auto it = l.begin(); it != l.end(); ++it)
-        if (std::none_of(std::begin(loss_keys), std::end(loss_keys), [&](const char* k) { return it.key() == k; }))
-          throw Error(where + ": unknown field 'loss." + it.key() + "'");
     }
     if (j.contains("augment")) c.augment = Augmentation::from_json(j["augment"], where);
     c.distance = j.value("distance", c.distance);
@@ -81,6 +78,7 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
     if (j.contains("step_strategy")) c.step_strategy = step_strategy_from(j["step_strategy"].get<std::string>(), where + ": field 'step_strategy'");
     if (j.contains("lora") && !j["lora"].is_null()) {
       LoraConfig lc;
+      reject_unknown_keys(j["lora"], {"rank", "alpha", "adapt_o_proj"}, where, "lora");
       lc.rank = j["lora"].value("rank", lc.rank);
       lc.alpha = j["lora"].value("alpha", lc.alpha);
       lc.adapt_o_proj = j["lora"].value("adapt_o_proj", lc.adapt_o_proj);

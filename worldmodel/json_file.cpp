@@ -1,5 +1,7 @@
 #include "worldmodel/json_file.h"
 
+#include <algorithm>
+
 #include <fstream>
 
 #include "worldmodel/atomic_write.h"
@@ -19,6 +21,15 @@ nlohmann::json read_json_file(const std::filesystem::path& path, const std::stri
 
 void write_json_file(const std::filesystem::path& path, const nlohmann::json& value) {
   write_file_atomically(path, [&](std::ostream& out) { out << value.dump(2) << "\n"; });
+}
+
+void reject_unknown_keys(const nlohmann::json& object, std::initializer_list<const char*> known, const std::string& where,
+                         const std::string& prefix) {
+  const std::string name = prefix.empty() ? "" : prefix + ".";
+  if (!object.is_object()) throw Error(where + ": field '" + (prefix.empty() ? std::string("(top level)") : prefix) + "' must be a JSON object");
+  for (auto it = object.begin(); it != object.end(); ++it)
+    if (std::none_of(known.begin(), known.end(), [&](const char* k) { return it.key() == k; }))
+      throw Error(where + ": unknown field '" + name + it.key() + "'");
 }
 
 }  // namespace uniwm::worldmodel

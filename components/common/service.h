@@ -36,6 +36,13 @@ class MissingReference : public Error {
   using Error::Error;
 };
 
+// Thrown by a handler for a request about an episode the server does not know: the reply says
+// STATUS_UNKNOWN_EPISODE.
+class UnknownEpisode : public Error {
+ public:
+  using Error::Error;
+};
+
 // Unique per client process: the high 32 bits identify the client, the low ones count.
 std::uint64_t make_client_tag(const std::string& name);
 
@@ -216,8 +223,7 @@ class ServiceServer {
 
  private:
   static int status_of(const std::exception& e) {
-    const std::string m = e.what();
-    if (m.find("unknown episode") != std::string::npos) return uniwm::msg::STATUS_UNKNOWN_EPISODE;
+    if (dynamic_cast<const UnknownEpisode*>(&e)) return uniwm::msg::STATUS_UNKNOWN_EPISODE;
     if (dynamic_cast<const MissingReference*>(&e)) return uniwm::msg::STATUS_MISSING_REFERENCE;
     return dynamic_cast<const Error*>(&e) ? uniwm::msg::STATUS_BAD_REQUEST : uniwm::msg::STATUS_INTERNAL;
   }

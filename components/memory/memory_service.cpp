@@ -20,7 +20,7 @@ MemoryServer::Answer MemoryService::handle(const uniwm::msg::MemoryRequest& rq, 
       fused_current_.erase(ep);
       break;
     case uniwm::msg::MEMORY_FUSE: {
-      if (!log_.knows(ep)) throw Error("memory request: unknown episode " + std::to_string(ep) + " (send RESET first)");
+      if (!log_.knows(ep)) throw UnknownEpisode("memory request: unknown episode " + std::to_string(ep) + " (send RESET first)");
       memory::MemoryLog::validate(entry, &log_.bank(ep));
       const memory::FusionPlan plan = memory::plan_fusion(entry, log_.bank(ep), config_);
       if (rq.want_kv()) {
@@ -41,7 +41,7 @@ MemoryServer::Answer MemoryService::handle(const uniwm::msg::MemoryRequest& rq, 
       break;
     }
     case uniwm::msg::MEMORY_APPEND:
-      if (!log_.knows(ep)) throw Error("memory request: unknown episode " + std::to_string(ep) + " (send RESET first)");
+      if (!log_.knows(ep)) throw UnknownEpisode("memory request: unknown episode " + std::to_string(ep) + " (send RESET first)");
       if (!rq.by_reference()) {
         log_.append(ep, entry, rq.request_id());
       } else if (!log_.applied(rq.request_id())) {  // a re-issued append after a restart is done already

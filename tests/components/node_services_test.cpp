@@ -40,6 +40,20 @@ std::vector<LayerKv> decode(const std::vector<uniwm::msg::KvBlock>& blocks, std:
   return a.take(id, count, std::chrono::milliseconds(100));
 }
 
+// The reply's status comes from the error's type, not from its text.
+TEST(MemoryService, AnUnknownEpisodeIsATypedError) {
+  TempDir dir;
+  components::MemoryService service(dir.path() / "m.log", memory::MemoryConfig::published_code(), 2);
+  uniwm::msg::MemoryRequest rq;
+  rq.request_id(1);
+  rq.op(uniwm::msg::MEMORY_APPEND);
+  rq.episode(4242);
+  EXPECT_THROW(service.handle(rq, {}), components::UnknownEpisode);
+  rq.op(uniwm::msg::MEMORY_STATS);
+  EXPECT_EQ(service.handle(rq, {}).reply.entries(), 0u);
+  EXPECT_EQ(components::from_msg(service.handle(rq, {}).reply.fusion()), memory::MemoryConfig::published_code()) << "settings in every reply";
+}
+
 TEST(MemoryService, PlanAndAppendByReferenceGiveTheSameBankAndFusionAsTensors) {
   TempDir dir;
   const auto config = memory::MemoryConfig::published_code();

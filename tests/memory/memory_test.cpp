@@ -137,7 +137,7 @@ TEST(Memory, BadInputIsAnError) {
   EXPECT_THROW_WITH(fuse(entry(3, m2(1, 0, 0, 1), m2(0, 0, 0, 0), 9), bank, MemoryConfig{}), Error, "no entry for layer 9");
   nlohmann::json j = MemoryConfig{}.to_json();
   j["gama"] = 0.3;
-  EXPECT_THROW_WITH(MemoryConfig::from_json(j, "cfg.json"), Error, "unknown memory field 'gama'");
+  EXPECT_THROW_WITH(MemoryConfig::from_json(j, "cfg.json"), Error, "unknown field 'memory.gama'");
   j = MemoryConfig{}.to_json();
   j["top_k"] = -1;
   EXPECT_THROW_WITH(MemoryConfig::from_json(j, "cfg.json"), Error, "top_k");

@@ -515,6 +515,13 @@ TEST_F(TrainerTest, BadConfigsFailBeforeAnyWork) {
   c = config("f", 1);
   c["loss"] = {{"stop_vs_mvoe", 1.0}};
   EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json"), Error, "unknown field 'loss.stop_vs_mvoe'");
+  // Every config object rejects typos the same way (these three once accepted them).
+  for (const auto& [object, typo] : std::vector<std::pair<std::string, std::string>>{{"optimizer", "learning_rate"}, {"tokenizer", "codebook"}, {"lora", "rnak"}}) {
+    c = config("f", 1);
+    c[object] = {{typo, 1}};
+    if (object == "lora") c["init_from"] = "base";
+    EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json"), Error, "unknown field '" + object + "." + typo + "'");
+  }
   c = config("f", 1);
   c["roles"] = "world";
   c["planner_only"] = true;
