@@ -57,6 +57,28 @@ void project_backward(const LayerWeights& w, LayerGradients* gw, const LoraLayer
   }
 }
 
+// d(sublayer output) from d(residual sum): a swin block added RMSNorm(output), a pre-norm one
+// the output itself.
+RowMatrix sublayer_output_grad(const ModelConfig& c, const RowMatrix& dy, const RowMatrix& out, std::span<const float> w,
+                               const Vector& rstd, std::span<float> dw) {
+  if (!c.swin_norm) return dy;
+  RowMatrix d = RowMatrix::Zero(dy.rows(), dy.cols());
+  rmsnorm_backward(dy, out, w, rstd, d, dw);
+  return d;
+}
+
+// The SwiGLU MLP's backward: adds d(mlp input) into dmlp_in.
+void mlp_backward(const ModelConfig& c, const LayerWeights& w, LayerGradients* gw, const BlockActivations& a, const RowMatrix& mlp_in,
+                  const RowMatrix& dmlp, RowMatrix& dmlp_in) {
+  const auto T = dmlp.rows();
+  RowMatrix dact = RowMatrix::Zero(T, c.intermediate_size);
+  linear_grad(dmlp, a.act, w.down_proj, gw ? &gw->down_proj : nullptr, dact);
+  RowMatrix dgate = RowMatrix::Zero(T, c.intermediate_size), dup = RowMatrix::Zero(T, c.intermediate_size);
+  swiglu_backward(dact, a.gate, a.up, dgate, dup);
+  linear_grad(dgate, mlp_in, w.gate_proj, gw ? &gw->gate_proj : nullptr, dmlp_in);
+  linear_grad(dup, mlp_in, w.up_proj, gw ? &gw->up_proj : nullptr, dmlp_in);
+}
+
 // Backward of one block: dx holds d(block output) on entry and d(block input) on return.
 void block_backward(const ModelConfig& c, const LayerWeights& w, const LoraLayer* lora, float scale, PassGradients& g, int l,
                     std::span<const int> positions, const BlockActivations& a, RowMatrix& dx) {
@@ -65,37 +87,21 @@ void block_backward(const ModelConfig& c, const LayerWeights& w, const LoraLayer
   LayerGradients* gw = g.model ? &g.model->layers[l] : nullptr;
   const RowMatrix& attn_in = c.swin_norm ? a.x : a.attn_in;
   const RowMatrix& mlp_in = c.swin_norm ? a.h : a.mlp_in;
+  auto post_norm_grad = [&] {
+    return g.norm([](LayerGradients& t) { return t.post_attention_norm; }, l, w.post_attention_norm.size());
+  };
+  auto input_norm_grad = [&] { return g.norm([](LayerGradients& t) { return t.input_norm; }, l, w.input_norm.size()); };
   RowMatrix dh = dx;
-  RowMatrix dmlp;
-  if (c.swin_norm) {
-    dmlp = RowMatrix::Zero(T, c.hidden_size);
-    rmsnorm_backward(dx, a.mlp, w.post_attention_norm, a.rstd_swin_mlp, dmlp,
-                     g.norm([](LayerGradients& t) { return t.post_attention_norm; }, l, w.post_attention_norm.size()));
-  } else {
-    dmlp = dx;
-  }
-  RowMatrix dact = RowMatrix::Zero(T, c.intermediate_size);
-  linear_grad(dmlp, a.act, w.down_proj, gw ? &gw->down_proj : nullptr, dact);
-  RowMatrix dgate = RowMatrix::Zero(T, c.intermediate_size), dup = RowMatrix::Zero(T, c.intermediate_size);
-  swiglu_backward(dact, a.gate, a.up, dgate, dup);
+  const RowMatrix dmlp = c.swin_norm ? sublayer_output_grad(c, dx, a.mlp, w.post_attention_norm, a.rstd_swin_mlp, post_norm_grad()) : dx;
   RowMatrix dmlp_in = RowMatrix::Zero(T, c.hidden_size);
-  linear_grad(dgate, mlp_in, w.gate_proj, gw ? &gw->gate_proj : nullptr, dmlp_in);
-  linear_grad(dup, mlp_in, w.up_proj, gw ? &gw->up_proj : nullptr, dmlp_in);
+  mlp_backward(c, w, gw, a, mlp_in, dmlp, dmlp_in);
   if (c.swin_norm) {
     dh += dmlp_in;
   } else {
-    rmsnorm_backward(dmlp_in, a.h, w.post_attention_norm, a.rstd_post, dh,
-                     g.norm([](LayerGradients& t) { return t.post_attention_norm; }, l, w.post_attention_norm.size()));
+    rmsnorm_backward(dmlp_in, a.h, w.post_attention_norm, a.rstd_post, dh, post_norm_grad());
   }
   // dh holds d(h); h = x + o (pre-norm) or x + norm(o) (swin).
-  RowMatrix d_o;
-  if (c.swin_norm) {
-    d_o = RowMatrix::Zero(T, c.hidden_size);
-    rmsnorm_backward(dh, a.o, w.input_norm, a.rstd_swin_o, d_o,
-                     g.norm([](LayerGradients& t) { return t.input_norm; }, l, w.input_norm.size()));
-  } else {
-    d_o = dh;
-  }
+  const RowMatrix d_o = c.swin_norm ? sublayer_output_grad(c, dh, a.o, w.input_norm, a.rstd_swin_o, input_norm_grad()) : dh;
   RowMatrix datt = RowMatrix::Zero(T, c.hidden_size);
   project_backward(w, gw, lora, scale, g, l, kOProj, d_o, a.att, a.ua[kOProj], datt);
   RowMatrix dqn = RowMatrix::Zero(T, c.hidden_size), dkn = RowMatrix::Zero(T, c.kv_dim()), dv = RowMatrix::Zero(T, c.kv_dim());
@@ -122,7 +128,7 @@ void block_backward(const ModelConfig& c, const LayerWeights& w, const LoraLayer
   if (c.swin_norm) {
     dx += dattn_in;
   } else {
-    rmsnorm_backward(dattn_in, a.x, w.input_norm, a.rstd_in, dx, g.norm([](LayerGradients& t) { return t.input_norm; }, l, w.input_norm.size()));
+    rmsnorm_backward(dattn_in, a.x, w.input_norm, a.rstd_in, dx, input_norm_grad());
   }
 }
 
