@@ -8,7 +8,7 @@
 #include <numeric>
 #include <random>
 
-#include "planner/sim_views.h"
+#include "planner/sample_stream.h"
 #include "worldmodel/atomic_write.h"
 #include "worldmodel/backprop.h"
 #include "worldmodel/json_file.h"
@@ -148,176 +148,118 @@ void write_state(const fs::path& dir, int step, const TrainConfig& c, bool merge
 
 }  // namespace
 
+namespace {
+
+// A new model: the image tokenizer given or learnt on the training frames, a text tokenizer
+// learnt on the prompts' words, the vocabulary of both, random weights from the seed.
+ModelBundle new_model(const TrainConfig& c, const std::vector<dataset::Episode>& train_eps) {
+  std::shared_ptr<const ImageTokenizer> images;
+  if (!c.image_tokenizer.empty()) {
+    images = load_image_tokenizer(c.image_tokenizer);
+  } else {
+    std::vector<cv::Mat> frames;
+    for (const auto& e : train_eps)
+      for (const auto& f : e.frames) frames.push_back(read_image(f));
+    images = std::make_shared<PatchVqTokenizer>(PatchVqTokenizer::train(frames, c.tokenizer));
+  }
+  const PromptTemplate t = parse_prompt_template(c.prompt_template);
+  BpeTokenizer text = BpeTokenizer::train(prompt_corpus(train_eps, t), c.text_vocab);
+  Vocabulary vocab = Vocabulary::compose(text.vocab_size(), images->codebook_size());
+  json mc = c.model;
+  mc["vocab_size"] = vocab.size();
+  for (const char* f : {"hidden_size", "intermediate_size", "num_hidden_layers", "num_attention_heads"})
+    if (!mc.contains(f)) throw Error("train: field 'model." + std::string(f) + "' is missing");
+  if (!mc.contains("max_position_embeddings")) mc["max_position_embeddings"] = 1024;
+  const ModelConfig config = ModelConfig::from_json(mc, "train config model");
+  ModelBundle b{std::move(vocab), std::move(text), images, std::make_unique<Model>(Model::random(config, c.seed))};
+  b.prompt_template = t;
+  b.memory = c.memory;
+  if (b.memory.layers.empty()) b.memory.layers = memory::spread_layers(config.num_hidden_layers, 5);
+  return b;
+}
+
+// What is trained (the model's weights, or LoRA adapters on it), its optimizer and where a
+// resumed run stands.
+struct TrainingState {
+  std::optional<LoraAdapters> lora;
+  std::optional<AdamW> optimizer;
+  int start_step = 0;
+  bool finished = false;  // a LoRA run that merged and exported already
+  ParameterSet& trained(ModelBundle& b) { return lora ? lora->params() : b.model->weights(); }
+};
+
+TrainingState training_state(const TrainConfig& c, ModelBundle& bundle, bool resume, const fs::path& out) {
+  TrainingState s;
+  if (c.lora) s.lora.emplace(bundle.model->config(), *c.lora);
+  if (resume) {
+    const json state = read_json_file(out / "trainer_state.json", "trainer state");
+    s.start_step = state.at("step").get<int>();
+    s.finished = state.value("lora_merged", false);
+    if (s.finished) return s;
+    if (s.lora) s.lora.emplace(LoraAdapters::load(out / "adapter_model.safetensors", bundle.model->config()));
+  }
+  s.optimizer.emplace(s.trained(bundle), c.optimizer);
+  if (resume) s.optimizer->load(out / "optimizer.safetensors");
+  return s;
+}
+
+struct BatchLosses {
+  double plan = 0, world = 0;
+  int plan_n = 0, world_n = 0;
+  long tokens = 0;
+};
+
+// One optimizer step's gradients: the batch alternates planner and world-model draws.
+BatchLosses accumulate_batch(const TrainConfig& c, SampleStream& stream, const Transformer& transformer, TrainingState& st,
+                             ParameterSet& grads, int step) {
+  BatchLosses l;
+  for (int b = 0; b < c.batch; ++b) {
+    const long k = static_cast<long>(step) * c.batch + b;
+    const bool world = !stream.has_planner_samples() || (stream.has_world_samples() && b % 2 == 1);
+    const TrainingSequence seq = stream.next(k, world);
+    const auto v = forward_backward(transformer, st.lora ? &*st.lora : nullptr, seq.tokens, seq.loss,
+                                    st.lora ? Gradients{nullptr, &grads} : Gradients{&grads, nullptr});
+    // L_world is the codebook terms, L_plan the rest (a predict-both sample carries both).
+    double world_part = 0;
+    for (double term : v.codebook) world_part += term;
+    if (!seq.loss.codebook.empty()) {
+      l.world += world_part;
+      ++l.world_n;
+    }
+    if (seq.planner) {
+      l.plan += v.total - world_part;
+      ++l.plan_n;
+    }
+    l.tokens += static_cast<long>(seq.tokens.size());
+  }
+  return l;
+}
+
+void save_checkpoint(const fs::path& out, const TrainConfig& c, const ModelBundle& bundle, const TrainingState& st, int step) {
+  if (st.lora) st.lora->save(out / "adapter_model.safetensors");
+  bundle.save(out);
+  st.optimizer->save(out / "optimizer.safetensors");
+  write_state(out, step, c, false);
+}
+
+}  // namespace
+
 TrainProgress train(const TrainConfig& c, const std::function<void(const TrainProgress&)>& progress) {
   set_num_threads(c.threads);
   const fs::path out = c.out;
   fs::create_directories(out);
   // Everything that can fail on input fails here, before the long work.
-  auto train_eps = split_episodes(c.data, c.test_fraction, c.split_seed, false);
+  const auto train_eps = split_episodes(c.data, c.test_fraction, c.split_seed, false);
   if (train_eps.empty()) throw Error("train: no usable training trajectory in " + json(c.data).dump());
   const bool resume = fs::exists(out / "trainer_state.json") && fs::exists(out / "optimizer.safetensors");
-  ModelBundle bundle = [&]() -> ModelBundle {
-    if (resume) return ModelBundle::load(out);
-    if (!c.init_from.empty()) return ModelBundle::load(c.init_from);
-    std::shared_ptr<const ImageTokenizer> images;
-    if (!c.image_tokenizer.empty()) {
-      images = load_image_tokenizer(c.image_tokenizer);
-    } else {
-      std::vector<cv::Mat> frames;
-      for (const auto& e : train_eps)
-        for (const auto& f : e.frames) frames.push_back(read_image(f));
-      images = std::make_shared<PatchVqTokenizer>(PatchVqTokenizer::train(frames, c.tokenizer));
-    }
-    const PromptTemplate t = parse_prompt_template(c.prompt_template);
-    BpeTokenizer text = BpeTokenizer::train(prompt_corpus(train_eps, t), c.text_vocab);
-    Vocabulary vocab = Vocabulary::compose(text.vocab_size(), images->codebook_size());
-    json mc = c.model;
-    mc["vocab_size"] = vocab.size();
-    for (const char* f : {"hidden_size", "intermediate_size", "num_hidden_layers", "num_attention_heads"})
-      if (!mc.contains(f)) throw Error("train: field 'model." + std::string(f) + "' is missing");
-    if (!mc.contains("max_position_embeddings")) mc["max_position_embeddings"] = 1024;
-    const ModelConfig config = ModelConfig::from_json(mc, "train config model");
-    ModelBundle b{std::move(vocab), std::move(text), images, std::make_unique<Model>(Model::random(config, c.seed))};
-    b.prompt_template = t;
-    b.memory = c.memory;
-    if (b.memory.layers.empty()) b.memory.layers = memory::spread_layers(config.num_hidden_layers, 5);
-    return b;
-  }();
+  ModelBundle bundle = resume ? ModelBundle::load(out) : !c.init_from.empty() ? ModelBundle::load(c.init_from) : new_model(c, train_eps);
   bundle.step_length = train_eps.front().step_length;
   bundle.step_strategy = c.step_strategy;
-  std::optional<LoraAdapters> lora;
-  if (c.lora) lora.emplace(bundle.model->config(), *c.lora);
-  ParameterSet& params = lora ? lora->params() : bundle.model->weights();
-  AdamW opt(params, c.optimizer);
-  int start_step = 0;
-  bool merged = false;
-  if (resume) {
-    const json state = read_json_file(out / "trainer_state.json", "trainer state");
-    start_step = state.at("step").get<int>();
-    merged = state.value("lora_merged", false);
-    if (merged) return TrainProgress{start_step, c.steps};  // finished and exported already
-    if (lora) lora.emplace(LoraAdapters::load(out / "adapter_model.safetensors", bundle.model->config()));
-    opt = AdamW(lora ? lora->params() : bundle.model->weights(), c.optimizer);
-    opt.load(out / "optimizer.safetensors");
-  }
-  ParameterSet& trained = lora ? lora->params() : bundle.model->weights();
+  TrainingState st = training_state(c, bundle, resume, out);
+  if (st.finished) return TrainProgress{st.start_step, c.steps};
+  ParameterSet& trained = st.trained(bundle);
   write_json_file(out / "train_config.json", c.to_json());
-
-  // Samples: planner and world model, drawn alternately from seeded orders per epoch. The
-  // whole trajectories form one pool; their relabelled sub-segments another, drawn from with
-  // probability augment.subgoal_fraction.
-  std::vector<dataset::PlannerSample> plan, plan_sub;
-  std::vector<dataset::WorldModelSample> world, world_sub;
-  const bool relabel = c.augment.subgoal_fraction > 0.0;
-  const bool both_in_one = c.step_strategy == StepStrategy::PredictBoth;
-  const bool plans = c.roles != "world", worlds = c.roles != "planner" && !c.planner_only && !both_in_one;
-  for (const auto& e : train_eps) {
-    if (plans)
-      for (const auto& s : dataset::planner_samples(e)) plan.push_back(s);
-    if (worlds)
-      for (const auto& s : dataset::world_model_samples(e)) world.push_back(s);
-    if (!relabel) continue;
-    for (const auto& [a, g] : dataset::sub_segments(e)) {
-      if (plans)
-        for (const auto& s : dataset::planner_samples(e, a, g)) plan_sub.push_back(s);
-      if (worlds)
-        for (const auto& s : dataset::world_model_samples(e, a, g)) world_sub.push_back(s);
-    }
-  }
-  const RowMatrix distance = codebook_distances(bundle.images->codebook(), c.distance == "squared");
-  const auto neighbours = c.augment.perturbs() ? nearest_codes(distance, c.augment.noise_neighbours) : std::vector<std::vector<int>>{};
-  CodeCache codes(*bundle.images);
-  struct CachedOrder {
-    std::size_t n = 0;
-    int epoch = -1;
-    std::vector<std::size_t> idx;
-  };
-  std::map<std::uint64_t, CachedOrder> orders;  // one permutation per salt, rebuilt per epoch
-  auto pick = [&](std::size_t n, long k, std::uint64_t salt) {  // the k-th draw over repeated epochs
-    const int epoch = static_cast<int>(k / static_cast<long>(n));
-    CachedOrder& o = orders[salt];
-    if (o.n != n || o.epoch != epoch) {
-      o.n = n;
-      o.epoch = epoch;
-      o.idx.resize(n);
-      std::iota(o.idx.begin(), o.idx.end(), 0);
-      std::mt19937_64 rng(c.seed * 0x9E3779B97F4A7C15ull + static_cast<std::uint64_t>(epoch) * 7919 + salt);
-      std::shuffle(o.idx.begin(), o.idx.end(), rng);
-    }
-    return o.idx[static_cast<std::size_t>(k % static_cast<long>(n))];
-  };
-  // Per-draw randomness (pool choice, code noise) from the seed and the draw index alone, so a
-  // resumed run draws exactly what the uninterrupted one would have.
-  auto draw_rng = [&](long k, std::uint64_t salt) {
-    return std::mt19937_64(c.seed * 0xD1B54A32D192ED03ull + static_cast<std::uint64_t>(k) * 0x9E3779B97F4A7C15ull + salt);
-  };
-  auto from_sub_pool = [&](long k, std::uint64_t salt, bool pool_empty) {
-    if (!relabel || pool_empty) return false;
-    auto rng = draw_rng(k, salt);
-    return std::uniform_real_distribution<double>(0.0, 1.0)(rng) < c.augment.subgoal_fraction;
-  };
-  auto current_override = [&](const dataset::Episode& e, int current, int start, long k, std::uint64_t salt) {
-    CurrentOverride o;
-    if (!c.augment.perturbs() || current == start) return o;  // the start view is always real
-    o.codes = codes.codes(e.frames.at(current));
-    auto rng = draw_rng(k, salt);
-    perturb_codes(o.codes, neighbours, c.augment.current_code_noise, rng);
-    return o;
-  };
-  // Pose perturbation: the current view from a pose off the recorded one, and the move from
-  // there to the next recorded pose as the target (Stop stays Stop: the offset is inside the
-  // success radius). Nothing when the draw does not perturb or the offset pose is not free.
-  SimViews views(c.data);
-  auto off_path_view = [&](dataset::PlannerSample& s, long d) -> std::optional<CurrentOverride> {
-    const dataset::Episode& e = *s.episode;
-    if (!(c.augment.pose_perturbation > 0.0) || s.current == s.start || !views.covers(e)) return std::nullopt;
-    auto rng = draw_rng(d, 41);
-    std::uniform_real_distribution<double> u(0.0, 1.0);
-    if (!(u(rng) < c.augment.pose_perturbation)) return std::nullopt;
-    const double r = c.augment.perturb_position * std::sqrt(u(rng)), angle = 2.0 * M_PI * u(rng);
-    const double turn = c.augment.perturb_yaw * (2.0 * u(rng) - 1.0);
-    const dataset::Pose2& p = e.poses[static_cast<std::size_t>(s.current)];
-    const double L = e.step_length;
-    const sim::CameraPose from{p.x * L, p.y * L, p.yaw};
-    const sim::CameraPose to{from.x + r * std::cos(angle), from.y + r * std::sin(angle), dataset::wrap_angle(p.yaw + turn)};
-    const std::optional<cv::Mat> view = views.render(e, from, to);
-    if (!view) return std::nullopt;
-    CurrentOverride o{bundle.images->encode(*view)};
-    if (c.augment.perturbs()) perturb_codes(o.codes, neighbours, c.augment.current_code_noise, rng);
-    if (c.augment.stop_radius > 0.0) relabel_off_path(s, {to.x / L, to.y / L, to.yaw}, c.augment.stop_radius / L);
-    else if (!s.stop) s.action = dataset::relative_action({to.x / L, to.y / L, to.yaw}, e.poses[static_cast<std::size_t>(s.current) + 1]);
-    return o;
-  };
-  auto next_sequence = [&](long k, bool use_world) {
-    if (use_world) {
-      const long d = plan.empty() ? k : k / 2;
-      const bool sub = from_sub_pool(d, 12, world_sub.empty());
-      const auto& pool = sub ? world_sub : world;
-      const auto& s = pool[pick(pool.size(), d, sub ? 22 : 2)];
-      return world_sequence(bundle, codes, s, distance, c.loss, current_override(*s.episode, s.current, s.start, d, 32));
-    }
-    const long d = world.empty() ? k : k / 2;
-    const bool sub = from_sub_pool(d, 11, plan_sub.empty());
-    const auto& pool = sub ? plan_sub : plan;
-    dataset::PlannerSample s = pool[pick(pool.size(), d, sub ? 21 : 1)];
-    if (c.augment.stop_contrast > 0.0) {
-      auto rng = draw_rng(d, 61);
-      std::uniform_real_distribution<double> u(0.0, 1.0);
-      if (u(rng) < c.augment.stop_contrast) {
-        s.stop = u(rng) < 0.5;
-        s.current = s.stop ? s.goal : s.goal - 1;
-        s.action = s.stop ? Eigen::Vector3d::Zero() : s.episode->actions[static_cast<std::size_t>(s.goal - 1)];
-      }
-    }
-    if (c.planner_only) return planner_sequence(bundle, codes, s, c.loss, true);
-    std::optional<CurrentOverride> off = off_path_view(s, d);
-    TrainingSequence seq =
-        planner_sequence(bundle, codes, s, c.loss, false, off ? *off : current_override(*s.episode, s.current, s.start, d, 31));
-    // Predict both: the move's target is followed by the observation it leads to (an off-path
-    // view's move also ends at the next recorded pose).
-    if (both_in_one && !s.stop) append_image_target(seq, bundle, codes.codes(s.episode->frames.at(s.current + 1)), distance, c.loss);
-    return seq;
-  };
+  SampleStream stream(c, bundle, train_eps);
 
   ParameterSet grads = trained.zeros_like();
   TrainProgress p;
@@ -325,49 +267,23 @@ TrainProgress train(const TrainConfig& c, const std::function<void(const TrainPr
   const auto t0 = std::chrono::steady_clock::now();
   long tokens = 0;
   const Transformer transformer(*bundle.model);  // weights resolved once; updated in place by the optimizer
-  for (int step = start_step; step < c.steps; ++step) {
+  for (int step = st.start_step; step < c.steps; ++step) {
     zero(grads);
-    double plan_loss = 0, world_loss = 0;
-    int plan_n = 0, world_n = 0;
-    for (int b = 0; b < c.batch; ++b) {
-      const long k = static_cast<long>(step) * c.batch + b;
-      const bool use_world = plan.empty() || (!world.empty() && b % 2 == 1);
-      const TrainingSequence seq = next_sequence(k, use_world);
-      const auto v = forward_backward(transformer, lora ? &*lora : nullptr, seq.tokens, seq.loss,
-                                      lora ? Gradients{nullptr, &grads} : Gradients{&grads, nullptr});
-      // L_world is the codebook terms, L_plan the rest (a predict-both sample carries both).
-      double world_part = 0;
-      for (double term : v.codebook) world_part += term;
-      if (!seq.loss.codebook.empty()) {
-        world_loss += world_part;
-        ++world_n;
-      }
-      if (seq.planner) {
-        plan_loss += v.total - world_part;
-        ++plan_n;
-      }
-      tokens += static_cast<long>(seq.tokens.size());
-    }
+    const BatchLosses l = accumulate_batch(c, stream, transformer, st, grads, step);
     scale_in_place(grads, 1.0f / static_cast<float>(c.batch));
-    opt.step(trained, grads);
+    st.optimizer->step(trained, grads);
+    tokens += l.tokens;
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     p.step = step + 1;
-    p.plan_loss = plan_n ? plan_loss / plan_n : 0;
-    p.world_loss = world_n ? world_loss / world_n : 0;
+    p.plan_loss = l.plan_n ? l.plan / l.plan_n : 0;
+    p.world_loss = l.world_n ? l.world / l.world_n : 0;
     p.tokens_per_second = tokens / std::max(secs, 1e-9);
-    p.eta_seconds = secs / (step + 1 - start_step) * (c.steps - step - 1);
+    p.eta_seconds = secs / (step + 1 - st.start_step) * (c.steps - step - 1);
     if (progress) progress(p);
-    if ((step + 1) % c.checkpoint_every == 0 || step + 1 == c.steps) {
-      if (lora) {
-        lora->save(out / "adapter_model.safetensors");
-      }
-      bundle.save(out);
-      opt.save(out / "optimizer.safetensors");
-      write_state(out, step + 1, c, false);
-    }
+    if ((step + 1) % c.checkpoint_every == 0 || step + 1 == c.steps) save_checkpoint(out, c, bundle, st, step + 1);
   }
-  if (lora) {
-    lora->merge_into(*bundle.model);  // export: the merged model is what inference loads
+  if (st.lora) {
+    st.lora->merge_into(*bundle.model);  // export: the merged model is what inference loads
     bundle.save(out);
     write_state(out, c.steps, c, true);
   }
