@@ -5,6 +5,7 @@
 #include <fstream>
 
 #include "../test_util.h"
+#include "planner_data.h"
 #include "planner/action_prompt.h"
 #include "planner/sim_views.h"
 #include "planner/action_probe.h"
@@ -21,42 +22,6 @@ namespace uniwm::planner {
 namespace fs = std::filesystem;
 namespace {
 
-// Two tiny generated datasets shared by the tests of this file.
-class TrainerTest : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    dir_ = new test::TempDir();
-    for (sim::Style s : {sim::Style::Corridor, sim::Style::Park}) {
-      sim::GenerateConfig g;
-      g.style = s;
-      g.trajectories = 6;
-      g.seed = 4;
-      sim::generate_dataset(g, dir_->path() / sim::style_name(s));
-    }
-  }
-  static void TearDownTestSuite() { delete dir_; }
-  static nlohmann::json config(const std::string& out, int steps) {
-    return {{"data", {(dir_->path() / "corridor").string(), (dir_->path() / "park").string()}},
-            {"out", (dir_->path() / out).string()},
-            {"tokenizer", {{"codebook_size", 32}, {"kmeans_iterations", 3}}},
-            {"model", {{"hidden_size", 32}, {"intermediate_size", 48}, {"num_hidden_layers", 2}, {"num_attention_heads", 2}}},
-            {"steps", steps},
-            {"batch", 2},
-            {"checkpoint_every", 2},
-            {"seed", 9},
-            {"threads", 1}};
-  }
-  // The diagnostics' tasks: the first 3 park trajectories, all in the test split.
-  static ProbeConfig probe_config() {
-    ProbeConfig c;
-    c.data = {(dir_->path() / "park").string()};
-    c.test_fraction = 1.0;
-    c.max_tasks = 3;
-    return c;
-  }
-  static test::TempDir* dir_;
-};
-test::TempDir* TrainerTest::dir_ = nullptr;
 
 bool same_bytes(const fs::path& a, const fs::path& b) { return test::read_bytes(a) == test::read_bytes(b); }
 
@@ -352,160 +317,6 @@ TEST_F(TrainerTest, PosePerturbedTrainingIsDeterministic) {
   EXPECT_FALSE(same_bytes(dir_->path() / "pp1" / "model.safetensors", dir_->path() / "pp0" / "model.safetensors"));
   EXPECT_THROW_WITH(Augmentation::from_json({{"pose_perturbation", 2.0}}, "cfg.json"), Error, "augment.pose_perturbation");
   EXPECT_THROW_WITH(Augmentation::from_json({{"perturb_yaw", -1.0}}, "cfg.json"), Error, "augment.perturb_yaw");
-}
-
-TEST_F(TrainerTest, StopProbeReportsProbabilitiesPerViewKind) {
-  train(TrainConfig::from_json(config("probe", 1), "probe"));
-  const ModelBundle m = ModelBundle::load(dir_->path() / "probe");
-  ProbeConfig c = probe_config();
-  const StopProbe p = probe_stop(m, c);
-  EXPECT_EQ(p.tasks, 3);
-  EXPECT_GT(p.near_goal_views, 0);
-  for (double v : {p.at_goal, p.before_goal, p.mid_path, p.near_goal}) {
-    EXPECT_GT(v, 0.0);
-    EXPECT_LT(v, 1.0);
-  }
-  EXPECT_TRUE(p.to_json().contains("p_stop_one_step_before"));
-  c.training_split = true;  // ... so the training split is empty
-  EXPECT_THROW_WITH(probe_stop(m, c), Error, "no usable trajectory");
-}
-
-// The action probe decodes one move per recorded step and sets it against two blind
-// predictors; its counts add up and every error is a mean absolute difference.
-TEST_F(TrainerTest, ActionProbeComparesWithBlindPredictors) {
-  train(TrainConfig::from_json(config("aprobe", 1), "aprobe"));
-  const ModelBundle m = ModelBundle::load(dir_->path() / "aprobe");
-  ProbeConfig c = probe_config();
-  const auto eps = probe_tasks(c, "test");
-  int recorded = 0, turns = 0;
-  for (const auto& e : eps) {
-    recorded += e.steps();
-    for (const auto& a : e.actions) turns += std::abs(a[2]) > 0.15;
-  }
-  for (bool direct : {false, true}) {
-    const ActionProbe p = probe_actions(m, c, direct);
-    EXPECT_EQ(p.tasks, 3);
-    EXPECT_EQ(p.steps, recorded);
-    EXPECT_LE(p.false_stops, p.steps);
-    if (p.false_stops == 0) {
-      EXPECT_EQ(p.turn_steps, turns);
-    }
-    for (int d = 0; d < 3; ++d) {
-      EXPECT_GE(p.error[d], 0.0);
-      EXPECT_GE(p.straight_error[d], 0.0);
-      EXPECT_LE(p.median_error[d], p.straight_error[d] + 1e-9) << "the median is the best constant for absolute error, dim " << d;
-    }
-    EXPECT_EQ(p.to_json().at("steps"), recorded);
-    // The yaw distribution is read at every recorded turn, false stops included.
-    EXPECT_EQ(p.turn_mass_steps, turns);
-    EXPECT_GE(p.turn_mass_agrees, 0);
-    EXPECT_LE(p.turn_mass_agrees, p.turn_mass_steps);
-    EXPECT_GT(p.turn_side_mass, 0.0);
-    EXPECT_GT(p.other_side_mass, 0.0);
-    EXPECT_LE(p.turn_side_mass + p.other_side_mass, 1.0 + 1e-9);
-  }
-  c.training_split = true;
-  EXPECT_THROW_WITH(probe_actions(m, c), Error, "action probe: no usable trajectory");
-}
-
-// The token probe compares each probe view with the goal view by codes and by pixels. Rendering
-// the goal pose anew reproduces the stored frame (the control), the view one step before is its
-// own reference, and its pixel distance matches a direct computation.
-TEST_F(TrainerTest, TokenProbeMeasuresViewsAgainstTheGoal) {
-  train(TrainConfig::from_json(config("tprobe", 1), "tprobe"));
-  const ModelBundle m = ModelBundle::load(dir_->path() / "tprobe");
-  ProbeConfig c = probe_config();
-  const TokenProbe p = probe_tokens(*m.images, c);
-  EXPECT_EQ(p.tasks, 3);
-  EXPECT_EQ(p.codes_per_view, m.images->tokens_per_image());
-  EXPECT_EQ(p.rendered_goal.views, 3);
-  EXPECT_DOUBLE_EQ(p.rendered_goal.codes, 0.0);
-  EXPECT_DOUBLE_EQ(p.rendered_goal.pixels, 0.0);
-  EXPECT_DOUBLE_EQ(p.before.codes_closer, 0.5);
-  EXPECT_GT(p.mid.pixels, 0.0);
-  for (const ViewDistance* d : {&p.before, &p.mid, &p.near, &p.shifted, &p.turned}) {
-    EXPECT_GE(d->codes, 0.0);
-    EXPECT_LE(d->codes, p.codes_per_view);
-    EXPECT_GE(d->codes_closer, 0.0);
-    EXPECT_LE(d->codes_closer, 1.0);
-  }
-  double before_rmse = 0;
-  for (const auto& e : probe_tasks(c, "test")) {
-    cv::Mat goal, before;
-    m.images->preprocess(worldmodel::read_image(e.frames.back())).convertTo(goal, CV_64F);
-    m.images->preprocess(worldmodel::read_image(e.frames[e.frames.size() - 2])).convertTo(before, CV_64F);
-    cv::Mat d = goal - before;
-    before_rmse += std::sqrt(d.dot(d) / static_cast<double>(d.total() * d.channels())) / 3.0;
-  }
-  EXPECT_NEAR(p.before.pixels, before_rmse, 1e-9);
-  EXPECT_EQ(p.to_json().at("near_goal_turn_only").at("views"), p.turned.views);
-  c.training_split = true;
-  EXPECT_THROW_WITH(probe_tokens(*m.images, c), Error, "token probe: no usable trajectory");
-}
-
-TEST(TokenProbe, CodesChangedCountsDifferingPositions) {
-  EXPECT_EQ(codes_changed(std::vector<int>{1, 2, 3, 4}, std::vector<int>{1, 5, 3, 0}), 2);
-  EXPECT_EQ(codes_changed(std::vector<int>{}, std::vector<int>{}), 0);
-  EXPECT_THROW_WITH(codes_changed(std::vector<int>{1, 2}, std::vector<int>{1}), Error, "2 and 1 image codes");
-}
-
-// Under a stop radius an off-path view is Stop exactly when it lies within the radius of the
-// goal, whichever frame it was drawn from; otherwise it moves to the next recorded pose, or to
-// the goal when drawn at the goal.
-TEST(Augmentation, StopRadiusLabelsOffPathViewsByDistanceToTheGoal) {
-  dataset::Episode e;
-  e.poses = {{0, 0, 0}, {1, 0, 0}, {2, 0, 0}};
-  e.actions = {{1, 0, 0}, {1, 0, 0}};
-  dataset::PlannerSample at_goal{&e, 0, 2, 2, true, Eigen::Vector3d::Zero()};
-  relabel_off_path(at_goal, {2.3, 0.1, 0.2}, 0.5);
-  EXPECT_TRUE(at_goal.stop);
-  relabel_off_path(at_goal, {2.0, 0.8, 0.0}, 0.5);  // drawn at the goal, rendered outside the radius
-  EXPECT_FALSE(at_goal.stop);
-  EXPECT_TRUE(at_goal.action.isApprox(dataset::relative_action({2.0, 0.8, 0.0}, e.poses[2])));
-  EXPECT_NEAR(at_goal.action[1], -0.8, 1e-12);
-  dataset::PlannerSample before{&e, 0, 2, 1, false, e.actions[1]};
-  relabel_off_path(before, {1.7, 0.0, 0.0}, 0.5);  // drawn one step before, rendered inside the radius
-  EXPECT_TRUE(before.stop);
-  EXPECT_TRUE(before.action.isZero());
-  dataset::PlannerSample mid{&e, 0, 2, 1, false, e.actions[1]};
-  relabel_off_path(mid, {1.0, 0.2, 0.1}, 0.5);
-  EXPECT_FALSE(mid.stop);
-  EXPECT_TRUE(mid.action.isApprox(dataset::relative_action({1.0, 0.2, 0.1}, e.poses[2])));
-  EXPECT_DOUBLE_EQ(Augmentation::from_json({{"stop_radius", 0.25}}, "cfg.json").stop_radius, 0.25);
-  EXPECT_DOUBLE_EQ(Augmentation::from_json({{"stop_radius", 0.25}}, "cfg.json").to_json().at("stop_radius").get<double>(), 0.25);
-  EXPECT_THROW_WITH(Augmentation::from_json({{"stop_radius", -0.1}}, "cfg.json"), Error, "augment.stop_radius");
-}
-
-TEST(Augmentation, NearestCodesAndPerturbation) {
-  // Four codes on a line at 0, 1, 3, 7: neighbours by distance, ties by index.
-  const double at[] = {0, 1, 3, 7};
-  worldmodel::RowMatrix d(4, 4);
-  for (int i = 0; i < 4; ++i)
-    for (int j = 0; j < 4; ++j) d(i, j) = static_cast<float>(std::abs(at[i] - at[j]));
-  const auto near = nearest_codes(d, 2);
-  EXPECT_EQ(near[0], (std::vector<int>{1, 2}));
-  EXPECT_EQ(near[1], (std::vector<int>{0, 2}));
-  EXPECT_EQ(near[2], (std::vector<int>{1, 0}));
-  EXPECT_EQ(near[3], (std::vector<int>{2, 1}));
-  EXPECT_EQ(nearest_codes(d, 10)[0].size(), 3u);  // never more than the other codes
-  std::mt19937_64 rng(5);
-  std::vector<int> codes = {0, 1, 2, 3, 3, 2};
-  auto kept = codes;
-  perturb_codes(kept, near, 0.0, rng);
-  EXPECT_EQ(kept, codes);
-  auto moved = codes;
-  perturb_codes(moved, near, 1.0, rng);
-  for (std::size_t i = 0; i < codes.size(); ++i) {
-    const auto& n = near[static_cast<std::size_t>(codes[i])];
-    EXPECT_NE(std::find(n.begin(), n.end(), moved[i]), n.end()) << "code " << codes[i] << " became " << moved[i];
-  }
-  std::vector<int> bad = {9};
-  EXPECT_THROW_WITH(perturb_codes(bad, near, 1.0, rng), Error, "image code 9");
-  EXPECT_THROW_WITH(Augmentation::from_json({{"subgoal", 0.5}}, "cfg.json"), Error, "unknown field 'augment.subgoal'");
-  EXPECT_THROW_WITH(Augmentation::from_json({{"subgoal_fraction", 1.5}}, "cfg.json"), Error, "augment.subgoal_fraction");
-  EXPECT_THROW_WITH(Augmentation::from_json({{"current_code_noise", -0.1}}, "cfg.json"), Error, "augment.current_code_noise");
-  EXPECT_THROW_WITH(Augmentation::from_json({{"noise_neighbours", 0}}, "cfg.json"), Error, "augment.noise_neighbours");
-  EXPECT_THROW_WITH(Augmentation::from_json({{"stop_contrast", 1.1}}, "cfg.json"), Error, "augment.stop_contrast");
 }
 
 TEST_F(TrainerTest, BadConfigsFailBeforeAnyWork) {
