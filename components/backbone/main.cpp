@@ -23,9 +23,6 @@ int main(int argc, char** argv) {
     BackboneService service(bundle, cache_mb << 20);
     Participant p(po);
     BackboneServer server(p, kBackboneService, [&](const auto& rq, auto&& kv) { return service.handle(rq, std::move(kv)); });
-    server.on_error = [](const std::string& m) { log_line("uniwm-backbone", "request failed: " + m); };
-    log_line("uniwm-backbone", "serving " + model + " on domain " + std::to_string(po.domain) + " with " + std::to_string(threads) + " threads");
-    server.run(stop_requested());
-    log_line("uniwm-backbone", "stopped");
+    serve_until_stopped("uniwm-backbone", server, "serving " + model + " on domain " + std::to_string(po.domain) + " with " + std::to_string(threads) + " threads");
   });
 }

@@ -21,4 +21,14 @@ void keep_freed_memory_for_reuse();
 // Runs body(), turning exceptions into one line on stderr and the project's exit codes.
 int run_node(const std::string& node, CLI::App& app, int argc, char** argv, const std::function<void()>& body);
 
+// The serving part of every server node: a log line per failed request, `serving` once
+// (scripts and tests wait for "serving"), requests until SIGINT/SIGTERM, "stopped".
+template <class Server>
+void serve_until_stopped(const std::string& node, Server& server, const std::string& serving) {
+  server.on_error = [node](const std::string& m) { log_line(node, "request failed: " + m); };
+  log_line(node, serving);
+  server.run(stop_requested());
+  log_line(node, "stopped");
+}
+
 }  // namespace uniwm::components

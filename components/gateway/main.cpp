@@ -74,9 +74,6 @@ int main(int argc, char** argv) {
       a.reply = r.reply;
       return a;
     });
-    navigate.on_error = [](const std::string& msg) { log_line("uniwm-gateway", "navigation request failed: " + msg); };
-    log_line("uniwm-gateway", "serving: navigation requests, OctoMaps to " + out);
-    navigate.run(stop_requested());
-    log_line("uniwm-gateway", "stopped");
+    serve_until_stopped("uniwm-gateway", navigate, "serving: navigation requests, OctoMaps to " + out);
   });
 }

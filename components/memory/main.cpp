@@ -30,9 +30,6 @@ int main(int argc, char** argv) {
     log_line("uniwm-memory", service.log().recovery().summary(log));
     Participant p(po);
     MemoryServer server(p, kMemoryService, [&](const auto& rq, auto&& kv) { return service.handle(rq, std::move(kv)); });
-    server.on_error = [](const std::string& m) { log_line("uniwm-memory", "request failed: " + m); };
-    log_line("uniwm-memory", "serving on domain " + std::to_string(po.domain));
-    server.run(stop_requested());
-    log_line("uniwm-memory", "stopped");
+    serve_until_stopped("uniwm-memory", server, "serving on domain " + std::to_string(po.domain));
   });
 }

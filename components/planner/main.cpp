@@ -34,9 +34,6 @@ int main(int argc, char** argv) {
     RemoteSystem system(bundle, o);
     NavigationService service(bundle, system);
     NavigationServer server(system.participant(), kPlannerService, [&](const auto& rq, auto&&) { return service.handle(rq); });
-    server.on_error = [](const std::string& m) { log_line("uniwm-planner", "request failed: " + m); };
-    log_line("uniwm-planner", "serving navigation requests on domain " + std::to_string(o.participant.domain));
-    server.run(stop_requested());
-    log_line("uniwm-planner", "stopped");
+    serve_until_stopped("uniwm-planner", server, "serving navigation requests on domain " + std::to_string(o.participant.domain));
   });
 }

@@ -17,9 +17,6 @@ int main(int argc, char** argv) {
     TokenizerService service(model);
     Participant p(po);
     TokenizerServer server(p, kTokenizerService, [&](const auto& rq, auto&&) { return service.handle(rq); });
-    server.on_error = [](const std::string& m) { log_line("uniwm-tokenizer", "request failed: " + m); };
-    log_line("uniwm-tokenizer", "serving " + model + " on domain " + std::to_string(po.domain));
-    server.run(stop_requested());
-    log_line("uniwm-tokenizer", "stopped");
+    serve_until_stopped("uniwm-tokenizer", server, "serving " + model + " on domain " + std::to_string(po.domain));
   });
 }
