@@ -5,6 +5,7 @@
 #include <fstream>
 
 #include "../test_util.h"
+#include "rollout_fixture.h"
 #include "planner/evaluation.h"
 #include "planner/local_components.h"
 #include "planner/trainer.h"
@@ -13,107 +14,6 @@
 
 namespace uniwm::planner {
 namespace {
-
-// Records the calls the rollout makes, forwarding to the real in-process components.
-struct Recorder {
-  std::vector<std::string> calls;
-  std::vector<std::string> generated;               // the calls of generate alone, as in calls
-  std::vector<std::vector<int>> prompts, outputs;  // ... and their prompts and outputs
-};
-
-class RecordingBackbone final : public Backbone {
- public:
-  RecordingBackbone(Backbone& inner, Recorder& r) : inner_(inner), r_(r) {}
-  std::vector<worldmodel::LayerKv> extract(std::span<const int> p, worldmodel::Segment s, std::span<const int> l) override {
-    r_.calls.push_back("extract");
-    return inner_.extract(p, s, l);
-  }
-  std::vector<int> generate(std::span<const int> p, Role role, const worldmodel::DecodingSettings& sp,
-                            const worldmodel::AttentionMemory* m) override {
-    r_.calls.push_back(std::string(role == Role::Action ? "action" : "image") + (m ? "+memory" : ""));
-    r_.generated.push_back(r_.calls.back());
-    r_.prompts.emplace_back(p.begin(), p.end());
-    r_.outputs.push_back(inner_.generate(p, role, sp, m));
-    return r_.outputs.back();
-  }
-
- private:
-  Backbone& inner_;
-  Recorder& r_;
-};
-
-class RecordingStore final : public MemoryStore {
- public:
-  RecordingStore(MemoryStore& inner, Recorder& r) : inner_(inner), r_(r) {}
-  void reset(std::uint64_t e) override {
-    r_.calls.push_back("reset");
-    inner_.reset(e);
-  }
-  worldmodel::AttentionMemory fuse(std::uint64_t e, const memory::IntraStepMemory& m) override {
-    r_.calls.push_back("fuse");
-    return inner_.fuse(e, m);
-  }
-  void append(std::uint64_t e, const memory::IntraStepMemory& m) override {
-    r_.calls.push_back("append");
-    inner_.append(e, m);
-  }
-
- private:
-  MemoryStore& inner_;
-  Recorder& r_;
-};
-
-class RolloutTest : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    dir_ = new test::TempDir();
-    sim::GenerateConfig g;
-    g.style = sim::Style::Campus;
-    g.trajectories = 4;
-    g.seed = 2;
-    sim::generate_dataset(g, dir_->path() / "campus");
-    const nlohmann::json c = {{"data", {(dir_->path() / "campus").string()}}, {"out", (dir_->path() / "m").string()},
-                              {"tokenizer", {{"codebook_size", 16}, {"kmeans_iterations", 2}}},
-                              {"model", {{"hidden_size", 32}, {"intermediate_size", 48}, {"num_hidden_layers", 3}, {"num_attention_heads", 2}}},
-                              {"steps", 1}, {"batch", 2}, {"threads", 1}};
-    train(TrainConfig::from_json(c, "test"));
-    bundle_ = new ModelBundle(ModelBundle::load(dir_->path() / "m"));
-  }
-  static void TearDownTestSuite() {
-    delete bundle_;
-    delete dir_;
-  }
-  static RolloutInputs inputs(CodeCache& codes) {
-    const auto eps = dataset::load_episodes(dir_->path() / "campus");
-    RolloutInputs in;
-    in.start = codes.codes(eps[0].frames.front());
-    in.goal = codes.codes(eps[0].frames.back());
-    in.start_pose = eps[0].poses.front();
-    return in;
-  }
-  // A small evaluation of the fixture model on campus (every trajectory a test one): memory
-  // none, open loop only, no imagination metrics.
-  static EvalConfig quick_eval(const std::string& out, int episodes) {
-    EvalConfig c;
-    c.model = (dir_->path() / "m").string();
-    c.data = {(dir_->path() / "campus").string()};
-    c.out = (dir_->path() / out).string();
-    c.memory_modes = {"none"};
-    c.max_steps = 2;
-    c.max_episodes = episodes;
-    c.image_episodes = 0;
-    c.closed_loop = false;
-    c.test_fraction = 1.0;
-    c.threads = 1;
-    return c;
-  }
-  static test::TempDir* dir_;
-  static ModelBundle* bundle_;
-};
-test::TempDir* RolloutTest::dir_ = nullptr;
-
-bool same_bytes_of(const std::filesystem::path& a, const std::filesystem::path& b) { return test::read_bytes(a) == test::read_bytes(b); }
-ModelBundle* RolloutTest::bundle_ = nullptr;
 
 TEST_F(RolloutTest, FollowsAlgorithmOneStepForStep) {
   LocalBackbone local(*bundle_->model, bundle_->vocab, bundle_->images->tokens_per_image());
@@ -176,91 +76,6 @@ TEST_F(RolloutTest, MemoryModesAndTheDirectPolicy) {
   }
   EXPECT_EQ(parse_memory_mode("intra+cross"), MemoryMode::IntraCross);
   EXPECT_THROW_WITH(parse_memory_mode("all"), UsageError, "unknown memory mode 'all'");
-}
-
-TEST_F(RolloutTest, EvaluationWritesEveryReport) {
-  EvalConfig c;
-  c.model = (dir_->path() / "m").string();
-  c.data = {(dir_->path() / "campus").string()};
-  c.out = (dir_->path() / "eval").string();
-  c.max_steps = 2;
-  c.max_episodes = 1;
-  c.image_episodes = 1;
-  c.test_fraction = 1.0;  // every trajectory is in the test split
-  c.threads = 1;
-  const auto m = evaluate(c);
-  for (const char* v : {"uniwm/none", "uniwm/intra", "uniwm/intra+cross", "uniwm/intra+cross/closed-loop"}) {
-    ASSERT_TRUE(m["campus"].contains(v)) << v;
-    const auto& r = m["campus"][v];
-    EXPECT_EQ(r["episodes"], 1);
-    EXPECT_GE(r["sr"].get<double>(), 0.0);
-    EXPECT_GE(r["ate"].get<double>(), 0.0);
-    EXPECT_GT(r["seconds_per_trajectory"].get<double>(), 0.0);
-  }
-  EXPECT_TRUE(m["campus"]["uniwm/intra+cross/closed-loop"].contains("collisions_per_episode"));
-  EXPECT_GT(m["campus"]["imagination"]["tokenizer_psnr"].get<double>(), m["campus"]["imagination"]["psnr_1"].get<double>() - 50);
-  for (const char* f : {"metrics.json", "table.md", "trajectories.jsonl", "imagination_campus.png", "trajectories_campus_uniwm_none.png"})
-    EXPECT_TRUE(std::filesystem::exists(dir_->path() / "eval" / f)) << f;
-  const std::string lines = test::read_bytes(dir_->path() / "eval" / "trajectories.jsonl");
-  EXPECT_EQ(std::count(lines.begin(), lines.end(), '\n'), 4);
-  const auto first = nlohmann::json::parse(lines.substr(0, lines.find('\n')));
-  for (const char* k : {"dataset", "trajectory", "variant", "ground_truth", "predicted", "actions", "step_seconds"})
-    EXPECT_TRUE(first.contains(k)) << k;
-  // Bad input fails before any long work.
-  c.model = (dir_->path() / "campus").string();
-  EXPECT_THROW_WITH(evaluate(c), Error, "model file 'config.json' is missing");
-  c.model = (dir_->path() / "m").string();
-  c.data = {(dir_->path() / "nowhere").string()};
-  EXPECT_THROW_WITH(evaluate(c), Error, "not a dataset folder");
-}
-
-// Two datasets without imagination metrics: pooled rows, no imagination table; the stop
-// threshold override reaches the decoder (near 0: every episode stops at once; near 1: none).
-TEST_F(RolloutTest, EvaluationPoolsDatasetsAndHonoursTheStopThreshold) {
-  std::filesystem::create_directory_symlink(dir_->path() / "campus", dir_->path() / "campus2");
-  EvalConfig c = quick_eval("eval-pooled", 2);
-  c.data.push_back((dir_->path() / "campus2").string());
-  for (double threshold : {1e-6, 1.0 - 1e-6}) {
-    c.decoding.stop_threshold = threshold;
-    const auto m = evaluate(c);
-    EXPECT_FALSE(m["campus"].contains("imagination"));
-    ASSERT_TRUE(m.contains("pooled"));
-    EXPECT_EQ(m["pooled"]["uniwm/none"]["episodes"], 4);
-    EXPECT_DOUBLE_EQ(m["pooled"]["uniwm/none"]["stopped"].get<double>(), threshold < 0.5 ? 1.0 : 0.0);
-    EXPECT_DOUBLE_EQ(m["campus"]["uniwm/none"]["stopped"].get<double>(), threshold < 0.5 ? 1.0 : 0.0);
-    const double mean_sr = (m["campus"]["uniwm/none"]["sr"].get<double>() + m["campus2"]["uniwm/none"]["sr"].get<double>()) / 2;
-    EXPECT_DOUBLE_EQ(m["pooled"]["uniwm/none"]["sr"].get<double>(), mean_sr);
-    const std::string table = test::read_bytes(dir_->path() / "eval-pooled" / "table.md");
-    EXPECT_EQ(table.find("SSIM"), std::string::npos) << table;
-    EXPECT_NE(table.find("| pooled | uniwm/none | 4 |"), std::string::npos) << table;
-  }
-  // Every trajectory is in the test split here, so the training split holds none.
-  c.training_split = true;
-  EXPECT_THROW_WITH(evaluate(c), Error, "no usable trajectory to evaluate");
-  c.training_split = false;
-  c.decoding.stop_threshold = 1.5;
-  EXPECT_THROW_WITH(evaluate(c), UsageError, "--stop-threshold");
-}
-
-// --task-steps cuts each trajectory to a task of at most that many steps: the ground truth in
-// trajectories.jsonl ends at that frame, and settings.json records what produced the numbers.
-TEST_F(RolloutTest, TaskStepsCutTrajectoriesAndSettingsAreRecorded) {
-  EvalConfig c = quick_eval("eval-task", 2);
-  c.task_steps = 2;
-  c.max_steps = 3;
-  c.decoding.bins = worldmodel::BinChoice::Median;
-  evaluate(c);
-  std::ifstream lines(dir_->path() / "eval-task" / "trajectories.jsonl");
-  int rows = 0;
-  for (std::string line; std::getline(lines, line); ++rows) EXPECT_EQ(nlohmann::json::parse(line)["ground_truth"].size(), 3u) << line;
-  EXPECT_EQ(rows, 2);
-  const auto settings = nlohmann::json::parse(test::read_bytes(dir_->path() / "eval-task" / "settings.json"));
-  EXPECT_EQ(settings["task_steps"], 2);
-  EXPECT_EQ(settings["max_steps"], 3);
-  EXPECT_EQ(settings["bin_choice"], "median");
-  EXPECT_DOUBLE_EQ(settings["stop_threshold"].get<double>(), bundle_->decoding.stop_threshold);
-  c.task_steps = -1;
-  EXPECT_THROW_WITH(evaluate(c), UsageError, "--task-steps");
 }
 
 // The separate planner + world-model pair: each role goes to its own model, memory is refused,

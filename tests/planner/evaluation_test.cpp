@@ -1,0 +1,158 @@
+// The evaluation (planner/evaluation.h): its report from typed episode records, and whole runs
+// of the fixture model.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "../test_util.h"
+#include "planner/eval_report.h"
+#include "rollout_fixture.h"
+#include "worldmodel/error.h"
+
+namespace uniwm::planner {
+namespace {
+
+EpisodeRecord record(bool success, double ate, int steps, double seconds) {
+  EpisodeRecord r;
+  r.success = success;
+  r.ate = ate;
+  r.rpe.translation = ate / 2;
+  r.final_distance = ate * 2;
+  r.collisions = 1;
+  for (int i = 0; i < steps; ++i) r.steps.push_back(RolloutStep{false, {1, 0, 0}, {}, {}, seconds});
+  r.ground_truth = {{0, 0, 0}, {1, 0, 0}};
+  r.predicted = {{0, 0, 0}, {1, 0.5, 0}};
+  return r;
+}
+
+TEST(EvalReport, VariantMetricsAreMeansOverEpisodesAndPoolingWeighsByEpisode) {
+  const auto m = variant_metrics({record(true, 1.0, 2, 0.5), record(false, 3.0, 4, 0.25)}, true);
+  EXPECT_EQ(m["episodes"], 2);
+  EXPECT_DOUBLE_EQ(m["sr"].get<double>(), 0.5);
+  EXPECT_DOUBLE_EQ(m["ate"].get<double>(), 2.0);
+  EXPECT_DOUBLE_EQ(m["final_distance"].get<double>(), 4.0);
+  EXPECT_DOUBLE_EQ(m["seconds_per_step"].get<double>(), 2.0 / 6.0);
+  EXPECT_DOUBLE_EQ(m["seconds_per_trajectory"].get<double>(), 1.0);
+  EXPECT_DOUBLE_EQ(m["collisions_per_episode"].get<double>(), 1.0);
+  EXPECT_FALSE(variant_metrics({record(true, 1, 1, 1)}, false).contains("collisions_per_episode"));
+  nlohmann::json all;
+  all["a"]["v"] = variant_metrics({record(true, 1.0, 1, 1)}, false);
+  all["b"]["v"] = variant_metrics({record(false, 4.0, 1, 1), record(false, 4.0, 1, 1), record(false, 1.0, 1, 1)}, false);
+  all["b"]["imagination"] = {{"frames", 3}};
+  const auto pooled = pooled_metrics(all);
+  EXPECT_EQ(pooled["v"]["episodes"], 4);
+  EXPECT_DOUBLE_EQ(pooled["v"]["sr"].get<double>(), 0.25);
+  EXPECT_DOUBLE_EQ(pooled["v"]["ate"].get<double>(), 2.5);
+  EXPECT_FALSE(pooled.contains("imagination"));
+  all["b"].erase("imagination");
+  const std::string table = markdown_table(all, false);
+  EXPECT_NE(table.find("| b | v | 3 | 0.000 |"), std::string::npos) << table;
+  EXPECT_EQ(overlay_file_name("office", "uniwm/intra+cross"), "trajectories_office_uniwm_intra_cross.png");
+}
+
+TEST(EvalReport, AnEpisodeRecordWritesTheTrajectoriesLine) {
+  EpisodeRecord r = record(true, 1.5, 1, 0.1);
+  r.dataset = "office";
+  r.trajectory = "traj_3";
+  r.variant = "uniwm/none";
+  r.episode = 42;
+  r.step_length = 0.5;
+  r.steps.push_back(RolloutStep{true});
+  r.stopped = true;
+  const auto j = r.to_json();
+  EXPECT_EQ(j["actions"][0], (nlohmann::json{0.5, 0.0, 0.0})) << "metres";
+  EXPECT_EQ(j["actions"][1], "Stop");
+  EXPECT_EQ(j["predicted"][1], (nlohmann::json{1.0, 0.5, 0.0}));
+  for (const char* k : {"dataset", "trajectory", "variant", "episode", "success", "ate", "ground_truth", "predicted", "actions", "imagined",
+                        "step_seconds", "stopped"})
+    EXPECT_TRUE(j.contains(k)) << k;
+}
+
+TEST_F(RolloutTest, EvaluationWritesEveryReport) {
+  EvalConfig c;
+  c.model = (dir_->path() / "m").string();
+  c.data = {(dir_->path() / "campus").string()};
+  c.out = (dir_->path() / "eval").string();
+  c.max_steps = 2;
+  c.max_episodes = 1;
+  c.image_episodes = 1;
+  c.test_fraction = 1.0;  // every trajectory is in the test split
+  c.threads = 1;
+  const auto m = evaluate(c);
+  for (const char* v : {"uniwm/none", "uniwm/intra", "uniwm/intra+cross", "uniwm/intra+cross/closed-loop"}) {
+    ASSERT_TRUE(m["campus"].contains(v)) << v;
+    const auto& r = m["campus"][v];
+    EXPECT_EQ(r["episodes"], 1);
+    EXPECT_GE(r["sr"].get<double>(), 0.0);
+    EXPECT_GE(r["ate"].get<double>(), 0.0);
+    EXPECT_GT(r["seconds_per_trajectory"].get<double>(), 0.0);
+  }
+  EXPECT_TRUE(m["campus"]["uniwm/intra+cross/closed-loop"].contains("collisions_per_episode"));
+  EXPECT_GT(m["campus"]["imagination"]["tokenizer_psnr"].get<double>(), m["campus"]["imagination"]["psnr_1"].get<double>() - 50);
+  for (const char* f : {"metrics.json", "table.md", "trajectories.jsonl", "imagination_campus.png", "trajectories_campus_uniwm_none.png"})
+    EXPECT_TRUE(std::filesystem::exists(dir_->path() / "eval" / f)) << f;
+  const std::string lines = test::read_bytes(dir_->path() / "eval" / "trajectories.jsonl");
+  EXPECT_EQ(std::count(lines.begin(), lines.end(), '\n'), 4);
+  const auto first = nlohmann::json::parse(lines.substr(0, lines.find('\n')));
+  for (const char* k : {"dataset", "trajectory", "variant", "ground_truth", "predicted", "actions", "step_seconds"})
+    EXPECT_TRUE(first.contains(k)) << k;
+  // Bad input fails before any long work.
+  c.model = (dir_->path() / "campus").string();
+  EXPECT_THROW_WITH(evaluate(c), Error, "model file 'config.json' is missing");
+  c.model = (dir_->path() / "m").string();
+  c.data = {(dir_->path() / "nowhere").string()};
+  EXPECT_THROW_WITH(evaluate(c), Error, "not a dataset folder");
+}
+
+// Two datasets without imagination metrics: pooled rows, no imagination table; the stop
+// threshold override reaches the decoder (near 0: every episode stops at once; near 1: none).
+TEST_F(RolloutTest, EvaluationPoolsDatasetsAndHonoursTheStopThreshold) {
+  std::filesystem::create_directory_symlink(dir_->path() / "campus", dir_->path() / "campus2");
+  EvalConfig c = quick_eval("eval-pooled", 2);
+  c.data.push_back((dir_->path() / "campus2").string());
+  for (double threshold : {1e-6, 1.0 - 1e-6}) {
+    c.decoding.stop_threshold = threshold;
+    const auto m = evaluate(c);
+    EXPECT_FALSE(m["campus"].contains("imagination"));
+    ASSERT_TRUE(m.contains("pooled"));
+    EXPECT_EQ(m["pooled"]["uniwm/none"]["episodes"], 4);
+    EXPECT_DOUBLE_EQ(m["pooled"]["uniwm/none"]["stopped"].get<double>(), threshold < 0.5 ? 1.0 : 0.0);
+    EXPECT_DOUBLE_EQ(m["campus"]["uniwm/none"]["stopped"].get<double>(), threshold < 0.5 ? 1.0 : 0.0);
+    const double mean_sr = (m["campus"]["uniwm/none"]["sr"].get<double>() + m["campus2"]["uniwm/none"]["sr"].get<double>()) / 2;
+    EXPECT_DOUBLE_EQ(m["pooled"]["uniwm/none"]["sr"].get<double>(), mean_sr);
+    const std::string table = test::read_bytes(dir_->path() / "eval-pooled" / "table.md");
+    EXPECT_EQ(table.find("SSIM"), std::string::npos) << table;
+    EXPECT_NE(table.find("| pooled | uniwm/none | 4 |"), std::string::npos) << table;
+  }
+  // Every trajectory is in the test split here, so the training split holds none.
+  c.training_split = true;
+  EXPECT_THROW_WITH(evaluate(c), Error, "no usable trajectory to evaluate");
+  c.training_split = false;
+  c.decoding.stop_threshold = 1.5;
+  EXPECT_THROW_WITH(evaluate(c), UsageError, "--stop-threshold");
+}
+
+// --task-steps cuts each trajectory to a task of at most that many steps: the ground truth in
+// trajectories.jsonl ends at that frame, and settings.json records what produced the numbers.
+TEST_F(RolloutTest, TaskStepsCutTrajectoriesAndSettingsAreRecorded) {
+  EvalConfig c = quick_eval("eval-task", 2);
+  c.task_steps = 2;
+  c.max_steps = 3;
+  c.decoding.bins = worldmodel::BinChoice::Median;
+  evaluate(c);
+  std::ifstream lines(dir_->path() / "eval-task" / "trajectories.jsonl");
+  int rows = 0;
+  for (std::string line; std::getline(lines, line); ++rows) EXPECT_EQ(nlohmann::json::parse(line)["ground_truth"].size(), 3u) << line;
+  EXPECT_EQ(rows, 2);
+  const auto settings = nlohmann::json::parse(test::read_bytes(dir_->path() / "eval-task" / "settings.json"));
+  EXPECT_EQ(settings["task_steps"], 2);
+  EXPECT_EQ(settings["max_steps"], 3);
+  EXPECT_EQ(settings["bin_choice"], "median");
+  EXPECT_DOUBLE_EQ(settings["stop_threshold"].get<double>(), bundle_->decoding.stop_threshold);
+  c.task_steps = -1;
+  EXPECT_THROW_WITH(evaluate(c), UsageError, "--task-steps");
+}
+
+}  // namespace
+}  // namespace uniwm::planner
