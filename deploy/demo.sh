@@ -44,4 +44,4 @@ first=$(python3 -c 'import json,sys; print(next(j["trajectory"] for j in map(jso
 echo "navigation request for office/$first through uniwm-gateway:"
 "$uniwm" request --domain "$domain" --profiles "$root/deploy/fastdds/one_host.xml" --data "$data/office" --trajectory "$first" --max-steps 20
 echo "reports: $build/demo-eval (metrics.json, trajectories.jsonl, table.md, PNG plots)"
-echo "recording: $build/run/recording/uniwm.mcap; OctoMaps: $build/run/octomaps; memory log: $build/run/memory.log"
+echo "recording: $build/run/recording (uniwm.mcap; uniwm-N.mcap after a restart); OctoMaps: $build/run/octomaps; memory log: $build/run/memory.log"
