@@ -327,8 +327,9 @@ TEST_F(Distributed, ARestartedNodeNeverTakesTheSharedMemoryPortsOfItsKilledPrede
 
 // Kill and restart the backbone, the memory store and the tokenizer at random (seeded) times
 // while the planner runs its episodes with shared memory on: every restart must be survived,
-// and the episodes must be those of the in-process run. Before the port fix about half of such
-// runs stalled ("no reply to request N within 120 s").
+// and the episodes must be those of the in-process run. The stall this guards against ("no
+// reply to request N within 120 s", with a restarted server on its predecessor's shared-memory
+// port) was reported for such schedules; docs/RELIABILITY.md says what reproduced here.
 TEST_F(Distributed, RepeatedRandomRestartsUnderLoadNeverStallThePlanner) {
   const fs::path log = work_->path() / "memory.log";
   std::map<std::string, std::vector<std::string>> args = {
@@ -336,17 +337,17 @@ TEST_F(Distributed, RepeatedRandomRestartsUnderLoadNeverStallThePlanner) {
   std::map<std::string, NodeProcess*> live;
   int generation = 0;
   auto launch = [&](const std::string& node) { live[node] = &start(node, args[node], node + std::to_string(generation++) + ".log"); };
-  // Eight episodes: enough steps for ten restarts at these intervals.
+  // Twelve episodes: enough steps for ten restarts at these intervals (about 1.2 s each).
   const std::string data = (work_->path() / "office").string();
-  const auto gen = run_command(std::string(UNIWM_CLI) + " sim generate --style office --trajectories 8 --seed 5 --out " + data + " 2>&1");
+  const auto gen = run_command(std::string(UNIWM_CLI) + " sim generate --style office --trajectories 12 --seed 5 --out " + data + " 2>&1");
   ASSERT_EQ(gen.exit_code, 0) << gen.out;
   const fs::path reference = work_->path() / "reference", out = work_->path() / "remote";
-  const auto ref = run_command(std::string(UNIWM_CLI) + " navigate " + common_args(reference, data, 8) + " --threads 1 2>&1");
+  const auto ref = run_command(std::string(UNIWM_CLI) + " navigate " + common_args(reference, data, 12) + " --threads 1 2>&1");
   ASSERT_EQ(ref.exit_code, 0) << ref.out;
   for (const auto& [node, a] : args) launch(node);
-  NodeProcess& nav = navigate(out, {}, common_args(out, data, 8));
+  NodeProcess& nav = navigate(out, {}, common_args(out, data, 12));
   std::mt19937 rng(20261215);
-  std::uniform_real_distribution<double> every(0.4, 1.6), pause(0.1, 1.2);
+  std::uniform_real_distribution<double> every(0.3, 1.0), pause(0.1, 0.8);
   const std::vector<std::string> victims = {"backbone", "memory", "tokenizer"};
   int restarts = 0;
   const auto ms = [](double s) { return std::chrono::milliseconds(static_cast<int>(s * 1000)); };
