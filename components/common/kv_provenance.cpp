@@ -1,15 +1,25 @@
 #include "components/common/kv_provenance.h"
 
 #include <algorithm>
+#include <cstring>
 
 namespace uniwm::components {
 
 namespace {
 
-// FNV-1a over 64-bit words, then the tail bytes.
+// FNV-1a style over 64-bit words (eight bytes per multiply: a 7B model's fused memory is hundreds
+// of MB per call), then the tail bytes.
 void mix(std::uint64_t& h, const void* data, std::size_t bytes) {
   const auto* p = static_cast<const unsigned char*>(data);
-  for (std::size_t i = 0; i < bytes; ++i) h = (h ^ p[i]) * 1099511628211ull;
+  constexpr std::uint64_t kPrime = 1099511628211ull;
+  std::size_t i = 0;
+  for (; i + 8 <= bytes; i += 8) {
+    std::uint64_t word;
+    std::memcpy(&word, p + i, 8);
+    h = (h ^ word) * kPrime;
+    h ^= h >> 29;  // FNV's multiply moves bits up only; fold the high ones back
+  }
+  for (; i < bytes; ++i) h = (h ^ p[i]) * kPrime;
 }
 
 }  // namespace
