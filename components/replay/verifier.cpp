@@ -41,25 +41,33 @@ bool verify_one(Client& client, const typename ReqType::type& rq, std::uint32_t 
   auto req_kv = rec.request_kv.find(id);
   const std::vector<uniwm::msg::KvBlock> none;
   const auto& blocks = req_kv == rec.request_kv.end() ? none : req_kv->second;
-  typename RepType::type recorded;
-  if (rep_bytes == rec.replies.end() || !decode<RepType>(rep_bytes->second, recorded)) {
+  try {
+    if (kv_in) assemble(blocks, id, kv_in);  // the request's own K/V must be complete to re-issue it
+  } catch (const Error&) {
     ++r.skipped;
     return false;
   }
+  // The recorder takes K/V best effort: a reply may be incomplete in the recording. The request
+  // is still re-issued, so that the fresh server holds what later requests name by reference
+  // (an extract), but its reply is not compared.
+  typename RepType::type recorded;
   std::vector<worldmodel::LayerKv> recorded_kv;
+  bool comparable = rep_bytes != rec.replies.end() && decode<RepType>(rep_bytes->second, recorded);
   try {
-    if (kv_in) assemble(blocks, id, kv_in);  // the request's own K/V must be complete to re-issue it
-    if (recorded.kv_blocks()) {
+    if (comparable && recorded.kv_blocks()) {
       auto it = rec.reply_kv.find(id);
       if (it == rec.reply_kv.end()) throw Error("missing");
       recorded_kv = assemble(it->second, id, recorded.kv_blocks());
     }
   } catch (const Error&) {
+    comparable = false;
+  }
+  const auto got = client.call(rq, blocks, call);
+  if (!comparable) {
     ++r.skipped;
     return false;
   }
   ++r.requests;
-  const auto got = client.call(rq, blocks, call);
   std::string diff = compare(got.reply, recorded);
   if (diff.empty() && !same_kv(got.kv, recorded_kv)) diff = "K/V differ";
   if (diff.empty()) ++r.identical;
