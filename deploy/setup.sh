@@ -6,10 +6,10 @@ set -euo pipefail
 packages=(
   build-essential cmake ninja-build pkg-config git
   libfastrtps-dev libfastcdr-dev fastddsgen fastdds-tools zlib1g-dev
-  libeigen3-dev libopencv-dev liboctomap-dev
+  libeigen3-dev libopencv-dev liboctomap-dev libdnnl-dev
   nlohmann-json3-dev libcli11-dev libspdlog-dev libpcre2-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  python3 python3-numpy python3-torch python3-skimage
+  python3 python3-numpy python3-torch python3-skimage python3-pil
 )
 
 missing=()

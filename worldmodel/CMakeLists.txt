@@ -3,9 +3,14 @@ add_library(uniwm_worldmodel STATIC
   atomic_write.cpp
   backprop.cpp block.cpp
   bpe_tokenizer.cpp
+  chameleon_image_processor.cpp
+  chameleon_vqgan.cpp
+  checkpoint.cpp
+  conv2d.cpp
   dtype.cpp
   generation.cpp
   image_io.cpp
+  image_tokenizer.cpp
   json_file.cpp
   kv_cache.cpp
   layers.cpp
@@ -17,10 +22,12 @@ add_library(uniwm_worldmodel STATIC
   optimizer.cpp
   parameters.cpp
   patch_vq_tokenizer.cpp
+  pillow_resample.cpp
   prompt.cpp
   safetensors.cpp
   transformer.cpp
-  vocabulary.cpp)
+  vocabulary.cpp
+  vqgan_blocks.cpp)
 target_include_directories(uniwm_worldmodel PUBLIC ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}/generated)
-target_link_libraries(uniwm_worldmodel PUBLIC Eigen3::Eigen ${OpenCV_LIBS} nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX PRIVATE PkgConfig::PCRE2)
+target_link_libraries(uniwm_worldmodel PUBLIC Eigen3::Eigen ${OpenCV_LIBS} nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX PRIVATE DNNL::dnnl PkgConfig::PCRE2)
 target_include_directories(uniwm_worldmodel SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})

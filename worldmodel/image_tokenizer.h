@@ -32,8 +32,10 @@ class ImageTokenizer {
   virtual cv::Mat preprocess(const cv::Mat& image) const = 0;
 };
 
-// Opens a tokenizer file, choosing the implementation from its metadata.
-std::unique_ptr<ImageTokenizer> load_image_tokenizer(const std::filesystem::path& path);
+// Opens an image tokenizer: a Hugging Face Chameleon/Anole folder (recognised by its
+// config.json) gives the VQGAN, a .safetensors file the implementation its metadata names.
+// image_size > 0 sets the VQGAN's processor size (the patch codebook's size is fixed).
+std::unique_ptr<ImageTokenizer> load_image_tokenizer(const std::filesystem::path& path, int image_size = 0);
 
 // Reads an image file as 8-bit BGR; throws naming the file if it is unreadable or is not
 // 3-channel 8-bit.

@@ -1,12 +1,11 @@
 #include "worldmodel/model.h"
 
 #include <cmath>
-#include <fstream>
-#include <map>
-#include <memory>
+#include <algorithm>
 #include <nlohmann/json.hpp>
 #include <random>
 
+#include "worldmodel/checkpoint.h"
 #include "worldmodel/error.h"
 #include "worldmodel/json_file.h"
 #include "worldmodel/safetensors.h"
@@ -66,57 +65,12 @@ Model Model::random(const ModelConfig& config, std::uint64_t seed, float std, fl
   return m;
 }
 
-namespace {
-
-// Tensor name -> the file that holds it, for a single file or a sharded index.
-std::map<std::string, fs::path> weight_files(const fs::path& dir) {
-  std::map<std::string, fs::path> where;
-  const fs::path single = dir / "model.safetensors";
-  const fs::path index = dir / "model.safetensors.index.json";
-  if (fs::exists(index)) {
-    const nlohmann::json j = read_json_file(index, "checkpoint index");
-    try {
-      for (auto it = j.at("weight_map").begin(); it != j.at("weight_map").end(); ++it)
-        where[it.key()] = dir / it.value().get<std::string>();
-    } catch (const nlohmann::json::exception& e) {
-      throw Error(index.string() + ": invalid index: " + e.what());
-    }
-  } else if (fs::exists(single)) {
-    // Names are resolved on load; an empty map means "everything is in the single file".
-  } else {
-    throw Error(dir.string() + ": no model.safetensors or model.safetensors.index.json");
-  }
-  return where;
-}
-
-}  // namespace
-
 Model Model::load(const fs::path& dir) {
   Model m(ModelConfig::load(dir / "config.json"));
-  const auto index = weight_files(dir);
-  std::map<fs::path, std::unique_ptr<SafetensorsFile>> open;
-  auto file_for = [&](const std::string& name) -> const SafetensorsFile& {
-    fs::path p = dir / "model.safetensors";
-    if (!index.empty()) {
-      auto it = index.find(name);
-      if (it == index.end()) throw Error(dir.string() + ": tensor '" + name + "' is missing from the index");
-      p = it->second;
-    }
-    auto& f = open[p];
-    if (!f) f = std::make_unique<SafetensorsFile>(p);
-    return *f;
-  };
+  const Checkpoint checkpoint(dir);
   for (const auto& t : m.weights_.tensors()) {
-    const SafetensorsFile& file = file_for(t.name);
-    if (!file.contains(t.name)) throw Error(file.path().string() + ": tensor '" + t.name + "' is missing");
-    file.expect_shape(t.name, t.shape);
-    const auto values = file.read_f32(t.name);
-    auto dst = m.weights_.tensor(t.name);
-    for (std::size_t i = 0; i < values.size(); ++i) {
-      if (!std::isfinite(values[i]))
-        throw Error(file.path().string() + ": tensor '" + t.name + "' holds a non-finite value at element " + std::to_string(i));
-      dst[i] = values[i];
-    }
+    const auto values = checkpoint.read_f32(t.name, t.shape);
+    std::copy(values.begin(), values.end(), m.weights_.tensor(t.name).begin());
   }
   return m;
 }

@@ -157,16 +157,4 @@ PatchVqTokenizer PatchVqTokenizer::load(const std::filesystem::path& path) {
   }
 }
 
-std::unique_ptr<ImageTokenizer> load_image_tokenizer(const std::filesystem::path& path) {
-  std::string kind;
-  {
-    SafetensorsFile file(path);
-    auto it = file.metadata().find("uniwm.tokenizer");
-    if (it == file.metadata().end()) throw Error(path.string() + ": metadata field 'uniwm.tokenizer' is missing (not an image tokenizer?)");
-    kind = it->second;
-  }
-  if (kind == PatchVqTokenizer::kKind) return std::make_unique<PatchVqTokenizer>(PatchVqTokenizer::load(path));
-  throw Error(path.string() + ": unknown image tokenizer kind '" + kind + "'");
-}
-
 }  // namespace uniwm::worldmodel

@@ -1,0 +1,92 @@
+#include "worldmodel/checkpoint.h"
+
+#include <cmath>
+#include <nlohmann/json.hpp>
+
+#include "worldmodel/error.h"
+#include "worldmodel/json_file.h"
+
+namespace uniwm::worldmodel {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+// Shard file name -> the tensor names the index puts in it.
+std::map<std::string, std::vector<std::string>> read_index(const fs::path& index) {
+  const nlohmann::json j = read_json_file(index, "checkpoint index");
+  if (!j.is_object() || !j.contains("weight_map") || !j.at("weight_map").is_object())
+    throw Error(index.string() + ": field 'weight_map' is missing or not an object");
+  std::map<std::string, std::vector<std::string>> shards;
+  for (auto it = j.at("weight_map").begin(); it != j.at("weight_map").end(); ++it) {
+    if (!it.value().is_string())
+      throw Error(index.string() + ": weight_map entry '" + it.key() + "' is not a file name");
+    const std::string shard = it.value().get<std::string>();
+    if (shard.empty() || fs::path(shard).has_parent_path() || shard == "..")
+      throw Error(index.string() + ": weight_map entry '" + it.key() + "' names '" + shard +
+                  "', not a file in the folder");
+    shards[shard].push_back(it.key());
+  }
+  if (shards.empty()) throw Error(index.string() + ": weight_map is empty");
+  return shards;
+}
+
+}  // namespace
+
+Checkpoint::Checkpoint(const fs::path& dir) : dir_(dir) {
+  const fs::path index = dir / "model.safetensors.index.json";
+  const fs::path single = dir / "model.safetensors";
+  if (fs::exists(index)) {
+    sharded_ = true;
+    const auto shards = read_index(index);
+    for (const auto& [shard, names] : shards) {
+      const fs::path path = dir / shard;
+      if (!fs::exists(path))
+        throw Error(path.string() + ": shard missing (model.safetensors.index.json puts '" + names.front() + "' in it)");
+      files_.push_back(std::make_unique<SafetensorsFile>(path));
+      for (const auto& name : names) {
+        if (!files_.back()->contains(name))
+          throw Error(path.string() + ": tensor '" + name + "' is absent, but model.safetensors.index.json puts it here");
+        where_[name] = files_.back().get();
+      }
+    }
+  } else if (fs::exists(single)) {
+    files_.push_back(std::make_unique<SafetensorsFile>(single));
+    for (const auto& t : files_.back()->tensors()) where_[t.name] = files_.back().get();
+  } else {
+    throw Error(dir.string() + ": no model.safetensors or model.safetensors.index.json");
+  }
+}
+
+std::vector<std::string> Checkpoint::names() const {
+  std::vector<std::string> out;
+  out.reserve(where_.size());
+  for (const auto& [name, file] : where_) out.push_back(name);
+  return out;
+}
+
+const SafetensorsFile& Checkpoint::file_of(const std::string& name) const {
+  auto it = where_.find(name);
+  if (it == where_.end())
+    throw Error(dir_.string() + ": tensor '" + name + "' is missing" + (sharded_ ? " from the index" : ""));
+  return *it->second;
+}
+
+void Checkpoint::expect_shape(const std::string& name, const std::vector<std::int64_t>& shape) const {
+  file_of(name).expect_shape(name, shape);
+}
+
+std::vector<float> Checkpoint::read_f32(const std::string& name, const std::vector<std::int64_t>& shape) const {
+  const SafetensorsFile& file = file_of(name);
+  file.expect_shape(name, shape);
+  if (!is_floating(file.tensor(name).dtype))
+    throw Error(file.path().string() + ": tensor '" + name + "' has dtype " +
+                std::string(dtype_name(file.tensor(name).dtype)) + ", a floating type is needed");
+  std::vector<float> values = file.read_f32(name);
+  for (std::size_t i = 0; i < values.size(); ++i)
+    if (!std::isfinite(values[i]))
+      throw Error(file.path().string() + ": tensor '" + name + "' holds a non-finite value at element " + std::to_string(i));
+  return values;
+}
+
+}  // namespace uniwm::worldmodel

@@ -1,0 +1,41 @@
+#pragma once
+// The weights of a model folder as Hugging Face writes them: one model.safetensors, or shards
+// named by model.safetensors.index.json. Every shard is opened (memory-mapped) and every name
+// the index gives is checked against its shard up front, so a missing shard or tensor is
+// reported before any long work, naming the file and the tensor.
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "worldmodel/safetensors.h"
+
+namespace uniwm::worldmodel {
+
+class Checkpoint {
+ public:
+  explicit Checkpoint(const std::filesystem::path& dir);
+
+  const std::filesystem::path& dir() const { return dir_; }
+  bool sharded() const { return sharded_; }
+  bool contains(const std::string& name) const { return where_.count(name) != 0; }
+  // Every tensor name, sorted.
+  std::vector<std::string> names() const;
+  // The file that holds a tensor; throws naming the folder and the tensor when it is absent.
+  const SafetensorsFile& file_of(const std::string& name) const;
+  const TensorInfo& tensor(const std::string& name) const { return file_of(name).tensor(name); }
+  // A tensor of the given shape as F32 (BF16/F16 widened), checked finite; errors name the
+  // file and the tensor.
+  std::vector<float> read_f32(const std::string& name, const std::vector<std::int64_t>& shape) const;
+  // Throws naming the file and tensor unless the tensor has this shape.
+  void expect_shape(const std::string& name, const std::vector<std::int64_t>& shape) const;
+
+ private:
+  std::filesystem::path dir_;
+  bool sharded_ = false;
+  std::vector<std::unique_ptr<SafetensorsFile>> files_;
+  std::map<std::string, const SafetensorsFile*> where_;
+};
+
+}  // namespace uniwm::worldmodel
