@@ -2,6 +2,7 @@ add_library(uniwm_worldmodel STATIC
   action_tokenizer.cpp
   atomic_write.cpp
   backprop.cpp block.cpp
+  buffer_pool.cpp
   bpe_tokenizer.cpp
   chameleon_image_processor.cpp
   chameleon_vqgan.cpp
@@ -25,6 +26,7 @@ add_library(uniwm_worldmodel STATIC
   pillow_resample.cpp
   prompt.cpp
   safetensors.cpp
+  tensor_source.cpp
   transformer.cpp
   vocabulary.cpp
   vqgan_blocks.cpp)

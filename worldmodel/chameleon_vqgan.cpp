@@ -108,7 +108,7 @@ FeatureMap run_level(const std::vector<ResnetBlock>& blocks, const std::vector<A
 
 }  // namespace
 
-ChameleonVqgan::ChameleonVqgan(const VqganConfig& config, const Checkpoint& checkpoint, ChameleonImageProcessor processor)
+ChameleonVqgan::ChameleonVqgan(const VqganConfig& config, const TensorSource& weights, ChameleonImageProcessor processor)
     : config_(config), processor_(std::move(processor)), net_(std::make_unique<Network>()) {
   const int down = config_.downsampling();
   if (processor_.crop_height % down != 0 || processor_.crop_width % down != 0)
@@ -116,9 +116,9 @@ ChameleonVqgan::ChameleonVqgan(const VqganConfig& config, const Checkpoint& chec
                 std::to_string(processor_.crop_height) + " is not a multiple of the downsampling " + std::to_string(down));
   const auto& mult = config_.channel_multiplier;
   const int levels = static_cast<int>(mult.size()), base = config_.base_channels;
-  const VqganWeights enc(checkpoint, std::string(kPrefix) + "encoder.");
-  const VqganWeights dec(checkpoint, std::string(kPrefix) + "decoder.");
-  const VqganWeights top(checkpoint, kPrefix);
+  const VqganWeights enc(weights, std::string(kPrefix) + "encoder.");
+  const VqganWeights dec(weights, std::string(kPrefix) + "decoder.");
+  const VqganWeights top(weights, kPrefix);
   auto level_name = [](const char* kind, int i) { return std::string(kind) + "." + std::to_string(i); };
 
   // Encoder, as HF's ChameleonVQVAEEncoder.

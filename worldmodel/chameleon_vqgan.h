@@ -16,7 +16,7 @@
 
 namespace uniwm::worldmodel {
 
-class Checkpoint;
+class TensorSource;
 
 // Hugging Face's ChameleonVQVAEConfig fields that shape the network.
 struct VqganConfig {
@@ -45,8 +45,8 @@ class ChameleonVqgan final : public ImageTokenizer {
 
   // image_size 0: the folder's preprocessor crop size (512 for Anole; UniWM uses 448).
   static std::unique_ptr<ChameleonVqgan> load(const std::filesystem::path& dir, int image_size = 0);
-  // From an open checkpoint (the weights are copied; the checkpoint may close afterwards).
-  ChameleonVqgan(const VqganConfig& config, const Checkpoint& checkpoint, ChameleonImageProcessor processor);
+  // From an open checkpoint or random weights (the weights are copied; the source may go).
+  ChameleonVqgan(const VqganConfig& config, const TensorSource& weights, ChameleonImageProcessor processor);
   ~ChameleonVqgan() override;
 
   std::string kind() const override { return kKind; }

@@ -10,10 +10,11 @@
 #include <vector>
 
 #include "worldmodel/safetensors.h"
+#include "worldmodel/tensor_source.h"
 
 namespace uniwm::worldmodel {
 
-class Checkpoint {
+class Checkpoint final : public TensorSource {
  public:
   explicit Checkpoint(const std::filesystem::path& dir);
 
@@ -27,7 +28,7 @@ class Checkpoint {
   const TensorInfo& tensor(const std::string& name) const { return file_of(name).tensor(name); }
   // A tensor of the given shape as F32 (BF16/F16 widened), checked finite; errors name the
   // file and the tensor.
-  std::vector<float> read_f32(const std::string& name, const std::vector<std::int64_t>& shape) const;
+  std::vector<float> read_f32(const std::string& name, const std::vector<std::int64_t>& shape) const override;
   // Throws naming the file and tensor unless the tensor has this shape.
   void expect_shape(const std::string& name, const std::vector<std::int64_t>& shape) const;
 

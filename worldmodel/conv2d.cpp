@@ -1,5 +1,6 @@
 #include "worldmodel/conv2d.h"
 
+#include <atomic>
 #include <dnnl.hpp>
 
 #include "worldmodel/error.h"
@@ -10,6 +11,8 @@ namespace {
 
 using tag = dnnl::memory::format_tag;
 using dt = dnnl::memory::data_type;
+
+std::atomic<std::uint64_t> g_flops{0};
 
 const dnnl::engine& cpu_engine() {
   static const dnnl::engine engine(dnnl::engine::kind::cpu, 0);
@@ -104,7 +107,12 @@ void Conv2d::run(const FeatureMap& in, FeatureMap& out, bool accumulate) const {
                                   {DNNL_ARG_BIAS, plan.bias},
                                   {DNNL_ARG_DST, dst}});
   stream.wait();
+  g_flops.fetch_add(2ull * plan.out_height * plan.out_width * geometry_.out_channels * geometry_.in_channels *
+                        geometry_.kernel * geometry_.kernel,
+                    std::memory_order_relaxed);
 }
+
+std::uint64_t Conv2d::flops_executed() { return g_flops.load(); }
 
 FeatureMap Conv2d::forward(const FeatureMap& in) const {
   FeatureMap out;

@@ -2,6 +2,7 @@
 // A 2-D convolution with bias over channels-last feature maps, computed by oneDNN. The weights
 // are reordered once per input size into the layout oneDNN picks for this machine, and the
 // primitive is kept, so repeated images of one size pay only for the arithmetic.
+#include <cstdint>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -40,6 +41,8 @@ class Conv2d {
   const ConvGeometry& geometry() const { return geometry_; }
   const std::string& name() const { return name_; }
   int output_size(int input_size, bool vertical) const;
+  // Multiply-adds x 2 of every convolution run so far, all instances (for benchmarks).
+  static std::uint64_t flops_executed();
 
  private:
   struct Plan;

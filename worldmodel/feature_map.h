@@ -1,8 +1,10 @@
 #pragma once
 // A single image's activations, channels last (height x width x channels, row-major): the
 // layout the convolution kernels read fastest and a 1x1 convolution sees as a plain matrix.
+// The buffer comes from a pool and is not zeroed: every producer writes all of it.
 #include <cstddef>
-#include <vector>
+
+#include "worldmodel/buffer_pool.h"
 
 namespace uniwm::worldmodel {
 
@@ -10,7 +12,7 @@ struct FeatureMap {
   int height = 0;
   int width = 0;
   int channels = 0;
-  std::vector<float> data;
+  PooledBuffer data;  // contents unspecified until written
 
   FeatureMap() = default;
   FeatureMap(int h, int w, int c) : height(h), width(w), channels(c), data(static_cast<std::size_t>(h) * w * c) {}

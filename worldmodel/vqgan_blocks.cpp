@@ -3,8 +3,8 @@
 #include <Eigen/Core>
 #include <cmath>
 
-#include "worldmodel/checkpoint.h"
 #include "worldmodel/error.h"
+#include "worldmodel/tensor_source.h"
 
 namespace uniwm::worldmodel {
 
@@ -109,7 +109,7 @@ FeatureMap upsample_nearest_2x(const FeatureMap& x) {
 }
 
 std::vector<float> VqganWeights::read(const std::string& name, const std::vector<std::int64_t>& shape) const {
-  return checkpoint_.read_f32(prefix_ + name, shape);
+  return source_.read_f32(prefix_ + name, shape);
 }
 
 Conv2d VqganWeights::conv(const std::string& name, ConvGeometry g) const {

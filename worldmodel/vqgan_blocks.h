@@ -12,7 +12,7 @@
 
 namespace uniwm::worldmodel {
 
-class Checkpoint;
+class TensorSource;
 
 struct GroupNorm {
   std::string name;
@@ -38,10 +38,10 @@ struct AttentionBlock {
 
 FeatureMap upsample_nearest_2x(const FeatureMap& x);
 
-// Reads blocks from a checkpoint under a prefix such as "model.vqmodel.encoder.".
+// Reads blocks from a checkpoint (or random weights) under a prefix such as "model.vqmodel.encoder.".
 class VqganWeights {
  public:
-  VqganWeights(const Checkpoint& checkpoint, std::string prefix) : checkpoint_(checkpoint), prefix_(std::move(prefix)) {}
+  VqganWeights(const TensorSource& source, std::string prefix) : source_(source), prefix_(std::move(prefix)) {}
   Conv2d conv(const std::string& name, ConvGeometry geometry) const;
   GroupNorm group_norm(const std::string& name, int channels) const;
   ResnetBlock resnet_block(const std::string& name, int in_channels, int out_channels) const;
@@ -49,7 +49,7 @@ class VqganWeights {
   std::vector<float> read(const std::string& name, const std::vector<std::int64_t>& shape) const;
 
  private:
-  const Checkpoint& checkpoint_;
+  const TensorSource& source_;
   std::string prefix_;
 };
 
