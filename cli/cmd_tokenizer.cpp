@@ -7,6 +7,9 @@
 
 #include "cli/commands.h"
 #include "cli/io_util.h"
+#include "worldmodel/chameleon_image_processor.h"
+#include "worldmodel/chameleon_vocabulary_map.h"
+#include "worldmodel/chameleon_vqgan.h"
 #include "worldmodel/error.h"
 #include "worldmodel/patch_vq_tokenizer.h"
 
@@ -35,6 +38,24 @@ std::vector<fs::path> list_images(const std::vector<std::string>& roots) {
     out.insert(out.end(), found.begin(), found.end());
   }
   return out;
+}
+
+struct CodecOptions {
+  std::string tokenizer;
+  int image_size = 0;
+  bool ids = false;
+};
+
+void add_codec_options(CLI::App& cmd, CodecOptions& o) {
+  cmd.add_option("--tokenizer", o.tokenizer, "tokenizer .safetensors, or a Chameleon/Anole model folder")->required();
+  cmd.add_option("--image-size", o.image_size, "VQGAN processor size (default: the folder's preprocessor_config.json)");
+  cmd.add_flag("--ids", o.ids, "the model's vocabulary ids instead of VQ codes (a model folder's vocabulary_map)");
+}
+
+worldmodel::ChameleonVocabularyMap vocabulary_map_for(const CodecOptions& o, const worldmodel::ImageTokenizer& tok) {
+  if (!fs::is_directory(o.tokenizer))
+    throw UsageError("--ids needs a model folder with a vocabulary_map in its config.json; " + o.tokenizer + " is a file");
+  return worldmodel::ChameleonVocabularyMap::load(o.tokenizer, tok.codebook_size());
 }
 
 }  // namespace
@@ -70,29 +91,45 @@ void add_tokenizer_commands(CLI::App& app, Action& run) {
     });
   }
   {
-    auto* cmd = group->add_subcommand("encode", "Print the image's codes, comma-separated");
-    auto tok_path = std::make_shared<std::string>();
+    auto* cmd = group->add_subcommand("encode", "Print the image's codes (or, with --ids, their vocabulary ids), comma-separated");
+    auto o = std::make_shared<CodecOptions>();
     auto image = std::make_shared<std::string>();
-    cmd->add_option("--tokenizer", *tok_path, "tokenizer .safetensors")->required();
+    add_codec_options(*cmd, *o);
     cmd->add_option("image", *image, "image file")->required();
-    cmd->callback([&run, tok_path, image] {
-      run = [tok_path, image] {
-        const auto tok = worldmodel::load_image_tokenizer(*tok_path);
-        std::cout << join_ids(tok->encode(worldmodel::read_image(*image))) << "\n";
+    cmd->callback([&run, o, image] {
+      run = [o, image] {
+        const auto tok = worldmodel::load_image_tokenizer(o->tokenizer, o->image_size);
+        const bool vqgan = tok->kind() == worldmodel::ChameleonVqgan::kKind;
+        // The VQGAN takes what HF's processor takes (alpha, grey); the patch codebook colour only.
+        const cv::Mat img = vqgan ? worldmodel::read_image_any(*image) : worldmodel::read_image(*image);
+        auto codes = tok->encode(img);
+        if (o->ids) {
+          const auto map = vocabulary_map_for(*o, *tok);
+          for (int& c : codes) c = map.image_id(c);
+        }
+        std::cout << join_ids(codes) << "\n";
       };
     });
   }
   {
-    auto* cmd = group->add_subcommand("decode", "Read codes from stdin and write the image");
-    auto tok_path = std::make_shared<std::string>();
+    auto* cmd = group->add_subcommand("decode", "Read codes (or, with --ids, vocabulary ids) from stdin and write the image");
+    auto o = std::make_shared<CodecOptions>();
     auto out = std::make_shared<std::string>();
-    cmd->add_option("--tokenizer", *tok_path, "tokenizer .safetensors")->required();
+    add_codec_options(*cmd, *o);
     cmd->add_option("--out", *out, "output image (.png)")->required();
-    cmd->callback([&run, tok_path, out] {
-      run = [tok_path, out] {
-        const auto tok = worldmodel::load_image_tokenizer(*tok_path);
-        const auto ids = parse_ids(read_all(std::cin), "stdin");
-        const cv::Mat image = tok->decode(ids);
+    cmd->callback([&run, o, out] {
+      run = [o, out] {
+        const auto tok = worldmodel::load_image_tokenizer(o->tokenizer, o->image_size);
+        auto codes = parse_ids(read_all(std::cin), "stdin");
+        if (o->ids) {
+          const auto map = vocabulary_map_for(*o, *tok);
+          for (std::size_t i = 0; i < codes.size(); ++i) {
+            if (!map.is_image_id(codes[i]))
+              throw Error("stdin: id " + std::to_string(codes[i]) + " at position " + std::to_string(i) + " is not an image token");
+            codes[i] = map.image_code(codes[i]);
+          }
+        }
+        const cv::Mat image = tok->decode(codes);
         if (!cv::imwrite(*out, image)) throw Error(*out + ": cannot write image");
       };
     });
@@ -101,7 +138,7 @@ void add_tokenizer_commands(CLI::App& app, Action& run) {
     auto* cmd = group->add_subcommand("eval", "Reconstruction PSNR of the tokenizer on images (JSON)");
     auto tok_path = std::make_shared<std::string>();
     auto images = std::make_shared<std::vector<std::string>>();
-    cmd->add_option("--tokenizer", *tok_path, "tokenizer .safetensors")->required();
+    cmd->add_option("--tokenizer", *tok_path, "tokenizer .safetensors, or a Chameleon/Anole model folder")->required();
     cmd->add_option("--images", *images, "image files or folders")->required();
     cmd->callback([&run, tok_path, images] {
       run = [tok_path, images] {

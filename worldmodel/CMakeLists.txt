@@ -5,6 +5,7 @@ add_library(uniwm_worldmodel STATIC
   buffer_pool.cpp
   bpe_tokenizer.cpp
   chameleon_image_processor.cpp
+  chameleon_vocabulary_map.cpp
   chameleon_vqgan.cpp
   checkpoint.cpp
   conv2d.cpp

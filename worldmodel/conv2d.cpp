@@ -2,6 +2,7 @@
 
 #include <atomic>
 #include <dnnl.hpp>
+#include <omp.h>
 
 #include "worldmodel/error.h"
 
@@ -57,7 +58,7 @@ int Conv2d::output_size(int input_size, bool vertical) const {
 
 const Conv2d::Plan& Conv2d::plan_for(int height, int width, bool accumulate) const {
   std::lock_guard<std::mutex> lock(*mutex_);
-  auto& slot = plans_[{height, width, accumulate}];
+  auto& slot = plans_[{height, width, accumulate, omp_get_max_threads()}];
   if (slot) return *slot;
   const ConvGeometry& g = geometry_;
   auto plan = std::make_unique<Plan>();

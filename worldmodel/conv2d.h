@@ -46,6 +46,7 @@ class Conv2d {
 
  private:
   struct Plan;
+  // oneDNN fixes a primitive's work split at creation, so plans are per thread count too.
   const Plan& plan_for(int height, int width, bool accumulate) const;
   void run(const FeatureMap& in, FeatureMap& out, bool accumulate) const;
 
@@ -54,7 +55,7 @@ class Conv2d {
   std::vector<float> weight_;
   std::vector<float> bias_;
   mutable std::unique_ptr<std::mutex> mutex_;
-  mutable std::map<std::tuple<int, int, bool>, std::unique_ptr<Plan>> plans_;
+  mutable std::map<std::tuple<int, int, bool, int>, std::unique_ptr<Plan>> plans_;  // h, w, sum, threads
 };
 
 }  // namespace uniwm::worldmodel

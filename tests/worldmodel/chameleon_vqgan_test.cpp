@@ -5,8 +5,10 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "tests/test_util.h"
+#include "worldmodel/chameleon_vocabulary_map.h"
 #include "worldmodel/chameleon_vqgan.h"
 #include "worldmodel/checkpoint.h"
 #include "worldmodel/error.h"
@@ -172,6 +174,65 @@ TEST_F(ChameleonVqganTest, IsWhatLoadImageTokenizerOpensForAFolder) {
   EXPECT_EQ(tok->preprocess(image).size(), cv::Size(32, 32));
   EXPECT_THROW_WITH(tok->decode(std::vector<int>(63, 0)), Error, "needs 64");
   EXPECT_THROW_WITH(tok->decode(std::vector<int>(64, 96)), Error, "code 96 at position 0");
+}
+
+// `uniwm tokenizer encode/decode` on a folder: codes, and with --ids the ids the reference
+// reads from vocabulary_map (shuffled in the test folder, so no offset can pass).
+TEST_F(ChameleonVqganTest, CliEncodesAndDecodesCodesAndVocabularyIds) {
+  test::TempDir dir;
+  const cv::Mat image(60, 90, CV_8UC3, cv::Scalar(40, 160, 90));
+  cv::rectangle(image, {10, 10, 30, 20}, cv::Scalar(250, 20, 20), -1);
+  const fs::path png = dir / "in.png";
+  cv::imwrite(png.string(), image);
+  const std::string cli = std::string(UNIWM_CLI) + " tokenizer ";
+  const std::string tok = " --tokenizer " + model().string();
+  auto codes = test::run_command(cli + "encode" + tok + " " + png.string() + " 2>&1");
+  ASSERT_EQ(codes.exit_code, 0) << codes.out;
+  auto ids = test::run_command(cli + "encode" + tok + " " + png.string() + " --ids 2>&1");
+  ASSERT_EQ(ids.exit_code, 0) << ids.out;
+  const std::string code_list = codes.out.substr(0, codes.out.find_last_not_of("\n") + 1);
+  const auto expected = test::run_command(reference() + "ids " + model().string() + " " + code_list + " 2>&1");
+  ASSERT_EQ(expected.exit_code, 0) << expected.out;
+  EXPECT_EQ(ids.out, expected.out);
+  EXPECT_NE(ids.out, codes.out);
+
+  const fs::path from_codes = dir / "codes.png", from_ids = dir / "ids.png";
+  test::write_bytes(dir / "codes.txt", codes.out);
+  test::write_bytes(dir / "ids.txt", ids.out);
+  auto r = test::run_command(cli + "decode" + tok + " --out " + from_codes.string() + " < " + (dir / "codes.txt").string() + " 2>&1");
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  r = test::run_command(cli + "decode" + tok + " --ids --out " + from_ids.string() + " < " + (dir / "ids.txt").string() + " 2>&1");
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_EQ(test::read_bytes(from_codes), test::read_bytes(from_ids));
+  EXPECT_EQ(cv::imread(from_codes.string()).size(), cv::Size(64, 64));
+
+  // Bad input: an id that is no image token, an unreadable image, --ids on a tokenizer file.
+  test::write_bytes(dir / "bad.txt", "0," + ids.out);
+  r = test::run_command(cli + "decode" + tok + " --ids --out " + from_ids.string() + " < " + (dir / "bad.txt").string() + " 2>&1");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.out.find("id 0 at position 0 is not an image token"), std::string::npos) << r.out;
+  test::write_bytes(dir / "broken.png", "not a png");
+  r = test::run_command(cli + "encode" + tok + " " + (dir / "broken.png").string() + " 2>&1");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.out.find("broken.png: unreadable image"), std::string::npos) << r.out;
+}
+
+TEST(ChameleonVocabularyMap, ReadsImageIdsFromNamesAndRejectsBadMaps) {
+  const nlohmann::json good = {{"<s>", 0}, {"IMGIMGAZ", 7}, {"IMGIMGBZ", 5}, {"IMGIMGCZ", 6}, {"<eoss>", 8}};
+  const auto map = ChameleonVocabularyMap::from_json(good, "config.json", 3);
+  EXPECT_EQ(map.image_id(0), 7);
+  EXPECT_EQ(map.image_id(1), 5);
+  EXPECT_EQ(map.image_code(6), 2);
+  EXPECT_EQ(map.id_of("<eoss>"), 8);
+  EXPECT_FALSE(map.is_image_id(0));
+  EXPECT_THROW_WITH(map.image_code(0), Error, "config.json: id 0 is not an image token");
+  EXPECT_THROW_WITH(map.id_of("<racm3:break>"), Error, "no token '<racm3:break>'");
+  EXPECT_THROW_WITH(ChameleonVocabularyMap::from_json({{"<s>", 0}}, "config.json", 0), Error,
+                    "config.json: vocabulary_map has no image tokens");
+  EXPECT_THROW_WITH(ChameleonVocabularyMap::from_json({{"IMGIMGAZ", 1}, {"IMGIMGXZ", 2}}, "c", 0), Error, "'IMGIMGXZ'");
+  EXPECT_THROW_WITH(ChameleonVocabularyMap::from_json({{"IMGIMGAZ", 1}, {"IMGIMGCZ", 2}}, "c", 0), Error, "not 0..1");
+  EXPECT_THROW_WITH(ChameleonVocabularyMap::from_json(good, "c", 8192), Error, "3 image tokens, the VQGAN codebook 8192");
+  EXPECT_THROW_WITH(ChameleonVocabularyMap::from_json({{"IMGIMGAZ", 1}, {"IMGIMGBZ", 1}}, "c", 0), Error, "id 1 to two");
 }
 
 // RGBA is blended onto white as HF's blend_rgba does; grey is replicated.

@@ -7,6 +7,8 @@ usage:
   vqgan_reference.py make FOLDER SEED [--dtype BF16|F32] [--shards N]
       writes a small random Chameleon folder: config.json (vq_config), preprocessor_config.json,
       model-0000K-of-0000N.safetensors shards and model.safetensors.index.json
+  vqgan_reference.py ids FOLDER CODES(comma)
+      prints the vocabulary ids of VQ codes, as HF's ChameleonImageVocabularyMapping gives them
   vqgan_reference.py pillow CASES.json
       each case {"src", "dst", "width", "height", "filter"} (filter: Pillow's resample code)
   vqgan_reference.py run FOLDER SIZE CASES.json
@@ -136,8 +138,15 @@ def make(folder, seed, dtype="BF16", shards=2):
         write(os.path.join(folder, fname), out, {"format": "pt"})
     with open(os.path.join(folder, "model.safetensors.index.json"), "w") as f:
         json.dump({"metadata": {"total_size": 0}, "weight_map": weight_map}, f, indent=1)
+    # Anole's layout in small: specials, the image codes (here at shuffled ids, so that nothing
+    # may assume an offset), then the image markers.
+    codes = vq["num_embeddings"]
+    vocab = {"<s>": 0, "<pad>": 1, "</s>": 2, "<unk>": 3}
+    for code, vid in enumerate(4 + rng.permutation(codes)):
+        vocab["IMGIMG" + "".join(chr(ord("A") + int(d)) for d in str(code)) + "Z"] = int(vid)
+    vocab.update({"<eoss>": codes + 4, "<racm3:break>": codes + 5, "<reserved08706>": codes + 6, "<image>": codes + 7})
     with open(os.path.join(folder, "config.json"), "w") as f:
-        json.dump({"model_type": "chameleon", "vq_config": vq}, f, indent=1)
+        json.dump({"model_type": "chameleon", "vq_config": vq, "vocabulary_map": vocab}, f, indent=1)
     with open(os.path.join(folder, "preprocessor_config.json"), "w") as f:
         json.dump({"crop_size": {"height": 64, "width": 64}, "do_center_crop": True, "do_convert_rgb": True,
                    "do_normalize": True, "do_rescale": True, "do_resize": True, "image_mean": [1.0, 1.0, 1.0],
@@ -257,6 +266,13 @@ def main():
         dtype = args[args.index("--dtype") + 1] if "--dtype" in args else "BF16"
         shards = int(args[args.index("--shards") + 1]) if "--shards" in args else 2
         make(args[0], int(args[1]), dtype, shards)
+    elif cmd == "ids":
+        with open(os.path.join(sys.argv[2], "config.json")) as f:
+            vocab = json.load(f)["vocabulary_map"]
+        letters = {chr(ord("A") + i): str(i) for i in range(10)}
+        img2bpe = {int("".join(letters.get(c, c) for c in name[len("IMGIMG"):-1])): vid
+                   for name, vid in vocab.items() if name.startswith("IMGIMG")}
+        print(",".join(str(img2bpe[int(c)]) for c in sys.argv[3].split(",")))
     elif cmd == "pillow":
         with open(sys.argv[2]) as f:
             for c in json.load(f):
