@@ -93,8 +93,8 @@ void BM_Decode(benchmark::State& state) {
 
 }  // namespace
 
-BENCHMARK(BM_Encode)->Args({448, 1})->Args({448, 2})->Args({512, 1})->Args({512, 2})->Unit(benchmark::kMillisecond)->Iterations(3);
-BENCHMARK(BM_Decode)->Args({448, 1})->Args({448, 2})->Args({512, 1})->Args({512, 2})->Unit(benchmark::kMillisecond)->Iterations(3);
+BENCHMARK(BM_Encode)->Args({448, 1})->Args({448, 2})->Args({512, 1})->Args({512, 2})->Unit(benchmark::kMillisecond)->Iterations(3)->UseRealTime();
+BENCHMARK(BM_Decode)->Args({448, 1})->Args({448, 2})->Args({512, 1})->Args({512, 2})->Unit(benchmark::kMillisecond)->Iterations(3)->UseRealTime();
 
 int main(int argc, char** argv) {
   for (int t : {1, 2}) {

@@ -8,5 +8,5 @@ build="${1:-$root/build}"
 "$build/bench/vqgan_bench"
 # PyTorch's own OpenBLAS settings must not be slowed by this machine's safety overrides.
 for threads in 1 2; do
-  env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE /usr/bin/python3 "$root/bench/vqgan_torch_peer.py" "$threads" 448 512
+  env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE /usr/bin/python3 "$root/bench/vqgan_torch_peer.py" "$threads" 448
 done

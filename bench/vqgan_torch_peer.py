@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """PyTorch's CPU convolutions on the Chameleon VQGAN (full Anole vq_config, random float32
 weights), the speed peer of bench/vqgan_bench: encode (pixels -> codes) and decode (codes ->
-pixels) at 448 and 512 px, in NCHW and channels-last layouts, best of 3 after a warm-up.
+pixels) at the given sizes (448 by default), in NCHW and channels-last layouts, best of 2
+after a warm-up.
 
 usage: vqgan_torch_peer.py THREADS [SIZE...]
 """
@@ -19,7 +20,7 @@ FULL_VQ = {"embed_dim": 256, "num_embeddings": 8192, "latent_channels": 256, "ba
            "attn_resolutions": [], "attn_type": "vanilla", "resolution": 512, "double_latent": False}
 
 
-def best_of(fn, reps=3):
+def best_of(fn, reps=2):
     fn()
     times = []
     for _ in range(reps):
@@ -31,7 +32,7 @@ def best_of(fn, reps=3):
 
 def main():
     threads = int(sys.argv[1])
-    sizes = [int(s) for s in sys.argv[2:]] or [448, 512]
+    sizes = [int(s) for s in sys.argv[2:]] or [448]
     torch.set_num_threads(threads)
     torch.manual_seed(0)
     W = {n: torch.randn(s) / (max(1, int(torch.tensor(s[1:]).prod())) ** 0.5 if len(s) > 1 else 1.0)

@@ -20,6 +20,7 @@ void add_model_commands(CLI::App& app, Action& run) {
       std::string config, out, dtype = "F32";
       std::uint64_t seed = 0;
       float std = 0.02f, norm_jitter = 0.0f;
+      double shard_mb = 0;
     };
     auto o = std::make_shared<Opts>();
     cmd->add_option("--config", o->config, "Hugging Face style config.json")->required()->check(CLI::ExistingFile);
@@ -28,11 +29,13 @@ void add_model_commands(CLI::App& app, Action& run) {
     cmd->add_option("--init-std", o->std, "standard deviation of the weight matrices")->capture_default_str();
     cmd->add_option("--norm-jitter", o->norm_jitter, "random spread of norm weights and biases (0: ones, zeros)")->capture_default_str();
     cmd->add_option("--dtype", o->dtype, "stored dtype: F32, F16 or BF16")->capture_default_str();
+    cmd->add_option("--shard-mb", o->shard_mb, "write shards of about this many MB with model.safetensors.index.json (0: one file)")
+        ->check(CLI::NonNegativeNumber);
     cmd->callback([&run, o] {
       run = [o] {
         const auto dtype = worldmodel::parse_dtype(o->dtype);
         if (!dtype || !worldmodel::is_floating(*dtype)) throw UsageError("--dtype must be F32, F16 or BF16");
-        worldmodel::Model::random(worldmodel::ModelConfig::load(o->config), o->seed, o->std, o->norm_jitter).save(o->out, *dtype);
+        worldmodel::Model::random(worldmodel::ModelConfig::load(o->config), o->seed, o->std, o->norm_jitter).save(o->out, *dtype, static_cast<std::size_t>(o->shard_mb * 1e6));
       };
     });
   }
@@ -54,7 +57,8 @@ void add_model_commands(CLI::App& app, Action& run) {
         worldmodel::set_num_threads(o->threads);
         const auto ids = parse_ids(o->tokens, "--tokens");
         if (ids.empty()) throw UsageError("--tokens: no ids");
-        const auto model = worldmodel::Model::load(o->model);
+        // Inference reads the weights where they lie, in their stored dtype.
+        const auto model = worldmodel::Model::load(o->model, worldmodel::WeightStorage::Mapped);
         const worldmodel::Transformer tf(model);
         worldmodel::KvCache cache(model.config(), static_cast<int>(ids.size()));
         worldmodel::RowMatrix logits(static_cast<Eigen::Index>(ids.size()), model.config().vocab_size);

@@ -39,7 +39,7 @@ struct PassGradients {
 };
 
 // dx += dy W, dW += dy^T x when model gradients are kept.
-void linear_grad(const RowMatrix& dy, const RowMatrix& x, ConstMatrixMap w, MatrixMap* dw, RowMatrix& dx) {
+void linear_grad(const RowMatrix& dy, const RowMatrix& x, const WeightMatrix& w, MatrixMap* dw, RowMatrix& dx) {
   linear_backward(dy, x, w, &dx, dw);
 }
 

@@ -27,9 +27,9 @@ ModelTensors<Set, Matrix, Span>::ModelTensors(Set& w, int count)
   for (int l = 0; l < count; ++l) layers.emplace_back(w, l);
 }
 
-template struct LayerTensors<const ParameterSet, ConstMatrixMap, std::span<const float>>;
+template struct LayerTensors<const Model, WeightMatrix, std::span<const float>>;
 template struct LayerTensors<ParameterSet, MatrixMap, std::span<float>>;
-template struct ModelTensors<const ParameterSet, ConstMatrixMap, std::span<const float>>;
+template struct ModelTensors<const Model, WeightMatrix, std::span<const float>>;
 template struct ModelTensors<ParameterSet, MatrixMap, std::span<float>>;
 
 LoraWeights::LoraWeights(const LoraAdapters& lora, int count) : scale(lora.scale()), layers(static_cast<std::size_t>(count)) {
@@ -40,7 +40,7 @@ LoraWeights::LoraWeights(const LoraAdapters& lora, int count) : scale(lora.scale
                                                            lora.params().matrix(LoraAdapters::b_name(l, kProjectionNames[p]))});
 }
 
-void project_forward(const RowMatrix& x, ConstMatrixMap w, const LoraLayer::Factors* lora, float scale, RowMatrix& y, RowMatrix& ua) {
+void project_forward(const RowMatrix& x, const WeightMatrix& w, const LoraLayer::Factors* lora, float scale, RowMatrix& y, RowMatrix& ua) {
   linear_forward(x, w, y);
   if (!lora) return;
   ua.noalias() = x * lora->a.transpose();

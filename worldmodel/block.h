@@ -19,8 +19,8 @@ namespace uniwm::worldmodel {
 enum Projection { kQProj = 0, kKProj, kVProj, kOProj };
 inline constexpr const char* kProjectionNames[4] = {"self_attn.q_proj", "self_attn.k_proj", "self_attn.v_proj", "self_attn.o_proj"};
 
-// One layer's tensors of a parameter set with the model's layout: its weights (const) or,
-// for training, their gradients.
+// One layer's tensors: a model's weights (matrices in their stored dtype) or, for training,
+// the gradients in a parameter set of the model's layout.
 template <class Set, class Matrix, class Span>
 struct LayerTensors {
   LayerTensors(Set& set, int layer);
@@ -36,10 +36,10 @@ struct ModelTensors {
   Span final_norm;
   std::vector<LayerTensors<Set, Matrix, Span>> layers;
 };
-using LayerWeights = LayerTensors<const ParameterSet, ConstMatrixMap, std::span<const float>>;
+using LayerWeights = LayerTensors<const Model, WeightMatrix, std::span<const float>>;
 using LayerGradients = LayerTensors<ParameterSet, MatrixMap, std::span<float>>;
-struct ModelWeights : ModelTensors<const ParameterSet, ConstMatrixMap, std::span<const float>> {
-  explicit ModelWeights(const Model& model) : ModelTensors(model.weights(), model.config().num_hidden_layers) {}
+struct ModelWeights : ModelTensors<const Model, WeightMatrix, std::span<const float>> {
+  explicit ModelWeights(const Model& model) : ModelTensors(model, model.config().num_hidden_layers) {}
 };
 using ModelGradients = ModelTensors<ParameterSet, MatrixMap, std::span<float>>;
 
@@ -89,6 +89,6 @@ void block_forward(const ModelConfig& config, const LayerWeights& w, const LoraL
                    std::span<const int> positions, const BlockAttention& attend, RowMatrix& x, BlockActivations& a, bool keep);
 
 // y = x W^T (+ s (x A^T) B^T when adapted); ua keeps x A^T.
-void project_forward(const RowMatrix& x, ConstMatrixMap w, const LoraLayer::Factors* lora, float scale, RowMatrix& y, RowMatrix& ua);
+void project_forward(const RowMatrix& x, const WeightMatrix& w, const LoraLayer::Factors* lora, float scale, RowMatrix& y, RowMatrix& ua);
 
 }  // namespace uniwm::worldmodel

@@ -93,17 +93,42 @@ const std::string& byte_to_unicode(std::uint8_t byte) { return byte_map().text[b
 
 struct BpeTokenizer::Pattern {
   pcre2_code* code = nullptr;
-  Pattern() {
+  explicit Pattern(const std::string& regex = kGpt2Pattern, const std::string& where = "BPE: the GPT-2 split pattern") {
     int err = 0;
     PCRE2_SIZE offset = 0;
-    code = pcre2_compile(reinterpret_cast<PCRE2_SPTR>(kGpt2Pattern), PCRE2_ZERO_TERMINATED,
+    code = pcre2_compile(reinterpret_cast<PCRE2_SPTR>(regex.c_str()), regex.size(),
                          PCRE2_UTF | PCRE2_UCP | PCRE2_MATCH_INVALID_UTF, &err, &offset, nullptr);
-    if (code == nullptr) throw Error("BPE: cannot compile the GPT-2 split pattern");
+    if (code == nullptr) {
+      PCRE2_UCHAR message[256];
+      pcre2_get_error_message(err, message, sizeof message);
+      throw Error(where + ": cannot compile regex at offset " + std::to_string(offset) + ": " +
+                  reinterpret_cast<const char*>(message));
+    }
     pcre2_jit_compile(code, PCRE2_JIT_COMPLETE);
   }
   ~Pattern() { pcre2_code_free(code); }
   Pattern(const Pattern&) = delete;
   Pattern& operator=(const Pattern&) = delete;
+
+  // The matches of the pattern in text, as [begin, end) byte ranges (empty matches skipped).
+  std::vector<std::pair<std::size_t, std::size_t>> matches(std::string_view text) const {
+    std::vector<std::pair<std::size_t, std::size_t>> out;
+    pcre2_match_data* md = pcre2_match_data_create_from_pattern(code, nullptr);
+    PCRE2_SIZE start = 0;
+    while (start < text.size()) {
+      const int rc = pcre2_match(code, reinterpret_cast<PCRE2_SPTR>(text.data()), text.size(), start, 0, md, nullptr);
+      if (rc < 0) break;
+      const PCRE2_SIZE* ov = pcre2_get_ovector_pointer(md);
+      if (ov[1] == ov[0]) {
+        start = ov[0] + 1;
+        continue;
+      }
+      out.emplace_back(ov[0], ov[1]);
+      start = ov[1];
+    }
+    pcre2_match_data_free(md);
+    return out;
+  }
 
   // Splits text into pre-tokens. Bytes no match covers (invalid UTF-8) become pieces of their own.
   std::vector<std::string_view> split(std::string_view text) const {
@@ -218,14 +243,100 @@ void BpeTokenizer::encode_piece(std::string_view piece, std::vector<int>& out) c
   out.insert(out.end(), symbols.begin(), symbols.end());
 }
 
+// Hugging Face's Split: cuts `text` at the pattern's matches, treating each match as the
+// behaviour says.
+static void split_by(std::string_view text, const std::vector<std::pair<std::size_t, std::size_t>>& matches,
+                     int behavior, std::vector<std::string>& out) {
+  enum { kRemoved, kIsolated, kMergedWithPrevious, kMergedWithNext, kContiguous };
+  std::vector<std::pair<std::string_view, bool>> parts;  // (text, is a match)
+  std::size_t at = 0;
+  for (const auto& [b, e] : matches) {
+    if (b > at) parts.push_back({text.substr(at, b - at), false});
+    parts.push_back({text.substr(b, e - b), true});
+    at = e;
+  }
+  if (at < text.size()) parts.push_back({text.substr(at), false});
+  std::vector<std::string> local;
+  bool pending_merge = false;
+  for (std::size_t i = 0; i < parts.size(); ++i) {
+    const auto& [piece, is_match] = parts[i];
+    switch (behavior) {
+      case kRemoved:
+        if (!is_match) local.emplace_back(piece);
+        break;
+      case kIsolated:
+        local.emplace_back(piece);
+        break;
+      case kMergedWithPrevious:
+        if (is_match && !local.empty() && i > 0) local.back() += piece;
+        else local.emplace_back(piece);
+        break;
+      case kMergedWithNext:
+        if (pending_merge) local.back() += piece;
+        else local.emplace_back(piece);
+        pending_merge = is_match;
+        break;
+      case kContiguous:
+        if (is_match && i > 0 && parts[i - 1].second) local.back() += piece;
+        else local.emplace_back(piece);
+        break;
+    }
+  }
+  for (auto& piece : local) out.push_back(std::move(piece));
+}
+
+void BpeTokenizer::pre_tokenize(std::string_view text, std::vector<std::string>& pieces) const {
+  pieces.assign(1, std::string(text));
+  for (const auto& step : splits_) {
+    std::vector<std::string> next;
+    for (const auto& p : pieces) split_by(p, step.pattern->matches(p), static_cast<int>(step.behavior), next);
+    pieces = std::move(next);
+  }
+  // ByteLevel: a prefix space per piece when asked, then the GPT-2 pattern when use_regex.
+  std::vector<std::string> out;
+  for (auto& p : pieces) {
+    if (p.empty()) continue;
+    if (add_prefix_space_ && p.front() != ' ') p.insert(p.begin(), ' ');
+    if (!byte_level_regex_) {
+      out.push_back(std::move(p));
+      continue;
+    }
+    for (std::string_view piece : pattern_->split(p)) out.emplace_back(piece);
+  }
+  pieces = std::move(out);
+}
+
 void BpeTokenizer::encode_ordinary(std::string_view text, std::vector<int>& out) const {
   if (text.empty()) return;
-  std::string prefixed;
-  if (add_prefix_space_ && text.front() != ' ') {
-    prefixed = " " + std::string(text);
-    text = prefixed;
+  std::vector<std::string> pieces;
+  pre_tokenize(text, pieces);
+  for (const auto& piece : pieces) encode_piece(piece, out);
+}
+
+BpeTokenizer::SplitStep BpeTokenizer::parse_split(const json& step, const std::string& where) {
+  SplitStep s;
+  const json& pattern = step.at("pattern");
+  if (pattern.contains("Regex")) {
+    s.regex = pattern.at("Regex").get<std::string>();
+  } else if (pattern.contains("String")) {
+    // A literal: quoted for PCRE2.
+    s.regex = "\\Q" + pattern.at("String").get<std::string>() + "\\E";
+  } else {
+    throw Error(where + ": a Split pre-tokenizer's pattern must be {\"Regex\": ...} or {\"String\": ...}");
   }
-  for (std::string_view piece : pattern_->split(text)) encode_piece(piece, out);
+  if (step.value("invert", false)) throw Error(where + ": a Split pre-tokenizer with invert = true is not supported");
+  const std::string behavior = step.value("behavior", "Isolated");
+  static const std::map<std::string, SplitBehavior> kBehaviors = {
+      {"Removed", SplitBehavior::Removed},
+      {"Isolated", SplitBehavior::Isolated},
+      {"MergedWithPrevious", SplitBehavior::MergedWithPrevious},
+      {"MergedWithNext", SplitBehavior::MergedWithNext},
+      {"Contiguous", SplitBehavior::Contiguous}};
+  auto it = kBehaviors.find(behavior);
+  if (it == kBehaviors.end()) throw Error(where + ": Split behavior '" + behavior + "' is unknown");
+  s.behavior = it->second;
+  s.pattern = std::make_shared<const Pattern>(s.regex, where + ": Split pattern");
+  return s;
 }
 
 std::vector<int> BpeTokenizer::encode(std::string_view text) const {
@@ -396,13 +507,23 @@ json BpeTokenizer::to_json() const {
                      {"rstrip", false}, {"normalized", false}, {"special", t.special}});
   json merges = json::array();
   for (const auto& [a, b] : merge_list_) merges.push_back(a + " " + b);
-  const json byte_level = {{"type", "ByteLevel"}, {"add_prefix_space", add_prefix_space_}, {"trim_offsets", true}, {"use_regex", true}};
+  const json byte_level = {{"type", "ByteLevel"}, {"add_prefix_space", add_prefix_space_}, {"trim_offsets", true}, {"use_regex", byte_level_regex_}};
+  static const char* kBehaviorNames[] = {"Removed", "Isolated", "MergedWithPrevious", "MergedWithNext", "Contiguous"};
+  json pre_tokenizer = byte_level;
+  if (!splits_.empty()) {
+    json steps = json::array();
+    for (const auto& step : splits_)
+      steps.push_back({{"type", "Split"}, {"pattern", {{"Regex", step.regex}}},
+                       {"behavior", kBehaviorNames[static_cast<int>(step.behavior)]}, {"invert", false}});
+    steps.push_back(byte_level);
+    pre_tokenizer = {{"type", "Sequence"}, {"pretokenizers", steps}};
+  }
   return {{"version", "1.0"},
           {"truncation", nullptr},
           {"padding", nullptr},
           {"added_tokens", added},
           {"normalizer", nullptr},
-          {"pre_tokenizer", byte_level},
+          {"pre_tokenizer", pre_tokenizer},
           {"post_processor", nullptr},
           {"decoder", byte_level},
           {"model",
@@ -421,12 +542,23 @@ BpeTokenizer BpeTokenizer::from_json(const json& j, const std::string& where) {
     if (type != "BPE") throw Error(where + ": field 'model.type' is '" + type + "', only BPE is supported");
     if (model.contains("byte_fallback") && model["byte_fallback"].is_boolean() && model["byte_fallback"].get<bool>())
       throw Error(where + ": field 'model.byte_fallback' = true is not supported (byte-level BPE only)");
+    // ByteLevel, or a Sequence of Splits ending in ByteLevel (Chameleon's).
     const json& pre = j.value("pre_tokenizer", json());
-    if (!pre.is_object() || pre.value("type", "") != "ByteLevel")
-      throw Error(where + ": field 'pre_tokenizer' must be ByteLevel");
-    if (pre.contains("use_regex") && !pre["use_regex"].get<bool>())
-      throw Error(where + ": field 'pre_tokenizer.use_regex' = false is not supported");
-    tok.add_prefix_space_ = pre.value("add_prefix_space", false);
+    std::vector<json> steps;
+    if (pre.is_object() && pre.value("type", "") == "Sequence" && pre.contains("pretokenizers") && pre["pretokenizers"].is_array())
+      steps.assign(pre["pretokenizers"].begin(), pre["pretokenizers"].end());
+    else
+      steps.push_back(pre);
+    if (steps.empty() || !steps.back().is_object() || steps.back().value("type", "") != "ByteLevel")
+      throw Error(where + ": field 'pre_tokenizer' must be ByteLevel, or a Sequence of Split steps ending in ByteLevel");
+    for (std::size_t i = 0; i + 1 < steps.size(); ++i) {
+      if (!steps[i].is_object() || steps[i].value("type", "") != "Split")
+        throw Error(where + ": pre_tokenizer step " + std::to_string(i) + " is '" +
+                    (steps[i].is_object() ? steps[i].value("type", "") : std::string("?")) + "', only Split and ByteLevel are supported");
+      tok.splits_.push_back(parse_split(steps[i], where + ": pre_tokenizer step " + std::to_string(i)));
+    }
+    tok.byte_level_regex_ = steps.back().value("use_regex", true);
+    tok.add_prefix_space_ = steps.back().value("add_prefix_space", false);
     if (!j.value("normalizer", json()).is_null()) throw Error(where + ": field 'normalizer' must be null");
     tok.ignore_merges_ = model.contains("ignore_merges") && model["ignore_merges"].is_boolean() && model["ignore_merges"].get<bool>();
     if (!model.contains("vocab") || !model["vocab"].is_object()) throw Error(where + ": field 'model.vocab' is missing");

@@ -1,8 +1,9 @@
 #pragma once
 // Byte-level BPE text tokenizer in the GPT-2 / Hugging Face style: bytes are mapped to
 // printable characters, split by the GPT-2 pattern (PCRE2), and merged by rank. Reads and
-// writes the Hugging Face tokenizer.json (model type BPE, ByteLevel pre-tokenizer). No Debian
-// package provides a C++ tokenizer of this format, so it is written here.
+// writes the Hugging Face tokenizer.json (model type BPE; pre-tokenizer ByteLevel, or a
+// Sequence of regex Splits then ByteLevel as Chameleon's has). No Debian package provides a
+// C++ tokenizer of this format, so it is written here.
 #include <cstdint>
 #include <filesystem>
 #include <memory>
@@ -57,7 +58,19 @@ class BpeTokenizer {
   bool add_prefix_space_ = false;
   bool ignore_merges_ = false;
   struct Pattern;
-  std::shared_ptr<const Pattern> pattern_;
+  // HF Split pre-tokenizer behaviours (SplitDelimiterBehavior).
+  enum class SplitBehavior { Removed, Isolated, MergedWithPrevious, MergedWithNext, Contiguous };
+  struct SplitStep {
+    std::string regex;
+    SplitBehavior behavior = SplitBehavior::Isolated;
+    std::shared_ptr<const Pattern> pattern;
+  };
+  // The pre-tokenizer: these splits in order, then ByteLevel (GPT-2 pattern when byte_level_regex_).
+  std::vector<SplitStep> splits_;
+  bool byte_level_regex_ = true;
+  std::shared_ptr<const Pattern> pattern_;  // the GPT-2 pattern
+  void pre_tokenize(std::string_view text, std::vector<std::string>& pieces) const;
+  static SplitStep parse_split(const nlohmann::json& step, const std::string& where);
 };
 
 // GPT-2's reversible byte -> printable character map (UTF-8 of the character).

@@ -33,6 +33,43 @@ std::map<std::string, std::vector<std::string>> read_index(const fs::path& index
 
 }  // namespace
 
+void write_checkpoint(const fs::path& dir, const std::vector<TensorToWrite>& tensors, DType dtype, std::size_t shard_bytes) {
+  fs::create_directories(dir);
+  std::vector<std::vector<const TensorToWrite*>> shards(1);
+  std::size_t bytes = 0;
+  for (const auto& t : tensors) {
+    const std::size_t size = t.values.size() * dtype_size(dtype);
+    if (shard_bytes > 0 && bytes > 0 && bytes + size > shard_bytes) {
+      shards.emplace_back();
+      bytes = 0;
+    }
+    shards.back().push_back(&t);
+    bytes += size;
+  }
+  auto write = [&](const std::vector<const TensorToWrite*>& part, const fs::path& path) {
+    SafetensorsWriter w;
+    w.set_metadata("format", "pt");
+    for (const auto* t : part) w.add_f32(t->name, t->shape, t->values, dtype);
+    w.write(path);
+  };
+  if (shards.size() == 1) {
+    write(shards[0], dir / "model.safetensors");
+    return;
+  }
+  nlohmann::json weight_map = nlohmann::json::object();
+  std::size_t total = 0;
+  for (std::size_t s = 0; s < shards.size(); ++s) {
+    char file[64];
+    std::snprintf(file, sizeof file, "model-%05zu-of-%05zu.safetensors", s + 1, shards.size());
+    write(shards[s], dir / file);
+    for (const auto* t : shards[s]) {
+      weight_map[t->name] = file;
+      total += t->values.size() * dtype_size(dtype);
+    }
+  }
+  write_json_file(dir / "model.safetensors.index.json", {{"metadata", {{"total_size", total}}}, {"weight_map", weight_map}});
+}
+
 Checkpoint::Checkpoint(const fs::path& dir) : dir_(dir) {
   const fs::path index = dir / "model.safetensors.index.json";
   const fs::path single = dir / "model.safetensors";

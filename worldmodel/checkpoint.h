@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <map>
 #include <memory>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -13,6 +14,19 @@
 #include "worldmodel/tensor_source.h"
 
 namespace uniwm::worldmodel {
+
+// One tensor to write: its values as F32, stored as the writer's dtype.
+struct TensorToWrite {
+  std::string name;
+  std::vector<std::int64_t> shape;
+  std::span<const float> values;
+};
+
+// Writes tensors as Hugging Face does: one model.safetensors, or (when they exceed
+// shard_bytes > 0) shards model-0000K-of-0000N.safetensors of about shard_bytes each and
+// model.safetensors.index.json. Each file is written atomically.
+void write_checkpoint(const std::filesystem::path& dir, const std::vector<TensorToWrite>& tensors, DType dtype,
+                      std::size_t shard_bytes = 0);
 
 class Checkpoint final : public TensorSource {
  public:

@@ -57,10 +57,13 @@ void convert_to_f32(DType dtype, std::span<const std::byte> raw, std::span<float
       }
       return;
     case DType::BF16:
+      // BF16 is the top half of an F32: widening is a shift (exact, NaN included), which the
+      // compiler vectorises.
       for (std::size_t i = 0; i < n; ++i) {
         std::uint16_t bits;
         std::memcpy(&bits, raw.data() + 2 * i, 2);
-        out[i] = static_cast<float>(Eigen::numext::bit_cast<Eigen::bfloat16>(bits));
+        const std::uint32_t wide = static_cast<std::uint32_t>(bits) << 16;
+        std::memcpy(&out[i], &wide, 4);
       }
       return;
     default:

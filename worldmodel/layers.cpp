@@ -6,10 +6,10 @@
 
 namespace uniwm::worldmodel {
 
-void linear_forward(const RowMatrix& x, ConstMatrixMap w, RowMatrix& y) { y.noalias() = x * w.transpose(); }
+void linear_forward(const RowMatrix& x, const WeightMatrix& w, RowMatrix& y) { w.multiply_transposed(x, y); }
 
-void linear_backward(const RowMatrix& dy, const RowMatrix& x, ConstMatrixMap w, RowMatrix* dx, MatrixMap* dw) {
-  if (dx) dx->noalias() += dy * w;
+void linear_backward(const RowMatrix& dy, const RowMatrix& x, const WeightMatrix& w, RowMatrix* dx, MatrixMap* dw) {
+  if (dx) w.add_product(dy, *dx);
   if (dw) dw->noalias() += dy.transpose() * x;
 }
 

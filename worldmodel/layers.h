@@ -6,15 +6,16 @@
 #include <vector>
 
 #include "worldmodel/parameters.h"
+#include "worldmodel/weight_matrix.h"
 
 namespace uniwm::worldmodel {
 
 using Vector = Eigen::VectorXf;
 
 // y = x W^T for a weight W [out, in].
-void linear_forward(const RowMatrix& x, ConstMatrixMap w, RowMatrix& y);
+void linear_forward(const RowMatrix& x, const WeightMatrix& w, RowMatrix& y);
 // dx += dy W (when dx is given), dW += dy^T x (when dw is given).
-void linear_backward(const RowMatrix& dy, const RowMatrix& x, ConstMatrixMap w, RowMatrix* dx, MatrixMap* dw);
+void linear_backward(const RowMatrix& dy, const RowMatrix& x, const WeightMatrix& w, RowMatrix* dx, MatrixMap* dw);
 
 // RMSNorm over each row: y = x / sqrt(mean(x^2) + eps) * w. rstd: one per row.
 void rmsnorm_forward(const RowMatrix& x, std::span<const float> w, float eps, RowMatrix& y, Vector& rstd);

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <algorithm>
+#include <cstring>
 #include <nlohmann/json.hpp>
 #include <random>
 
@@ -65,23 +66,103 @@ Model Model::random(const ModelConfig& config, std::uint64_t seed, float std, fl
   return m;
 }
 
-Model Model::load(const fs::path& dir) {
-  Model m(ModelConfig::load(dir / "config.json"));
-  const Checkpoint checkpoint(dir);
-  for (const auto& t : m.weights_.tensors()) {
-    const auto values = checkpoint.read_f32(t.name, t.shape);
-    std::copy(values.begin(), values.end(), m.weights_.tensor(t.name).begin());
+bool is_mapped_matrix(const std::string& name) {
+  auto ends = [&](const char* tail) {
+    const std::size_t n = std::strlen(tail);
+    return name.size() >= n && name.compare(name.size() - n, n, tail) == 0;
+  };
+  return ends("_proj.weight") || name == "model.embed_tokens.weight" || name == "lm_head.weight";
+}
+
+namespace {
+
+// A mapped tensor's elements are checked finite as stored (no widening), in parallel.
+void check_finite(const TensorInfo& t, const std::string& file) {
+  const std::size_t n = static_cast<std::size_t>(t.numel());
+  std::int64_t bad = -1;
+  const std::byte* p = t.data.data();
+#pragma omp parallel for schedule(static) reduction(max : bad)
+  for (std::int64_t i = 0; i < static_cast<std::int64_t>(n); ++i) {
+    bool finite = true;
+    if (t.dtype == DType::F32) {
+      std::uint32_t u;
+      std::memcpy(&u, p + 4 * i, 4);
+      finite = (u & 0x7f800000u) != 0x7f800000u;
+    } else {
+      std::uint16_t u;
+      std::memcpy(&u, p + 2 * i, 2);
+      finite = t.dtype == DType::BF16 ? (u & 0x7f80u) != 0x7f80u : (u & 0x7c00u) != 0x7c00u;
+    }
+    if (!finite && bad < 0) bad = i;
   }
+  if (bad >= 0) throw Error(file + ": tensor '" + t.name + "' holds a non-finite value at element " + std::to_string(bad));
+}
+
+}  // namespace
+
+Model Model::load(const fs::path& dir, WeightStorage storage) {
+  const ModelConfig config = ModelConfig::load(dir / "config.json");
+  auto checkpoint = std::make_shared<const Checkpoint>(dir);
+  if (storage == WeightStorage::Owned) {
+    Model m(config);
+    for (const auto& t : m.weights_.tensors()) {
+      const auto values = checkpoint->read_f32(t.name, t.shape);
+      std::copy(values.begin(), values.end(), m.weights_.tensor(t.name).begin());
+    }
+    return m;
+  }
+  config.validate("model config");
+  ParameterSet all;
+  declare_model_tensors(config, all);
+  Model m(config, MappedTag{});
+  for (const auto& t : all.tensors())
+    if (!is_mapped_matrix(t.name)) m.weights_.declare(t.name, t.shape);
+  m.weights_.allocate();
+  for (const auto& t : all.tensors()) {
+    if (!is_mapped_matrix(t.name)) {
+      const auto values = checkpoint->read_f32(t.name, t.shape);
+      std::copy(values.begin(), values.end(), m.weights_.tensor(t.name).begin());
+      continue;
+    }
+    checkpoint->expect_shape(t.name, t.shape);
+    const TensorInfo& info = checkpoint->tensor(t.name);
+    if (!is_floating(info.dtype))
+      throw Error(checkpoint->file_of(t.name).path().string() + ": tensor '" + t.name + "' has dtype " +
+                  std::string(dtype_name(info.dtype)) + ", a floating type is needed");
+    check_finite(info, checkpoint->file_of(t.name).path().string());
+    m.mapped_.emplace(t.name, WeightMatrix(info.dtype, info.data.data(), t.shape[0], t.shape[1]));
+  }
+  m.checkpoint_ = std::move(checkpoint);
   return m;
 }
 
-void Model::save(const fs::path& dir, DType dtype) const {
+ParameterSet& Model::weights() {
+  if (checkpoint_) throw Error("model: the weights are mapped read-only from " + checkpoint_dir() + "; load it owned to train or save");
+  return weights_;
+}
+
+const ParameterSet& Model::weights() const {
+  if (checkpoint_) throw Error("model: the weights are mapped read-only from " + checkpoint_dir() + "; load it owned to train or save");
+  return weights_;
+}
+
+std::string Model::checkpoint_dir() const { return checkpoint_ ? checkpoint_->dir().string() : std::string(); }
+
+WeightMatrix Model::matrix(const std::string& name) const {
+  auto it = mapped_.find(name);
+  if (it != mapped_.end()) return it->second;
+  return weights_.matrix(name);
+}
+
+std::span<const float> Model::tensor(const std::string& name) const { return weights_.tensor(name); }
+
+void Model::save(const fs::path& dir, DType dtype, std::size_t shard_bytes) const {
+  weights();  // throws for a mapped model
   fs::create_directories(dir);
   config_.save(dir / "config.json");
-  SafetensorsWriter w;
-  w.set_metadata("format", "pt");
-  for (const auto& t : weights_.tensors()) w.add_f32(t.name, t.shape, weights_.tensor(t.name), dtype);
-  w.write(dir / "model.safetensors");
+  std::vector<TensorToWrite> tensors;
+  for (const auto& t : weights_.tensors()) tensors.push_back({t.name, t.shape, weights_.tensor(t.name)});
+  write_checkpoint(dir, tensors, dtype, shard_bytes);
 }
 
 }  // namespace uniwm::worldmodel

@@ -4,15 +4,27 @@
 // model.safetensors or a sharded index, the vocabulary JSON beside them).
 #include <cstdint>
 #include <filesystem>
+#include <map>
+#include <memory>
+#include <span>
 #include <string>
 
 #include "worldmodel/dtype.h"
 #include "worldmodel/model_config.h"
 #include "worldmodel/parameters.h"
+#include "worldmodel/weight_matrix.h"
 
 namespace uniwm::worldmodel {
 
 std::string layer_tensor(int layer, const std::string& suffix);  // "model.layers.3.<suffix>"
+
+class Checkpoint;
+
+// How a loaded model holds its weights. Owned: every tensor widened to F32 in one buffer
+// (trainable). Mapped: the projection, embedding and lm_head matrices stay in the
+// memory-mapped checkpoint in their stored dtype (read-only; a BF16 7B model takes 14 GB, not
+// 28), the small norm tensors are widened.
+enum class WeightStorage { Owned, Mapped };
 
 class Model {
  public:
@@ -21,19 +33,35 @@ class Model {
   // Deterministic random weights for a seed: matrices normal(0, std); norm weights
   // 1 + jitter * normal and biases jitter * normal (jitter 0: ones and zeros).
   static Model random(const ModelConfig& config, std::uint64_t seed, float std = 0.02f, float norm_jitter = 0.0f);
-  // Loads config.json and the weights (F32, F16 or BF16) from a model folder.
-  static Model load(const std::filesystem::path& dir);
-  // Writes config.json and model.safetensors (F32, or F16/BF16 when asked).
-  void save(const std::filesystem::path& dir, DType dtype = DType::F32) const;
+  // Loads config.json and the weights (F32, F16 or BF16; one file or shards) from a model
+  // folder. Every tensor's presence, shape, dtype and finiteness is checked before returning.
+  static Model load(const std::filesystem::path& dir, WeightStorage storage = WeightStorage::Owned);
+  // Writes config.json and model.safetensors (F32, or F16/BF16 when asked), or shards of about
+  // shard_bytes with an index when shard_bytes > 0 and the weights exceed it. Owned models only.
+  void save(const std::filesystem::path& dir, DType dtype = DType::F32, std::size_t shard_bytes = 0) const;
 
   const ModelConfig& config() const { return config_; }
-  ParameterSet& weights() { return weights_; }
-  const ParameterSet& weights() const { return weights_; }
+  WeightStorage storage() const { return checkpoint_ ? WeightStorage::Mapped : WeightStorage::Owned; }
+  // Every weight as F32, for training and saving; throws for a mapped model.
+  ParameterSet& weights();
+  const ParameterSet& weights() const;
+  // What the forward reads: a matrix in its stored dtype, a vector as F32.
+  WeightMatrix matrix(const std::string& name) const;
+  std::span<const float> tensor(const std::string& name) const;
 
  private:
+  struct MappedTag {};
+  Model(ModelConfig config, MappedTag) : config_(std::move(config)) {}
+  std::string checkpoint_dir() const;
+
   ModelConfig config_;
-  ParameterSet weights_;
+  ParameterSet weights_;  // Owned: every tensor; Mapped: the ones not in mapped_
+  std::shared_ptr<const Checkpoint> checkpoint_;
+  std::map<std::string, WeightMatrix> mapped_;
 };
+
+// True for the tensors a mapped model keeps in the checkpoint (the large matrices).
+bool is_mapped_matrix(const std::string& name);
 
 // Declares every tensor of a config under its Hugging Face name.
 void declare_model_tensors(const ModelConfig& config, ParameterSet& set);

@@ -2,11 +2,10 @@
 
 #include <cmath>
 #include <functional>
-#include <nlohmann/json.hpp>
 #include <random>
 
 #include "worldmodel/error.h"
-#include "worldmodel/json_file.h"
+#include "worldmodel/checkpoint.h"
 #include "worldmodel/safetensors.h"
 
 namespace uniwm::worldmodel {
@@ -55,40 +54,9 @@ std::vector<float> RandomTensors::read_f32(const std::string& name, const std::v
 }
 
 void RandomTensors::save_shards(const std::filesystem::path& dir, DType dtype, std::size_t shard_bytes) const {
-  std::filesystem::create_directories(dir);
-  std::vector<std::vector<std::string>> shards(1);
-  std::size_t bytes = 0;
-  for (const auto& [name, t] : tensors_) {
-    const std::size_t size = t.values.size() * dtype_size(dtype);
-    if (bytes > 0 && bytes + size > shard_bytes) {
-      shards.emplace_back();
-      bytes = 0;
-    }
-    shards.back().push_back(name);
-    bytes += size;
-  }
-  auto write = [&](const std::vector<std::string>& names, const std::filesystem::path& path) {
-    SafetensorsWriter w;
-    w.set_metadata("format", "pt");
-    for (const auto& n : names) w.add_f32(n, tensors_.at(n).shape, tensors_.at(n).values, dtype);
-    w.write(path);
-  };
-  if (shards.size() == 1) {
-    write(shards[0], dir / "model.safetensors");
-    return;
-  }
-  nlohmann::json weight_map = nlohmann::json::object();
-  std::size_t total = 0;
-  for (std::size_t s = 0; s < shards.size(); ++s) {
-    char file[64];
-    std::snprintf(file, sizeof file, "model-%05zu-of-%05zu.safetensors", s + 1, shards.size());
-    write(shards[s], dir / file);
-    for (const auto& n : shards[s]) {
-      weight_map[n] = file;
-      total += tensors_.at(n).values.size() * dtype_size(dtype);
-    }
-  }
-  write_json_file(dir / "model.safetensors.index.json", {{"metadata", {{"total_size", total}}}, {"weight_map", weight_map}});
+  std::vector<TensorToWrite> out;
+  for (const auto& [name, t] : tensors_) out.push_back({name, t.shape, t.values});
+  write_checkpoint(dir, out, dtype, shard_bytes);
 }
 
 }  // namespace uniwm::worldmodel

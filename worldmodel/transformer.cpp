@@ -24,7 +24,7 @@ RowMatrix Transformer::embed(std::span<const int> tokens, int first, const char*
       throw Error(std::string(who) + ": token id " + std::to_string(tokens[t]) + " at position " + std::to_string(first + t) +
                   " is outside the vocabulary of " + std::to_string(c.vocab_size));
   RowMatrix x(T, c.hidden_size);
-  for (int t = 0; t < T; ++t) x.row(t) = weights_.embed.row(tokens[t]);
+  for (int t = 0; t < T; ++t) weights_.embed.row_to(tokens[t], x.row(t).data());
   return x;
 }
 

@@ -191,3 +191,65 @@ TEST(Bpe, HuggingFaceTokenizersEncodeIdentically) {
 
 }  // namespace
 }  // namespace uniwm::worldmodel
+
+namespace uniwm::worldmodel {
+namespace {
+
+// Chameleon's pre-tokenizer: a Sequence of regex Splits (sentinels, image names, tabs and
+// runs of spaces, single digits, punctuation, the GPT-2 pattern) then ByteLevel, with its
+// markers and UniWM's bin tokens as added special tokens. Hugging Face's tokenizers encodes
+// our round-tripped file as we do, for ByteLevel with and without its own regex.
+TEST(Bpe, ChameleonStylePreTokenizerMatchesHuggingFace) {
+  const std::string modules = std::string(UNIWM_NODE_MODULES);
+  if (!std::filesystem::exists(modules + "/tokenizers"))
+    GTEST_SKIP() << "npm package 'tokenizers' not installed under " << modules;
+  test::TempDir dir;
+  const auto trained = BpeTokenizer::train(corpus(), 700, {"<s>"});
+  json j = trained.to_json();
+  int next_id = trained.vocab_size();  // added tokens follow the vocabulary, as HF numbers them
+  for (const char* t : {"<racm3:break>", "<eoss>", "<reserved08706>", "<image>", "<dx_pos_bin_05>", "<dyaw_neg_bin_120>"})
+    j["added_tokens"].push_back({{"id", next_id++}, {"content", t}, {"single_word", false}, {"lstrip", false},
+                                 {"rstrip", false}, {"normalized", false}, {"special", true}});
+  const std::vector<std::string> regexes = {
+      "<sentinel:[0-9]+>", "(IMGIMG)((A|B|C|D|E|F|G|H|I){1,4})Z", "([\\t\\n]|    |  )", "\\p{N}", "[\\p{P}!-/:-@\\[-`{-~]",
+      "'s|'t|'re|'ve|'m|'ll|'d| ?\\p{L}+| ?\\p{N}+| ?[^\\s\\p{L}\\p{N}]+|\\s+(?!\\S)"};
+  const std::vector<std::string> texts = {
+      "You are a navigation agent. Move by dx: <dx_pos_bin_05>, dy: 0.25, dyaw: <dyaw_neg_bin_120>",
+      "Images: start <racm3:break>IMGIMGBCZ IMGIMGAZ<eoss> goal<image>current.<reserved08706>",
+      "digits 2026-12-15 12345 and\ttabs\t\tand    four spaces  two", "<sentinel:12> sentinel, x:y;z!?", corpus().substr(0, 400),
+      "naïve café 日本語 ½ end\n\nnext", "don't won't I'll we've they're"};
+  std::ofstream(dir / "texts.json") << json(texts).dump();
+  for (const bool byte_level_regex : {false, true}) {
+    SCOPED_TRACE(byte_level_regex ? "ByteLevel use_regex" : "ByteLevel without regex");
+    json steps = json::array();
+    for (std::size_t i = 0; i + (byte_level_regex ? 1 : 0) < regexes.size(); ++i)
+      steps.push_back({{"type", "Split"}, {"pattern", {{"Regex", regexes[i]}}}, {"behavior", "Isolated"}, {"invert", false}});
+    steps.push_back({{"type", "ByteLevel"}, {"add_prefix_space", false}, {"trim_offsets", true}, {"use_regex", byte_level_regex}});
+    j["pre_tokenizer"] = {{"type", "Sequence"}, {"pretokenizers", steps}};
+    const auto tok = BpeTokenizer::from_json(j, "chameleon-style");
+    tok.save(dir / "tokenizer.json");  // what HF reads is what we wrote
+    const auto reloaded = BpeTokenizer::load(dir / "tokenizer.json");
+    const auto r = test::run_command("NODE_PATH=" + modules + " node " + std::string(UNIWM_SOURCE_DIR) +
+                                     "/tests/worldmodel/hf_tokenizers_encode.js " + (dir / "tokenizer.json").string() + " " +
+                                     (dir / "texts.json").string() + " 2>&1");
+    ASSERT_EQ(r.exit_code, 0) << r.out;
+    const auto theirs = json::parse(r.out);
+    ASSERT_EQ(theirs.size(), texts.size());
+    for (std::size_t i = 0; i < texts.size(); ++i) {
+      EXPECT_EQ(theirs[i].get<std::vector<int>>(), reloaded.encode(texts[i]))
+          << "text " << i << ": " << texts[i] << "\nours   " << json(reloaded.encode(texts[i])).dump() << "\ntheirs " << theirs[i].dump();
+      EXPECT_EQ(tok.encode(texts[i]), reloaded.encode(texts[i]));
+      EXPECT_EQ(reloaded.decode(reloaded.encode(texts[i])), texts[i]);
+    }
+  }
+  // Splits the pipeline cannot honour are refused by field.
+  j["pre_tokenizer"]["pretokenizers"][0]["invert"] = true;
+  EXPECT_THROW_WITH(BpeTokenizer::from_json(j, "t.json"), Error, "invert = true");
+  j["pre_tokenizer"]["pretokenizers"][0] = {{"type", "Split"}, {"pattern", {{"Regex", "(unclosed"}}}, {"behavior", "Isolated"}};
+  EXPECT_THROW_WITH(BpeTokenizer::from_json(j, "t.json"), Error, "pre_tokenizer step 0: Split pattern: cannot compile");
+  j["pre_tokenizer"]["pretokenizers"][0] = {{"type", "Digits"}};
+  EXPECT_THROW_WITH(BpeTokenizer::from_json(j, "t.json"), Error, "step 0 is 'Digits'");
+}
+
+}  // namespace
+}  // namespace uniwm::worldmodel

@@ -80,7 +80,13 @@ def main():
     model_dir, tokens, logits_path = sys.argv[1], [int(t) for t in sys.argv[2].split(",")], sys.argv[3]
     tol = float(sys.argv[4]) if len(sys.argv) > 4 else 1e-4
     cfg = json.load(open(f"{model_dir}/config.json"))
-    W = load_safetensors(f"{model_dir}/model.safetensors")
+    index = f"{model_dir}/model.safetensors.index.json"
+    if os.path.exists(index):
+        W = {}
+        for shard in sorted(set(json.load(open(index))["weight_map"].values())):
+            W.update(load_safetensors(f"{model_dir}/{shard}"))
+    else:
+        W = load_safetensors(f"{model_dir}/model.safetensors")
     ref = forward(cfg, W, tokens).numpy()
     ours = np.fromfile(logits_path, dtype="<f4").reshape(ref.shape)
     diff = float(np.abs(ours - ref).max())

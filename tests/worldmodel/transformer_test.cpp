@@ -60,17 +60,20 @@ TEST(Transformer, TheTrainingForwardGivesTheInferenceLogitsBitForBit) {
 }
 
 // The PyTorch reference (tests/worldmodel/chameleon_reference.py) agrees with `uniwm forward`,
-// full and incremental, for pre-norm and swin-norm blocks, MHA and GQA, F32 and BF16 storage.
+// full and incremental, for pre-norm and swin-norm blocks, MHA and GQA, F32 and BF16 storage,
+// one file and shards (uniwm forward maps the weights in their stored dtype).
 TEST(Transformer, MatchesTheIndependentPyTorchReference) {
   test::TempDir dir;
   std::string tokens;
   for (std::size_t i = 0; i < kTokens.size(); ++i) tokens += (i ? "," : "") + std::to_string(kTokens[i]);
   const std::string ref = std::string(UNIWM_PYTHON) + " " + UNIWM_SOURCE_DIR + "/tests/worldmodel/chameleon_reference.py ";
-  struct Case { bool swin; int kv; DType dtype; };
-  for (const Case& c : {Case{false, 4, DType::F32}, Case{false, 2, DType::F32}, Case{true, 2, DType::F32}, Case{false, 1, DType::BF16}}) {
+  struct Case { bool swin; int kv; DType dtype; std::size_t shard_bytes; };
+  for (const Case& c : {Case{false, 4, DType::F32, 0}, Case{false, 2, DType::F32, 0}, Case{true, 2, DType::F32, 0},
+                        Case{false, 1, DType::BF16, 0}, Case{false, 2, DType::BF16, 30000}}) {
     SCOPED_TRACE("swin " + std::to_string(c.swin) + " kv " + std::to_string(c.kv) + " " + std::string(dtype_name(c.dtype)));
     const auto model_dir = dir / "model";
-    Model::random(tiny(c.swin, c.kv), 5, 0.3f, 0.5f).save(model_dir, c.dtype);
+    std::filesystem::remove_all(model_dir);
+    Model::random(tiny(c.swin, c.kv), 5, 0.3f, 0.5f).save(model_dir, c.dtype, c.shard_bytes);
     for (const char* mode : {"", " --incremental"}) {
       const auto logits = (dir / "logits.f32").string();
       auto r = test::run_command(std::string(UNIWM_CLI) + " forward --model " + model_dir.string() + " --tokens " + tokens +
@@ -248,25 +251,59 @@ TEST(Transformer, BadInputNamesTheTensorOrPosition) {
   rewrite("missing", [&](SafetensorsWriter& w, const TensorInfo& t, const std::vector<float>& v) {
     if (t.name != victim) w.add_f32(t.name, t.shape, v);
   });
-  EXPECT_THROW_WITH(Model::load(dir / "missing"), Error, "'" + victim + "' is missing");
+  for (const auto storage : {WeightStorage::Owned, WeightStorage::Mapped})
+    EXPECT_THROW_WITH(Model::load(dir / "missing", storage), Error, "'" + victim + "' is missing");
   rewrite("shape", [&](SafetensorsWriter& w, const TensorInfo& t, const std::vector<float>& v) {
     w.add_f32(t.name, t.name == victim ? std::vector<std::int64_t>{1, static_cast<std::int64_t>(v.size())} : t.shape, v);
   });
-  EXPECT_THROW_WITH(Model::load(dir / "shape"), Error, "'" + victim + "' has shape [1, 16], expected [2, 8]");
+  for (const auto storage : {WeightStorage::Owned, WeightStorage::Mapped})
+    EXPECT_THROW_WITH(Model::load(dir / "shape", storage), Error, "'" + victim + "' has shape [1, 16], expected [2, 8]");
   rewrite("dtype", [&](SafetensorsWriter& w, const TensorInfo& t, const std::vector<float>& v) {
     if (t.name == victim) w.add_i32(t.name, t.shape, std::vector<std::int32_t>(v.size(), 0));
     else w.add_f32(t.name, t.shape, v);
   });
-  EXPECT_THROW_WITH(Model::load(dir / "dtype"), Error, "'" + victim + "' has dtype I32");
+  for (const auto storage : {WeightStorage::Owned, WeightStorage::Mapped})
+    EXPECT_THROW_WITH(Model::load(dir / "dtype", storage), Error, "'" + victim + "' has dtype I32");
+  rewrite("dtype_matrix", [&](SafetensorsWriter& w, const TensorInfo& t, const std::vector<float>& v) {
+    if (t.name == "model.layers.0.self_attn.q_proj.weight") w.add_i32(t.name, t.shape, std::vector<std::int32_t>(v.size(), 0));
+    else w.add_f32(t.name, t.shape, v);
+  });
+  for (const auto storage : {WeightStorage::Owned, WeightStorage::Mapped})
+    EXPECT_THROW_WITH(Model::load(dir / "dtype_matrix", storage), Error, "'model.layers.0.self_attn.q_proj.weight' has dtype I32");
   rewrite("nan", [&](SafetensorsWriter& w, const TensorInfo& t, std::vector<float> v) {
     if (t.name == "lm_head.weight") v[5] = std::nanf("");
     w.add_f32(t.name, t.shape, v);
   });
-  EXPECT_THROW_WITH(Model::load(dir / "nan"), Error, "'lm_head.weight' holds a non-finite value at element 5");
+  for (const auto storage : {WeightStorage::Owned, WeightStorage::Mapped})
+    EXPECT_THROW_WITH(Model::load(dir / "nan", storage), Error, "'lm_head.weight' holds a non-finite value at element 5");
   std::filesystem::create_directories(dir / "noweights");
   std::filesystem::copy_file(dir / "good" / "config.json", dir / "noweights" / "config.json");
-  EXPECT_THROW_WITH(Model::load(dir / "noweights"), Error, "no model.safetensors");
+  for (const auto storage : {WeightStorage::Owned, WeightStorage::Mapped})
+    EXPECT_THROW_WITH(Model::load(dir / "noweights", storage), Error, "no model.safetensors");
   EXPECT_NO_THROW(Model::load(dir / "good"));
+  EXPECT_NO_THROW(Model::load(dir / "good", WeightStorage::Mapped));
+}
+
+// A BF16 sharded folder used where it lies gives the logits of the same weights widened at
+// load, incremental as well, and refuses to be trained or saved.
+TEST(Transformer, MappedBf16ShardsGiveTheOwnedLogits) {
+  test::TempDir dir;
+  Model::random(tiny(false, 2), 21, 0.3f, 0.5f).save(dir / "bf16", DType::BF16, 20000);
+  ASSERT_TRUE(std::filesystem::exists(dir / "bf16" / "model.safetensors.index.json"));
+  const Model owned = Model::load(dir / "bf16");
+  const Model mapped = Model::load(dir / "bf16", WeightStorage::Mapped);
+  EXPECT_EQ(mapped.storage(), WeightStorage::Mapped);
+  EXPECT_EQ(mapped.matrix("lm_head.weight").dtype(), DType::BF16);
+  EXPECT_EQ(mapped.matrix("model.norm.weight").dtype(), DType::F32);
+  const RowMatrix a = full_logits(owned, kTokens), b = full_logits(mapped, kTokens);
+  EXPECT_LT((a - b).cwiseAbs().maxCoeff(), 1e-5);
+  const Transformer tf(mapped);
+  KvCache cache(mapped.config(), 64);
+  tf.forward(std::span(kTokens).first(4), cache);
+  const RowMatrix next = tf.forward(std::span(kTokens).subspan(4, 1), cache, nullptr, true);
+  EXPECT_LT((next - b.row(4)).cwiseAbs().maxCoeff(), 1e-5);
+  EXPECT_THROW_WITH(mapped.weights(), Error, "mapped read-only");
+  EXPECT_THROW_WITH(mapped.save(dir / "copy"), Error, "mapped read-only");
 }
 
 // A sharded checkpoint (model.safetensors.index.json + shards), as Hugging Face stores 7B models.
