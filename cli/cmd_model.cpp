@@ -1,4 +1,5 @@
-// uniwm model init: a model folder with deterministic random weights.
+// uniwm model init: a model folder (this project's, or a Hugging Face Anole folder) with
+// deterministic random weights.
 // uniwm forward: logits of a token sequence, full pass or token by token through the KV cache.
 #include <fstream>
 #include <iostream>
@@ -6,7 +7,9 @@
 
 #include "cli/commands.h"
 #include "cli/io_util.h"
+#include "worldmodel/anole_layout.h"
 #include "worldmodel/error.h"
+#include "worldmodel/json_file.h"
 #include "worldmodel/transformer.h"
 
 namespace uniwm::cli {
@@ -15,9 +18,10 @@ void add_model_commands(CLI::App& app, Action& run) {
   auto* group = app.add_subcommand("model", "Model folders: init");
   group->require_subcommand(1);
   {
-    auto* cmd = group->add_subcommand("init", "Write a model folder (config.json, model.safetensors) with random weights");
+    auto* cmd = group->add_subcommand("init", "Write a model folder with random weights: this project's layout, or a Hugging Face Anole folder");
     struct Opts {
-      std::string config, out, dtype = "F32";
+      std::string config, out, dtype, layout = "uniwm";
+      int image_size = 512;
       std::uint64_t seed = 0;
       float std = 0.02f, norm_jitter = 0.0f;
       double shard_mb = 0;
@@ -28,13 +32,29 @@ void add_model_commands(CLI::App& app, Action& run) {
     cmd->add_option("--seed", o->seed, "random seed")->capture_default_str();
     cmd->add_option("--init-std", o->std, "standard deviation of the weight matrices")->capture_default_str();
     cmd->add_option("--norm-jitter", o->norm_jitter, "random spread of norm weights and biases (0: ones, zeros)")->capture_default_str();
-    cmd->add_option("--dtype", o->dtype, "stored dtype: F32, F16 or BF16")->capture_default_str();
+    cmd->add_option("--dtype", o->dtype, "stored dtype: F32, F16 or BF16 (default: F32 for the uniwm layout, BF16 for anole)");
+    cmd->add_option("--layout", o->layout,
+                    "uniwm (config.json + model.safetensors) or anole (Hugging Face Chameleon/Anole folder: shards, index, "
+                    "vocabulary_map, tokenizer.json, VQGAN weights)")
+        ->check(CLI::IsMember({"uniwm", "anole"}))
+        ->capture_default_str();
+    cmd->add_option("--image-size", o->image_size, "anole layout: the image processor's size")->capture_default_str();
     cmd->add_option("--shard-mb", o->shard_mb, "write shards of about this many MB with model.safetensors.index.json (0: one file)")
         ->check(CLI::NonNegativeNumber);
     cmd->callback([&run, o] {
       run = [o] {
-        const auto dtype = worldmodel::parse_dtype(o->dtype);
+        const bool anole = o->layout == "anole";
+        const auto dtype = worldmodel::parse_dtype(o->dtype.empty() ? (anole ? "BF16" : "F32") : o->dtype);
         if (!dtype || !worldmodel::is_floating(*dtype)) throw UsageError("--dtype must be F32, F16 or BF16");
+        if (anole) {
+          worldmodel::AnoleLayoutOptions options;
+          options.dtype = *dtype;
+          options.seed = o->seed;
+          options.image_size = o->image_size;
+          if (o->shard_mb > 0) options.shard_bytes = static_cast<std::size_t>(o->shard_mb * 1e6);
+          worldmodel::write_anole_folder(o->out, worldmodel::read_json_file(o->config, "config"), options);
+          return;
+        }
         worldmodel::Model::random(worldmodel::ModelConfig::load(o->config), o->seed, o->std, o->norm_jitter).save(o->out, *dtype, static_cast<std::size_t>(o->shard_mb * 1e6));
       };
     });

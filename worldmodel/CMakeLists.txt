@@ -1,5 +1,6 @@
 add_library(uniwm_worldmodel STATIC
   action_tokenizer.cpp
+  anole_layout.cpp
   atomic_write.cpp
   backprop.cpp block.cpp
   buffer_pool.cpp

@@ -49,7 +49,7 @@ std::vector<float> RandomTensors::read_f32(const std::string& name, const std::v
     const float n = normal(rng);
     v = is_norm ? 1.0f + 0.1f * n : is_bias ? 0.05f * n : is_embedding ? n : n * scale;
   }
-  tensors_[name] = {shape, values};
+  if (keep_) tensors_[name] = {shape, values};
   return values;
 }
 

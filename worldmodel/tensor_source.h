@@ -23,7 +23,8 @@ class TensorSource {
 // n / sqrt(fan_in). Every tensor handed out is kept, so the set can be saved.
 class RandomTensors final : public TensorSource {
  public:
-  explicit RandomTensors(std::uint64_t seed) : seed_(seed) {}
+  // keep = false: nothing is kept (streaming writers generate each tensor once).
+  explicit RandomTensors(std::uint64_t seed, bool keep = true) : seed_(seed), keep_(keep) {}
   std::vector<float> read_f32(const std::string& name, const std::vector<std::int64_t>& shape) const override;
 
   struct Tensor {
@@ -37,6 +38,7 @@ class RandomTensors final : public TensorSource {
 
  private:
   std::uint64_t seed_;
+  bool keep_;
   mutable std::map<std::string, Tensor> tensors_;
 };
 

@@ -1,0 +1,31 @@
+#pragma once
+// Writes a Hugging Face Chameleon/Anole model folder with seeded random weights in exactly the
+// layout of leloy/Anole-7b-v0.1-hf: config.json (language-model fields, vq_config,
+// vocabulary_map), preprocessor_config.json, tokenizer.json (byte-level BPE with Chameleon's
+// Split pre-tokenizer), safetensors shards with model.safetensors.index.json, language model
+// and VQGAN (model.vqmodel.*) weights. For tests, and for users to try the pipeline without
+// downloading 14 GB. Tensors are generated and written one shard at a time, so a 7B-shaped
+// folder needs about one shard of memory, not the model's.
+#include <cstdint>
+#include <filesystem>
+#include <nlohmann/json_fwd.hpp>
+
+#include "worldmodel/dtype.h"
+
+namespace uniwm::worldmodel {
+
+struct AnoleLayoutOptions {
+  DType dtype = DType::BF16;
+  std::size_t shard_bytes = std::size_t{5} << 30;  // Anole's shards are about 5 GB
+  std::uint64_t seed = 0;
+  int image_size = 512;  // preprocessor_config.json's size and crop
+};
+
+// Vocabulary layout (as Anole's): <s> 0, <pad> 1, </s> 2, <unk> 3, the K image codes at 4..K+3,
+// <eoss> K+4, <racm3:break> K+5, reserved tokens, <reserved08706> at K+518 and <image> at K+519,
+// then the BPE text tokens, then reserved tokens up to vocab_size.
+// config: a Hugging Face style config.json object (language-model fields; vq_config optional,
+// Chameleon's when absent). Throws naming the field when vocab_size cannot hold the layout.
+void write_anole_folder(const std::filesystem::path& dir, const nlohmann::json& config, const AnoleLayoutOptions& options);
+
+}  // namespace uniwm::worldmodel
