@@ -4,12 +4,14 @@
 #include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
+#include <optional>
 
 #include "cli/commands.h"
 #include "cli/io_util.h"
 #include "worldmodel/anole_layout.h"
 #include "worldmodel/error.h"
 #include "worldmodel/json_file.h"
+#include "worldmodel/peft_adapter.h"
 #include "worldmodel/transformer.h"
 
 namespace uniwm::cli {
@@ -62,12 +64,14 @@ void add_model_commands(CLI::App& app, Action& run) {
   {
     auto* cmd = app.add_subcommand("forward", "Write float32 logits [T, vocab] (row-major) for a token sequence");
     struct Opts {
-      std::string model, tokens, out;
-      bool incremental = false;
+      std::string model, adapter, tokens, out;
+      bool incremental = false, merge = false;
       int threads = 1;
     };
     auto o = std::make_shared<Opts>();
     cmd->add_option("--model", o->model, "model folder")->required();
+    cmd->add_option("--adapter", o->adapter, "PEFT LoRA adapter folder (adapter_config.json, adapter_model.safetensors)");
+    cmd->add_flag("--merge", o->merge, "merge the adapter into F32 weights (default: the weights stay mapped, the adapter runs unmerged)");
     cmd->add_option("--tokens", o->tokens, "comma-separated token ids")->required();
     cmd->add_option("--out", o->out, "output .f32 file")->required();
     cmd->add_flag("--incremental", o->incremental, "one token at a time through the KV cache");
@@ -77,9 +81,16 @@ void add_model_commands(CLI::App& app, Action& run) {
         worldmodel::set_num_threads(o->threads);
         const auto ids = parse_ids(o->tokens, "--tokens");
         if (ids.empty()) throw UsageError("--tokens: no ids");
-        // Inference reads the weights where they lie, in their stored dtype.
-        const auto model = worldmodel::Model::load(o->model, worldmodel::WeightStorage::Mapped);
-        const worldmodel::Transformer tf(model);
+        if (o->merge && o->adapter.empty()) throw UsageError("--merge needs --adapter");
+        // Inference reads the weights where they lie, in their stored dtype, unless an adapter
+        // is to be merged into them.
+        auto model = worldmodel::Model::load(o->model, o->merge ? worldmodel::WeightStorage::Owned : worldmodel::WeightStorage::Mapped);
+        std::optional<worldmodel::PeftAdapter> adapter;
+        if (!o->adapter.empty()) {
+          adapter.emplace(worldmodel::PeftAdapter::load(o->adapter, model.config()));
+          adapter->apply_to(model, o->merge);
+        }
+        const worldmodel::Transformer tf = adapter && !o->merge ? worldmodel::Transformer(model, adapter->lora()) : worldmodel::Transformer(model);
         worldmodel::KvCache cache(model.config(), static_cast<int>(ids.size()));
         worldmodel::RowMatrix logits(static_cast<Eigen::Index>(ids.size()), model.config().vocab_size);
         if (o->incremental) {

@@ -24,6 +24,7 @@ add_library(uniwm_worldmodel STATIC
   model_config.cpp
   optimizer.cpp
   parameters.cpp
+  peft_adapter.cpp
   patch_vq_tokenizer.cpp
   pillow_resample.cpp
   prompt.cpp

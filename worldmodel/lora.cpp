@@ -11,8 +11,14 @@ namespace uniwm::worldmodel {
 
 LoraAdapters::LoraAdapters(const ModelConfig& model, LoraConfig config) : config_(config), layers_(model.num_hidden_layers) {
   if (config_.rank <= 0) throw Error("LoRA rank must be positive");
-  targets_ = {"self_attn.q_proj", "self_attn.k_proj", "self_attn.v_proj"};
-  if (config_.adapt_o_proj) targets_.push_back("self_attn.o_proj");
+  targets_ = config_.targets;
+  if (targets_.empty()) {
+    targets_ = {"self_attn.q_proj", "self_attn.k_proj", "self_attn.v_proj"};
+    if (config_.adapt_o_proj) targets_.push_back("self_attn.o_proj");
+  }
+  for (const auto& t : targets_)
+    if (t != "self_attn.q_proj" && t != "self_attn.k_proj" && t != "self_attn.v_proj" && t != "self_attn.o_proj")
+      throw Error("LoRA target '" + t + "' is not an attention projection (q_proj, k_proj, v_proj, o_proj)");
   const std::int64_t H = model.hidden_size, KV = model.kv_dim(), r = config_.rank;
   for (int l = 0; l < layers_; ++l) {
     for (const auto& t : targets_) {
@@ -28,6 +34,10 @@ LoraAdapters::LoraAdapters(const ModelConfig& model, LoraConfig config) : config
   for (const auto& info : params_.tensors())
     if (info.name.find("lora_A") != std::string::npos)
       for (auto& v : params_.tensor(info.name)) v = u(rng);
+}
+
+float LoraAdapters::scale() const {
+  return config_.rslora ? config_.alpha / std::sqrt(static_cast<float>(config_.rank)) : config_.alpha / static_cast<float>(config_.rank);
 }
 
 bool LoraAdapters::adapts(int layer, const std::string& projection) const {

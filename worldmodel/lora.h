@@ -14,6 +14,9 @@ struct LoraConfig {
   float alpha = 16.0f;
   bool adapt_o_proj = false;
   std::uint64_t seed = 0;
+  // The adapted projections ("self_attn.q_proj", ...); empty: q, k, v (and o when adapt_o_proj).
+  std::vector<std::string> targets;
+  bool rslora = false;  // PEFT's use_rslora: scale alpha / sqrt(r) instead of alpha / r
 };
 
 class LoraAdapters {
@@ -21,7 +24,7 @@ class LoraAdapters {
   LoraAdapters(const ModelConfig& model, LoraConfig config);
 
   const LoraConfig& config() const { return config_; }
-  float scale() const { return config_.alpha / static_cast<float>(config_.rank); }
+  float scale() const;
   // Projections that carry an adapter, e.g. "self_attn.q_proj".
   const std::vector<std::string>& targets() const { return targets_; }
   bool adapts(int layer, const std::string& projection) const;

@@ -148,6 +148,50 @@ const ParameterSet& Model::weights() const {
 
 std::string Model::checkpoint_dir() const { return checkpoint_ ? checkpoint_->dir().string() : std::string(); }
 
+void Model::replace_matrices(const std::map<std::string, WeightMatrix>& views, std::shared_ptr<const void> owner,
+                             const std::string& where) {
+  ParameterSet declared;
+  declare_model_tensors(config_, declared);
+  const char* kEmbed = "model.embed_tokens.weight";
+  const char* kHead = "lm_head.weight";
+  int vocab = config_.vocab_size;
+  for (const char* name : {kEmbed, kHead})
+    if (views.count(name)) vocab = static_cast<int>(views.at(name).rows());
+  for (const auto& [name, view] : views) {
+    if (!declared.contains(name) || !is_mapped_matrix(name))
+      throw Error(where + ": tensor '" + name + "' is not a matrix of this model");
+    auto shape = declared.info(name).shape;
+    if (name == kEmbed || name == kHead) shape[0] = vocab;
+    if (view.rows() != shape[0] || view.cols() != shape[1])
+      throw Error(where + ": tensor '" + name + "' has shape [" + std::to_string(view.rows()) + ", " + std::to_string(view.cols()) +
+                  "], expected " + shape_to_string(shape));
+  }
+  if (vocab != config_.vocab_size && !(views.count(kEmbed) && views.count(kHead)))
+    throw Error(where + ": the vocabulary is resized to " + std::to_string(vocab) + " but only one of '" + kEmbed + "' and '" +
+                kHead + "' is given");
+  if (!checkpoint_) {
+    // Owned: a model of the new vocabulary size with every other tensor copied over.
+    ModelConfig resized = config_;
+    resized.vocab_size = vocab;
+    Model m(resized);
+    for (const auto& t : m.weights_.tensors()) {
+      auto dst = m.weights_.tensor(t.name);
+      if (views.count(t.name)) {
+        const WeightMatrix& v = views.at(t.name);
+        for (Eigen::Index r = 0; r < v.rows(); ++r) v.row_to(r, dst.data() + r * v.cols());
+      } else {
+        const auto src = weights_.tensor(t.name);
+        std::copy(src.begin(), src.end(), dst.begin());
+      }
+    }
+    *this = std::move(m);
+    return;
+  }
+  for (const auto& [name, view] : views) mapped_.insert_or_assign(name, view);
+  config_.vocab_size = vocab;
+  owners_.push_back(std::move(owner));
+}
+
 WeightMatrix Model::matrix(const std::string& name) const {
   auto it = mapped_.find(name);
   if (it != mapped_.end()) return it->second;

@@ -45,6 +45,12 @@ class Model {
   // Every weight as F32, for training and saving; throws for a mapped model.
   ParameterSet& weights();
   const ParameterSet& weights() const;
+  // Replaces whole matrices by views that `owner` keeps alive (PEFT's modules_to_save, a
+  // resized embedding). The embedding and lm_head may change the vocabulary size, together;
+  // every other matrix keeps its shape. An owned model copies the values in (and is rebuilt
+  // with the new vocabulary size); a mapped one reads the views where they lie.
+  void replace_matrices(const std::map<std::string, WeightMatrix>& views, std::shared_ptr<const void> owner,
+                        const std::string& where);
   // What the forward reads: a matrix in its stored dtype, a vector as F32.
   WeightMatrix matrix(const std::string& name) const;
   std::span<const float> tensor(const std::string& name) const;
@@ -58,6 +64,7 @@ class Model {
   ParameterSet weights_;  // Owned: every tensor; Mapped: the ones not in mapped_
   std::shared_ptr<const Checkpoint> checkpoint_;
   std::map<std::string, WeightMatrix> mapped_;
+  std::vector<std::shared_ptr<const void>> owners_;  // files that replaced matrices live in
 };
 
 // True for the tensors a mapped model keeps in the checkpoint (the large matrices).

@@ -48,7 +48,8 @@ RowMatrix Transformer::forward(std::span<const int> tokens, KvCache& cache, cons
       cache.values(l).middleRows(first, T) = v;
       attend(l, qn, cache, first, memory, out);
     };
-    block_forward(c, weights_.layers[l], nullptr, 0.0f, positions, attention, x, scratch, false);
+    block_forward(c, weights_.layers[l], lora_ ? &lora_->layers[l] : nullptr, lora_ ? lora_->scale : 0.0f, positions, attention, x,
+                  scratch, false);
   }
   cache.set_length(first + T);
   const RowMatrix last = last_only ? RowMatrix(x.bottomRows(1)) : RowMatrix();

@@ -3,6 +3,7 @@
 // ChameleonModel (pre-norm or swin-norm blocks, q/k LayerNorm per head, rotate-half RoPE,
 // grouped-query attention, SwiGLU, untied lm_head), over a KV cache, with optional memory K/V
 // that queries also attend to.
+#include <optional>
 #include <span>
 #include <vector>
 
@@ -21,6 +22,10 @@ int num_threads();
 class Transformer {
  public:
   explicit Transformer(const Model& model) : model_(model), weights_(model) {}
+  // With LoRA adapters applied unmerged at inference (y = x W^T + s (x A^T) B^T); the adapters
+  // must outlive the transformer.
+  Transformer(const Model& model, const LoraAdapters& lora)
+      : model_(model), weights_(model), lora_(LoraWeights(lora, model.config().num_hidden_layers)) {}
   const ModelConfig& config() const { return model_.config(); }
   const Model& model() const { return model_; }
   const ModelWeights& weights() const { return weights_; }
@@ -56,6 +61,7 @@ class Transformer {
 
   const Model& model_;
   ModelWeights weights_;
+  std::optional<LoraWeights> lora_;
 };
 
 }  // namespace uniwm::worldmodel

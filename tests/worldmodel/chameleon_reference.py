@@ -2,7 +2,7 @@
 """Independent reference of the Chameleon language model forward pass (PyTorch, float64),
 written from the Hugging Face ChameleonModel equations, to check `uniwm forward`.
 
-usage: chameleon_reference.py MODEL_DIR TOKENS(comma) LOGITS.f32 [TOL]
+usage: chameleon_reference.py MODEL_DIR TOKENS(comma) LOGITS.f32 [TOL] [--adapter PEFT_DIR]
 Prints the max abs difference; exits 1 when it exceeds TOL (default 1e-4).
 """
 import json
@@ -77,8 +77,13 @@ def forward(cfg, W, tokens):
 
 
 def main():
-    model_dir, tokens, logits_path = sys.argv[1], [int(t) for t in sys.argv[2].split(",")], sys.argv[3]
-    tol = float(sys.argv[4]) if len(sys.argv) > 4 else 1e-4
+    args = sys.argv[1:]
+    adapter = None
+    if "--adapter" in args:
+        adapter = args[args.index("--adapter") + 1]
+        del args[args.index("--adapter"):args.index("--adapter") + 2]
+    model_dir, tokens, logits_path = args[0], [int(t) for t in args[1].split(",")], args[2]
+    tol = float(args[3]) if len(args) > 3 else 1e-4
     cfg = json.load(open(f"{model_dir}/config.json"))
     index = f"{model_dir}/model.safetensors.index.json"
     if os.path.exists(index):
@@ -87,6 +92,9 @@ def main():
             W.update(load_safetensors(f"{model_dir}/{shard}"))
     else:
         W = load_safetensors(f"{model_dir}/model.safetensors")
+    if adapter:
+        from peft_reference import apply
+        W = apply(W, adapter)
     ref = forward(cfg, W, tokens).numpy()
     ours = np.fromfile(logits_path, dtype="<f4").reshape(ref.shape)
     diff = float(np.abs(ours - ref).max())
