@@ -9,6 +9,7 @@
 #include <random>
 
 #include "planner/sample_stream.h"
+#include "worldmodel/peft_adapter.h"
 #include "worldmodel/atomic_write.h"
 #include "worldmodel/backprop.h"
 #include "worldmodel/json_file.h"
@@ -196,7 +197,7 @@ TrainingState training_state(const TrainConfig& c, ModelBundle& bundle, bool res
     s.start_step = state.at("step").get<int>();
     s.finished = state.value("lora_merged", false);
     if (s.finished) return s;
-    if (s.lora) s.lora.emplace(LoraAdapters::load(out / "adapter_model.safetensors", bundle.model->config()));
+    if (s.lora) s.lora.emplace(PeftAdapter::load(out, bundle.model->config()).lora());
   }
   s.optimizer.emplace(s.trained(bundle), c.optimizer);
   if (resume) s.optimizer->load(out / "optimizer.safetensors");
@@ -236,7 +237,8 @@ BatchLosses accumulate_batch(const TrainConfig& c, SampleStream& stream, const T
 }
 
 void save_checkpoint(const fs::path& out, const TrainConfig& c, const ModelBundle& bundle, const TrainingState& st, int step) {
-  if (st.lora) st.lora->save(out / "adapter_model.safetensors");
+  // In PEFT's layout (adapter_config.json + adapter_model.safetensors), so PEFT loads it.
+  if (st.lora) PeftAdapter::save(out, *st.lora, c.init_from);
   bundle.save(out);
   st.optimizer->save(out / "optimizer.safetensors");
   write_state(out, step, c, false);

@@ -11,6 +11,7 @@
 #include "planner/action_probe.h"
 #include "planner/stop_probe.h"
 #include "planner/token_probe.h"
+#include "worldmodel/peft_adapter.h"
 #include "worldmodel/image_tokenizer.h"
 
 #include <opencv2/core.hpp>
@@ -357,6 +358,16 @@ TEST_F(TrainerTest, LoraFineTuningExportsAMergedModel) {
   c["optimizer"] = {{"lr", 0.01}};
   train(TrainConfig::from_json(c, "lora"));
   EXPECT_TRUE(fs::exists(dir_->path() / "lora" / "adapter_model.safetensors"));
+  EXPECT_TRUE(fs::exists(dir_->path() / "lora" / "adapter_config.json"));
+  {
+    // The adapter, in PEFT's layout, applied to the base model gives the exported merged model.
+    worldmodel::Model merged = worldmodel::Model::load(dir_->path() / "base");
+    worldmodel::PeftAdapter::load(dir_->path() / "lora", merged.config()).apply_to(merged, true);
+    const worldmodel::Model exported = worldmodel::Model::load(dir_->path() / "lora");
+    const auto a = merged.weights().matrix("model.layers.1.self_attn.v_proj.weight");
+    const auto b = exported.weights().matrix("model.layers.1.self_attn.v_proj.weight");
+    EXPECT_LT((a - b).cwiseAbs().maxCoeff(), 1e-6);
+  }
   const ModelBundle base = ModelBundle::load(dir_->path() / "base"), tuned = ModelBundle::load(dir_->path() / "lora");
   // Only the adapted projections changed.
   const auto& bw = base.model->weights();
