@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "tests/test_util.h"
+#include "tests/worldmodel/hf_tokenizers.h"
 #include "worldmodel/anole_layout.h"
 #include "worldmodel/bpe_tokenizer.h"
 #include "worldmodel/chameleon_vocabulary_map.h"
@@ -77,15 +78,13 @@ TEST(AnoleLayout, ModelInitWritesAFolderEveryReaderAccepts) {
   EXPECT_EQ(tok.decode(tok.encode(text)), text);
 
   // Hugging Face tokenizers reads the same ids.
-  const std::string modules = UNIWM_NODE_MODULES;
-  if (fs::exists(modules + "/tokenizers")) {
-    std::ofstream(dir / "texts.json") << json(std::vector<std::string>{text, "<racm3:break><eoss> 2026 turns left!"}).dump();
-    r = test::run_command("NODE_PATH=" + modules + " node " + std::string(UNIWM_SOURCE_DIR) + "/tests/worldmodel/hf_tokenizers_encode.js " +
-                          (model / "tokenizer.json").string() + " " + (dir / "texts.json").string() + " 2>&1");
-    ASSERT_EQ(r.exit_code, 0) << r.out;
-    const auto theirs = json::parse(r.out);
-    EXPECT_EQ(theirs[0].get<std::vector<int>>(), tok.encode(text));
-    EXPECT_EQ(theirs[1].get<std::vector<int>>(), tok.encode("<racm3:break><eoss> 2026 turns left!"));
+  if (test::have_hf_tokenizers()) {
+    const std::string other = "<racm3:break><eoss> 2026 turns left!";
+    std::string error;
+    const auto theirs = test::hf_encode(model / "tokenizer.json", {text, other}, dir, error);
+    ASSERT_TRUE(theirs) << error;
+    EXPECT_EQ((*theirs)[0], tok.encode(text));
+    EXPECT_EQ((*theirs)[1], tok.encode(other));
   }
 
   // uniwm forward on the folder agrees with the PyTorch reference.

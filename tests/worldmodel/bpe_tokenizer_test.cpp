@@ -7,6 +7,7 @@
 #include <random>
 
 #include "../test_util.h"
+#include "hf_tokenizers.h"
 #include "worldmodel/error.h"
 
 namespace uniwm::worldmodel {
@@ -168,9 +169,7 @@ TEST(Bpe, UnknownIdsAndMissingBytesAreErrors) {
 // Hugging Face's own tokenizers library (Rust, through its Node.js binding) loads the file we
 // write and encodes exactly as we do. deploy/test.sh installs the npm package into the build tree.
 TEST(Bpe, HuggingFaceTokenizersEncodeIdentically) {
-  const std::string modules = std::string(UNIWM_NODE_MODULES);
-  if (!std::filesystem::exists(modules + "/tokenizers"))
-    GTEST_SKIP() << "npm package 'tokenizers' not installed under " << modules;
+  if (!test::have_hf_tokenizers()) GTEST_SKIP() << "npm package 'tokenizers' not installed under " << UNIWM_NODE_MODULES;
   test::TempDir dir;
   const auto tok = BpeTokenizer::train(corpus(), 800, {"<s>", "<eot>"});
   tok.save(dir / "tokenizer.json");
@@ -178,15 +177,11 @@ TEST(Bpe, HuggingFaceTokenizersEncodeIdentically) {
                                           "naïve café 日本語 \t\n end", "   leading and trailing   ", "a\n\n\nb",
                                           "Move by dx: <dx_pos_bin_29>, dy: <dy_neg_bin_03>", "don't won't I'll we've",
                                           "１２３ ٣٤٥ ½ Ⅻ", "\xc2\xa0nbsp\xe2\x80\x83" "emspace"};
-  std::ofstream(dir / "texts.json") << json(texts).dump();
-  const auto r = test::run_command("NODE_PATH=" + modules + " node " + std::string(UNIWM_SOURCE_DIR) +
-                                   "/tests/worldmodel/hf_tokenizers_encode.js " + (dir / "tokenizer.json").string() + " " +
-                                   (dir / "texts.json").string() + " 2>&1");
-  ASSERT_EQ(r.exit_code, 0) << r.out;
-  const auto theirs = json::parse(r.out);
-  ASSERT_EQ(theirs.size(), texts.size());
-  for (std::size_t i = 0; i < texts.size(); ++i)
-    EXPECT_EQ(theirs[i].get<std::vector<int>>(), tok.encode(texts[i])) << "text " << i << ": " << texts[i];
+  std::string error;
+  const auto theirs = test::hf_encode(dir / "tokenizer.json", texts, dir, error);
+  ASSERT_TRUE(theirs) << error;
+  ASSERT_EQ(theirs->size(), texts.size());
+  for (std::size_t i = 0; i < texts.size(); ++i) EXPECT_EQ((*theirs)[i], tok.encode(texts[i])) << "text " << i << ": " << texts[i];
 }
 
 }  // namespace
@@ -200,9 +195,7 @@ namespace {
 // markers and UniWM's bin tokens as added special tokens. Hugging Face's tokenizers encodes
 // our round-tripped file as we do, for ByteLevel with and without its own regex.
 TEST(Bpe, ChameleonStylePreTokenizerMatchesHuggingFace) {
-  const std::string modules = std::string(UNIWM_NODE_MODULES);
-  if (!std::filesystem::exists(modules + "/tokenizers"))
-    GTEST_SKIP() << "npm package 'tokenizers' not installed under " << modules;
+  if (!test::have_hf_tokenizers()) GTEST_SKIP() << "npm package 'tokenizers' not installed under " << UNIWM_NODE_MODULES;
   test::TempDir dir;
   const auto trained = BpeTokenizer::train(corpus(), 700, {"<s>"});
   json j = trained.to_json();
@@ -218,7 +211,6 @@ TEST(Bpe, ChameleonStylePreTokenizerMatchesHuggingFace) {
       "Images: start <racm3:break>IMGIMGBCZ IMGIMGAZ<eoss> goal<image>current.<reserved08706>",
       "digits 2026-12-15 12345 and\ttabs\t\tand    four spaces  two", "<sentinel:12> sentinel, x:y;z!?", corpus().substr(0, 400),
       "naïve café 日本語 ½ end\n\nnext", "don't won't I'll we've they're"};
-  std::ofstream(dir / "texts.json") << json(texts).dump();
   for (const bool byte_level_regex : {false, true}) {
     SCOPED_TRACE(byte_level_regex ? "ByteLevel use_regex" : "ByteLevel without regex");
     json steps = json::array();
@@ -229,15 +221,13 @@ TEST(Bpe, ChameleonStylePreTokenizerMatchesHuggingFace) {
     const auto tok = BpeTokenizer::from_json(j, "chameleon-style");
     tok.save(dir / "tokenizer.json");  // what HF reads is what we wrote
     const auto reloaded = BpeTokenizer::load(dir / "tokenizer.json");
-    const auto r = test::run_command("NODE_PATH=" + modules + " node " + std::string(UNIWM_SOURCE_DIR) +
-                                     "/tests/worldmodel/hf_tokenizers_encode.js " + (dir / "tokenizer.json").string() + " " +
-                                     (dir / "texts.json").string() + " 2>&1");
-    ASSERT_EQ(r.exit_code, 0) << r.out;
-    const auto theirs = json::parse(r.out);
-    ASSERT_EQ(theirs.size(), texts.size());
+    std::string error;
+    const auto theirs = test::hf_encode(dir / "tokenizer.json", texts, dir, error);
+    ASSERT_TRUE(theirs) << error;
+    ASSERT_EQ(theirs->size(), texts.size());
     for (std::size_t i = 0; i < texts.size(); ++i) {
-      EXPECT_EQ(theirs[i].get<std::vector<int>>(), reloaded.encode(texts[i]))
-          << "text " << i << ": " << texts[i] << "\nours   " << json(reloaded.encode(texts[i])).dump() << "\ntheirs " << theirs[i].dump();
+      EXPECT_EQ((*theirs)[i], reloaded.encode(texts[i]))
+          << "text " << i << ": " << texts[i] << "\nours   " << json(reloaded.encode(texts[i])).dump();
       EXPECT_EQ(tok.encode(texts[i]), reloaded.encode(texts[i]));
       EXPECT_EQ(reloaded.decode(reloaded.encode(texts[i])), texts[i]);
     }
