@@ -3,14 +3,27 @@
 #include <algorithm>
 #include <map>
 #include <mutex>
+#include <new>
 
 namespace uniwm::worldmodel {
 
 namespace {
 
+constexpr std::align_val_t kAlignment{64};
+
+}  // namespace
+
+void PooledBuffer::AlignedDelete::operator()(float* p) const noexcept { ::operator delete[](p, kAlignment); }
+
+struct PoolAccess {
+  using Storage = PooledBuffer::Storage;
+};
+
+namespace {
+
 struct Pool {
   std::mutex mutex;
-  std::multimap<std::size_t, std::unique_ptr<float[]>> free;  // by size
+  std::multimap<std::size_t, PoolAccess::Storage> free;  // by size
   std::size_t bytes = 0;
 };
 
@@ -34,7 +47,8 @@ PooledBuffer::PooledBuffer(std::size_t size) : size_(size) {
       return;
     }
   }
-  data_.reset(new float[size]);  // default-initialised: no zeroing pass
+  // Not value-initialised: no zeroing pass.
+  data_.reset(static_cast<float*>(::operator new[](size * sizeof(float), kAlignment)));
 }
 
 PooledBuffer::~PooledBuffer() { release(); }

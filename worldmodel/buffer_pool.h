@@ -2,7 +2,10 @@
 // Float buffers that go back to a process-wide pool when released, for the VQGAN's large
 // activations (a 448 px feature map is 100 MB): a fresh allocation of that size is a fresh
 // mmap whose every page faults and is zeroed by the kernel, which cost more than the
-// convolutions themselves. Contents of an acquired buffer are unspecified.
+// convolutions themselves. Contents of an acquired buffer are unspecified. Buffers are 64-byte
+// aligned: Eigen runs the unaligned head of an array with scalar code and the rest with SIMD
+// (exp differs in the last bit between the two), so the alignment must not vary between runs
+// for the results to be bit-identical.
 #include <cstddef>
 #include <memory>
 
@@ -33,8 +36,13 @@ class PooledBuffer {
   static constexpr std::size_t kPoolBytes = std::size_t{2} << 30;
 
  private:
+  struct AlignedDelete {
+    void operator()(float* p) const noexcept;
+  };
+  using Storage = std::unique_ptr<float[], AlignedDelete>;
+  friend struct PoolAccess;
   void release() noexcept;
-  std::unique_ptr<float[]> data_;
+  Storage data_;
   std::size_t size_ = 0;
 };
 
