@@ -47,6 +47,7 @@ uniwm_test(worldmodel_tests
     worldmodel/chameleon_vqgan_test.cpp
     worldmodel/anole_layout_test.cpp
     worldmodel/peft_adapter_test.cpp
+    worldmodel/official_prompt_test.cpp
     worldmodel/bpe_tokenizer_test.cpp
     worldmodel/transformer_test.cpp
     worldmodel/generation_test.cpp

@@ -22,6 +22,7 @@ add_library(uniwm_worldmodel STATIC
   mapped_file.cpp
   model.cpp
   model_config.cpp
+  official_prompt.cpp
   optimizer.cpp
   parameters.cpp
   peft_adapter.cpp

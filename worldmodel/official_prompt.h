@@ -1,0 +1,43 @@
+#pragma once
+// The official UniWM code's conventions (F1y1113/UniWM: scripts/prompt_builder.py,
+// scripts/action_utils.py, cfg/interleaved.yaml), reproduced byte for byte so that a model
+// fine-tuned by that code sees here exactly the text it was trained on: the two prompt texts,
+// the start-pose line, the action text with its bin tokens, and the 1554 bin tokens added to
+// the tokenizer (in that order, so they get ids 65536.. of Anole's vocabulary).
+#include <array>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace uniwm::worldmodel::official {
+
+struct Range {
+  double lo = 0, hi = 0;
+};
+struct ActionRanges {
+  Range dxy, dyaw;
+};
+
+// DATASET_RANGES of action_utils.py by dataset name (tartan_drive, recon, scand, sacson,
+// stanford); DEFAULT_RANGES for any other.
+ActionRanges ranges_for(const std::string& dataset);
+
+// "Starting Point Coordinate: x=%.3f, y=%.3f, yaw=%.3f\n".
+std::string start_pose_text(double x, double y, double yaw);
+// build_action_prompt and build_viz_prompt; each "<image>" is a placeholder for an image.
+std::string action_prompt(const std::string& start_pose, const ActionRanges& ranges);
+std::string viz_prompt(const std::string& decoded_action, const std::string& start_pose);
+
+// action_to_text: "Move by dx: <dx_pos_bin_25>, dy: <dy_neg_bin_03>, dyaw: <dyaw_pos_bin_40>"
+// (bin width 0.01, floor of |value| / width, sign from value >= 0).
+std::string action_text(double dx, double dy, double dyaw);
+inline constexpr const char* kStopText = "Stop";
+// extract_bin_values for dx, dy and dyaw of an action text (a missing dimension is 0);
+// nullopt for "Stop".
+std::optional<std::array<double, 3>> parse_action_text(const std::string& text);
+
+// The bin tokens in the order the official train.py adds them: dx pos 00-246, dx neg 00-246,
+// dy pos, dy neg, dyaw pos 00-282, dyaw neg 00-282 (1554).
+std::vector<std::string> bin_tokens();
+
+}  // namespace uniwm::worldmodel::official
