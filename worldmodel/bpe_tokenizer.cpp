@@ -198,6 +198,15 @@ std::string BpeTokenizer::id_to_token(int id) const {
   return it->second;
 }
 
+void BpeTokenizer::add_special_tokens(const std::vector<std::string>& tokens) {
+  for (const auto& t : tokens) {
+    if (t.empty()) throw Error("BPE: cannot add an empty token");
+    const bool known = vocab_.count(t) || std::any_of(added_.begin(), added_.end(), [&](const AddedToken& a) { return a.content == t; });
+    if (!known) added_.push_back({vocab_size(), t, true});
+  }
+  finish_setup("BPE add_special_tokens");
+}
+
 int BpeTokenizer::vocab_size() const {
   int n = 0;
   for (const auto& [id, tok] : tokens_) n = std::max(n, id + 1);

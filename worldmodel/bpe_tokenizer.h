@@ -38,6 +38,9 @@ class BpeTokenizer {
   std::string decode(std::span<const int> ids) const;
 
   int vocab_size() const;  // one past the largest id
+  // Hugging Face's add_tokens(tokens, special_tokens=True): each token not yet known gets the
+  // next id (vocab_size() at that moment) and is matched whole before splitting.
+  void add_special_tokens(const std::vector<std::string>& tokens);
   const std::vector<AddedToken>& added_tokens() const { return added_; }
   int merges() const { return static_cast<int>(merge_list_.size()); }
   int token_to_id(const std::string& token) const;  // -1 when absent

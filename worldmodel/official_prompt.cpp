@@ -5,6 +5,8 @@
 #include <map>
 #include <regex>
 
+#include "worldmodel/error.h"
+
 namespace uniwm::worldmodel::official {
 
 namespace {
@@ -122,6 +124,33 @@ std::optional<std::array<double, 3>> parse_action_text(const std::string& text) 
     if (std::regex_search(text, m, pos)) out[d] = round4(std::stoi(m[1]) * kBinWidth);
     else if (std::regex_search(text, m, neg)) out[d] = round4(-std::stoi(m[1]) * kBinWidth);
   }
+  return out;
+}
+
+PromptIds prompt_ids(const BpeTokenizer& text, const ChameleonVocabularyMap& vocab, const std::string& prompt,
+                     const std::vector<std::span<const int>>& images) {
+  const std::string placeholder = ChameleonVocabularyMap::kImagePlaceholder;
+  PromptIds out;
+  out.ids.push_back(vocab.id_of(ChameleonVocabularyMap::kBos));
+  std::size_t at = 0, image = 0;
+  while (true) {
+    const std::size_t next = prompt.find(placeholder, at);
+    const std::string piece = prompt.substr(at, next == std::string::npos ? std::string::npos : next - at);
+    const auto ids = text.encode(next == std::string::npos ? piece + ChameleonVocabularyMap::kEndOfTurn : piece);
+    out.ids.insert(out.ids.end(), ids.begin(), ids.end());
+    if (next == std::string::npos) break;
+    if (image >= images.size())
+      throw Error("official prompt: it has more <image> placeholders than the " + std::to_string(images.size()) + " images given");
+    const int begin = static_cast<int>(out.ids.size());
+    out.ids.push_back(vocab.id_of(ChameleonVocabularyMap::kBeginImage));
+    for (int code : images[image]) out.ids.push_back(vocab.image_id(code));
+    out.ids.push_back(vocab.id_of(ChameleonVocabularyMap::kEndImage));
+    out.image_spans.emplace_back(begin, static_cast<int>(out.ids.size()));
+    ++image;
+    at = next + placeholder.size();
+  }
+  if (image != images.size())
+    throw Error("official prompt: " + std::to_string(images.size()) + " images given for " + std::to_string(image) + " <image> placeholders");
   return out;
 }
 

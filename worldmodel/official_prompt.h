@@ -6,8 +6,12 @@
 // the tokenizer (in that order, so they get ids 65536.. of Anole's vocabulary).
 #include <array>
 #include <optional>
+#include <span>
 #include <string>
 #include <vector>
+
+#include "worldmodel/bpe_tokenizer.h"
+#include "worldmodel/chameleon_vocabulary_map.h"
 
 namespace uniwm::worldmodel::official {
 
@@ -39,5 +43,15 @@ std::optional<std::array<double, 3>> parse_action_text(const std::string& text);
 // The bin tokens in the order the official train.py adds them: dx pos 00-246, dx neg 00-246,
 // dy pos, dy neg, dyaw pos 00-282, dyaw neg 00-282 (1554).
 std::vector<std::string> bin_tokens();
+
+// A prompt as HF's ChameleonProcessor builds it: <s>, then the text with each "<image>"
+// replaced by <racm3:break>, the image's codes as vocabulary ids and <eoss>, then the
+// separator <reserved08706> (the processor's sep for chat mode).
+struct PromptIds {
+  std::vector<int> ids;
+  std::vector<std::pair<int, int>> image_spans;  // [begin, end) of each image with its markers
+};
+PromptIds prompt_ids(const BpeTokenizer& text, const ChameleonVocabularyMap& vocab, const std::string& prompt,
+                     const std::vector<std::span<const int>>& images);
 
 }  // namespace uniwm::worldmodel::official
