@@ -5,7 +5,9 @@
 #include <map>
 #include <regex>
 
+#include "worldmodel/chameleon_image_processor.h"
 #include "worldmodel/error.h"
+#include "worldmodel/pillow_resample.h"
 
 namespace uniwm::worldmodel::official {
 
@@ -152,6 +154,10 @@ PromptIds prompt_ids(const BpeTokenizer& text, const ChameleonVocabularyMap& voc
   if (image != images.size())
     throw Error("official prompt: " + std::to_string(images.size()) + " images given for " + std::to_string(image) + " <image> placeholders");
   return out;
+}
+
+cv::Mat frame(const cv::Mat& image) {
+  return pillow_resize(to_bgr_like_hf(image, "official frame"), kFrameSize, kFrameSize, PillowFilter::Bicubic);
 }
 
 std::vector<std::string> bin_tokens() {

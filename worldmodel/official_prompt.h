@@ -10,6 +10,8 @@
 #include <string>
 #include <vector>
 
+#include <opencv2/core.hpp>
+
 #include "worldmodel/bpe_tokenizer.h"
 #include "worldmodel/chameleon_vocabulary_map.h"
 
@@ -43,6 +45,12 @@ std::optional<std::array<double, 3>> parse_action_text(const std::string& text);
 // The bin tokens in the order the official train.py adds them: dx pos 00-246, dx neg 00-246,
 // dy pos, dy neg, dyaw pos 00-282, dyaw neg 00-282 (1554).
 std::vector<std::string> bin_tokens();
+
+// navigation.py's frames: Image.open(p).convert("RGB").resize((256, 256)), i.e. Pillow's
+// default BICUBIC to 256 x 256, before the image processor (at 448 px in UniWM) sees them.
+inline constexpr int kFrameSize = 256;
+inline constexpr int kImageSize = 448;  // 28 x 28 = 784 codes per view
+cv::Mat frame(const cv::Mat& image);
 
 // A prompt as HF's ChameleonProcessor builds it: <s>, then the text with each "<image>"
 // replaced by <racm3:break>, the image's codes as vocabulary ids and <eoss>, then the

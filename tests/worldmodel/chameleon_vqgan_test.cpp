@@ -13,6 +13,7 @@
 #include "worldmodel/checkpoint.h"
 #include "worldmodel/error.h"
 #include "worldmodel/json_file.h"
+#include "worldmodel/official_prompt.h"
 #include "worldmodel/pillow_resample.h"
 #include "worldmodel/safetensors.h"
 
@@ -74,10 +75,17 @@ TEST(PillowResize, GivesPillowsBytesOnRealFrames) {
       ours.push_back(pillow_resize(image, c.width, c.height, pillow_filter_from_code(c.code, "test")));
     }
   }
+  // The official code's frames: .resize((256, 256)) with Pillow's default filter.
+  for (std::size_t f = 0; f < frames.size(); ++f) {
+    const fs::path png = dir / ("frame" + std::to_string(f) + ".png");
+    const fs::path out = dir / ("pillow" + std::to_string(batch.size()) + ".png");
+    batch.push_back({{"src", png.string()}, {"dst", out.string()}, {"width", 256}, {"height", 256}, {"filter", nullptr}});
+    ours.push_back(official::frame(cv::imread(png.string(), cv::IMREAD_COLOR)));
+  }
   write_json_file(dir / "cases.json", batch);
   const auto r = test::run_command(reference() + "pillow " + (dir / "cases.json").string() + " 2>&1");
   ASSERT_EQ(r.exit_code, 0) << r.out;
-  ASSERT_EQ(batch.size(), 25u);
+  ASSERT_EQ(batch.size(), 30u);
   for (std::size_t i = 0; i < batch.size(); ++i)
     EXPECT_EQ(max_abs_difference(ours[i], cv::imread(batch[i]["dst"].get<std::string>(), cv::IMREAD_COLOR)), 0)
         << batch[i].dump();

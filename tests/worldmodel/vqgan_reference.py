@@ -276,7 +276,10 @@ def main():
     elif cmd == "pillow":
         with open(sys.argv[2]) as f:
             for c in json.load(f):
-                Image.open(c["src"]).convert("RGB").resize((c["width"], c["height"]), resample=c["filter"]).save(c["dst"])
+                img = Image.open(c["src"]).convert("RGB")
+                # filter null: Pillow's default, as the official code's .resize((256, 256)) uses it
+                (img.resize((c["width"], c["height"])) if c["filter"] is None else
+                 img.resize((c["width"], c["height"]), resample=c["filter"])).save(c["dst"])
     elif cmd == "run":
         folder, size, cases = sys.argv[2], int(sys.argv[3]), sys.argv[4]
         vq, W = load(folder)
