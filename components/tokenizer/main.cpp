@@ -11,10 +11,13 @@ int main(int argc, char** argv) {
   ParticipantOptions po;
   po.name = "uniwm-tokenizer";
   std::string model = "models/default";
-  app.add_option("--model", model, "model folder (image_tokenizer.safetensors, tokenizer.json)")->check(CLI::ExistingDirectory);
+  int image_size = 0;
+  app.add_option("--model", model, "model folder (image_tokenizer.safetensors, tokenizer.json), or a Hugging Face Chameleon/Anole folder")
+      ->check(CLI::ExistingDirectory);
+  app.add_option("--image-size", image_size, "Anole folder: the VQGAN processor's size (default: its preprocessor_config.json)");
   add_participant_options(app, po);
   return run_node("uniwm-tokenizer", app, argc, argv, [&] {
-    TokenizerService service(model);
+    TokenizerService service(model, image_size);
     Participant p(po);
     TokenizerServer server(p, kTokenizerService, [&](const auto& rq, auto&&) { return service.handle(rq); });
     serve_until_stopped("uniwm-tokenizer", server, "serving " + model + " on domain " + std::to_string(po.domain));

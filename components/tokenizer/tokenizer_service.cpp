@@ -1,12 +1,14 @@
 #include "components/tokenizer/tokenizer_service.h"
 
 #include "components/common/conversions.h"
+#include "worldmodel/chameleon_vqgan.h"
 #include "worldmodel/error.h"
 
 namespace uniwm::components {
 
-TokenizerService::TokenizerService(const std::filesystem::path& dir)
-    : images_(worldmodel::load_image_tokenizer(dir / "image_tokenizer.safetensors")),
+TokenizerService::TokenizerService(const std::filesystem::path& dir, int image_size)
+    : images_(worldmodel::load_image_tokenizer(worldmodel::is_chameleon_folder(dir) ? dir : dir / "image_tokenizer.safetensors",
+                                               image_size)),
       text_(worldmodel::BpeTokenizer::load(dir / "tokenizer.json")) {}
 
 TokenizerServer::Answer TokenizerService::handle(const uniwm::msg::TokenizerRequest& rq) {

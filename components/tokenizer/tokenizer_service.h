@@ -1,5 +1,7 @@
 #pragma once
-// The tokenizer node's request handler over the model folder's image and text tokenizers.
+// The tokenizer node's request handler over the model folder's image and text tokenizers: this
+// project's folder (image_tokenizer.safetensors, tokenizer.json) or a Hugging Face
+// Chameleon/Anole folder (the VQGAN and tokenizer.json).
 #include <filesystem>
 #include <memory>
 
@@ -13,7 +15,8 @@ using TokenizerServer = ServiceServer<uniwm::msg::TokenizerRequestPubSubType, un
 
 class TokenizerService {
  public:
-  explicit TokenizerService(const std::filesystem::path& model_dir);
+  // image_size > 0: the VQGAN's processor size (UniWM runs it at 448).
+  explicit TokenizerService(const std::filesystem::path& model_dir, int image_size = 0);
   TokenizerServer::Answer handle(const uniwm::msg::TokenizerRequest& rq);
 
  private:

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cstring>
+#include <nlohmann/json.hpp>
 
 #include "../test_util.h"
 #include "components/backbone/backbone_service.h"
@@ -186,6 +187,46 @@ TEST(BackboneService, MemoryComposedOfItsOwnExtractsActsLikeTheTensorsAndEvictio
   EXPECT_THROW(small.handle(gone, {}), MissingReference);
   gone.memory_parts()[0].origin(302);
   EXPECT_FALSE(small.handle(gone, {}).reply.tokens().empty());
+}
+
+}  // namespace
+}  // namespace uniwm::test
+
+#include "components/tokenizer/tokenizer_service.h"
+#include "worldmodel/anole_layout.h"
+#include "worldmodel/chameleon_vqgan.h"
+
+namespace uniwm::test {
+namespace {
+
+// The tokenizer node's handler on a Hugging Face Anole folder serves the VQGAN and the
+// folder's tokenizer.json, giving what the library gives.
+TEST(TokenizerService, ServesAnAnoleFoldersVqganAndText) {
+  TempDir dir;
+  const nlohmann::json config = {{"vocab_size", 1200}, {"hidden_size", 32}, {"intermediate_size", 48}, {"num_hidden_layers", 1},
+                                 {"num_attention_heads", 4}, {"max_position_embeddings", 64},
+                                 {"vq_config", {{"embed_dim", 8}, {"num_embeddings", 96}, {"latent_channels", 32}, {"base_channels", 32},
+                                                {"channel_multiplier", {1, 2}}, {"num_res_blocks", 1}, {"resolution", 32}}}};
+  worldmodel::AnoleLayoutOptions options;
+  options.image_size = 32;
+  worldmodel::write_anole_folder(dir / "anole", config, options);
+  components::TokenizerService service(dir / "anole", 32);
+  const cv::Mat image(40, 60, CV_8UC3, cv::Scalar(20, 140, 230));
+  uniwm::msg::TokenizerRequest rq;
+  rq.op(uniwm::msg::TOKENIZER_ENCODE_IMAGE);
+  rq.image(components::to_image_msg(image));
+  const auto encoded = service.handle(rq).reply.ids();
+  const auto expected = worldmodel::ChameleonVqgan::load(dir / "anole", 32)->encode(image);
+  EXPECT_EQ(std::vector<int>(encoded.begin(), encoded.end()), expected);
+  rq.op(uniwm::msg::TOKENIZER_DECODE_IMAGE);
+  rq.ids(encoded);
+  EXPECT_EQ(components::from_image_msg(service.handle(rq).reply.image()).size(), cv::Size(32, 32));
+  rq.op(uniwm::msg::TOKENIZER_ENCODE_TEXT);
+  rq.text("<racm3:break>Move by dx");
+  EXPECT_EQ(service.handle(rq).reply.ids().front(), 101);
+  rq.op(uniwm::msg::TOKENIZER_DECODE_IMAGE);
+  rq.ids(std::vector<int32_t>(63, 0));
+  EXPECT_THROW_WITH(service.handle(rq), Error, "has 63 codes, an image has 256");
 }
 
 }  // namespace
