@@ -79,9 +79,9 @@ namespace {
 // A mapped tensor's elements are checked finite as stored (no widening), in parallel.
 void check_finite(const TensorInfo& t, const std::string& file) {
   const std::size_t n = static_cast<std::size_t>(t.numel());
-  std::int64_t bad = -1;
+  std::int64_t bad = static_cast<std::int64_t>(n);  // the first non-finite element, n when none
   const std::byte* p = t.data.data();
-#pragma omp parallel for schedule(static) reduction(max : bad)
+#pragma omp parallel for schedule(static) reduction(min : bad)
   for (std::int64_t i = 0; i < static_cast<std::int64_t>(n); ++i) {
     bool finite = true;
     if (t.dtype == DType::F32) {
@@ -93,9 +93,9 @@ void check_finite(const TensorInfo& t, const std::string& file) {
       std::memcpy(&u, p + 2 * i, 2);
       finite = t.dtype == DType::BF16 ? (u & 0x7f80u) != 0x7f80u : (u & 0x7c00u) != 0x7c00u;
     }
-    if (!finite && bad < 0) bad = i;
+    if (!finite && i < bad) bad = i;
   }
-  if (bad >= 0) throw Error(file + ": tensor '" + t.name + "' holds a non-finite value at element " + std::to_string(bad));
+  if (bad < static_cast<std::int64_t>(n)) throw Error(file + ": tensor '" + t.name + "' holds a non-finite value at element " + std::to_string(bad));
 }
 
 }  // namespace

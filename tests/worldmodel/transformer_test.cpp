@@ -271,7 +271,7 @@ TEST(Transformer, BadInputNamesTheTensorOrPosition) {
   for (const auto storage : {WeightStorage::Owned, WeightStorage::Mapped})
     EXPECT_THROW_WITH(Model::load(dir / "dtype_matrix", storage), Error, "'model.layers.0.self_attn.q_proj.weight' has dtype I32");
   rewrite("nan", [&](SafetensorsWriter& w, const TensorInfo& t, std::vector<float> v) {
-    if (t.name == "lm_head.weight") v[5] = std::nanf("");
+    if (t.name == "lm_head.weight") v[5] = v[v.size() - 1] = std::nanf("");  // the first is named
     w.add_f32(t.name, t.shape, v);
   });
   for (const auto storage : {WeightStorage::Owned, WeightStorage::Mapped})
