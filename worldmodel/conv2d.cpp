@@ -60,6 +60,17 @@ const Conv2d::Plan& Conv2d::plan_for(int height, int width, bool accumulate) con
   std::lock_guard<std::mutex> lock(*mutex_);
   auto& slot = plans_[{height, width, accumulate, omp_get_max_threads()}];
   if (slot) return *slot;
+  try {
+    slot = make_plan(height, width, accumulate);
+  } catch (const dnnl::error& e) {
+    plans_.erase({height, width, accumulate, omp_get_max_threads()});
+    throw Error(name_ + ": oneDNN cannot run this convolution on a " + std::to_string(height) + "x" + std::to_string(width) +
+                " input: " + e.what());
+  }
+  return *slot;
+}
+
+std::unique_ptr<Conv2d::Plan> Conv2d::make_plan(int height, int width, bool accumulate) const {
   const ConvGeometry& g = geometry_;
   auto plan = std::make_unique<Plan>();
   plan->out_height = output_size(height, true);
@@ -88,8 +99,7 @@ const Conv2d::Plan& Conv2d::plan_for(int height, int width, bool accumulate) con
   dnnl::reorder(plain, plan->weights).execute(stream, const_cast<dnnl::memory&>(plain), plan->weights);
   stream.wait();
   plan->bias = dnnl::memory(bias_md, cpu_engine(), const_cast<float*>(bias_.data()));
-  slot = std::move(plan);
-  return *slot;
+  return plan;
 }
 
 void Conv2d::run(const FeatureMap& in, FeatureMap& out, bool accumulate) const {

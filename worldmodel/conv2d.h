@@ -48,6 +48,7 @@ class Conv2d {
   struct Plan;
   // oneDNN fixes a primitive's work split at creation, so plans are per thread count too.
   const Plan& plan_for(int height, int width, bool accumulate) const;
+  std::unique_ptr<Plan> make_plan(int height, int width, bool accumulate) const;
   void run(const FeatureMap& in, FeatureMap& out, bool accumulate) const;
 
   std::string name_;

@@ -11,6 +11,7 @@
 #include "worldmodel/chameleon_vocabulary_map.h"
 #include "worldmodel/chameleon_vqgan.h"
 #include "worldmodel/checkpoint.h"
+#include "worldmodel/conv2d.h"
 #include "worldmodel/error.h"
 #include "worldmodel/json_file.h"
 #include "worldmodel/official_prompt.h"
@@ -241,6 +242,21 @@ TEST(ChameleonVocabularyMap, ReadsImageIdsFromNamesAndRejectsBadMaps) {
   EXPECT_THROW_WITH(ChameleonVocabularyMap::from_json({{"IMGIMGAZ", 1}, {"IMGIMGCZ", 2}}, "c", 0), Error, "not 0..1");
   EXPECT_THROW_WITH(ChameleonVocabularyMap::from_json(good, "c", 8192), Error, "3 image tokens, the VQGAN codebook 8192");
   EXPECT_THROW_WITH(ChameleonVocabularyMap::from_json({{"IMGIMGAZ", 1}, {"IMGIMGBZ", 1}}, "c", 0), Error, "id 1 to two");
+}
+
+// A convolution's errors name it: wrong input channels, an input smaller than the kernel,
+// weights of the wrong size.
+TEST(Conv2d, ErrorsNameTheConvolution) {
+  const ConvGeometry g{3, 4, 3, 2, 0, 0, 0, 0};
+  const Conv2d conv("encoder.down.0.downsample.conv", g, std::vector<float>(4 * 3 * 9, 0.1f), std::vector<float>(4, 0.0f));
+  FeatureMap x(5, 5, 3);
+  std::fill(x.data.begin(), x.data.end(), 1.0f);
+  const FeatureMap y = conv.forward(x);
+  EXPECT_EQ(y.height, 2);
+  EXPECT_FLOAT_EQ(y.pixel(1, 1)[3], 0.1f * 27);
+  EXPECT_THROW_WITH(conv.forward(FeatureMap(5, 5, 2)), Error, "encoder.down.0.downsample.conv: input has 2 channels");
+  EXPECT_THROW_WITH(conv.forward(FeatureMap(1, 1, 3)), Error, "encoder.down.0.downsample.conv: input 1x1 is smaller");
+  EXPECT_THROW_WITH(Conv2d("c", g, std::vector<float>(5), std::vector<float>(4)), Error, "c: weight has 5 values, expected 108");
 }
 
 // RGBA is blended onto white as HF's blend_rgba does; grey is replicated.
