@@ -6,10 +6,10 @@
 #include "worldmodel/chameleon_image_processor.h"
 #include "worldmodel/chameleon_vocabulary_map.h"
 #include "worldmodel/chameleon_vqgan.h"
+#include "worldmodel/checkpoint.h"
 #include "worldmodel/error.h"
 #include "worldmodel/json_file.h"
 #include "worldmodel/model.h"
-#include "worldmodel/safetensors.h"
 #include "worldmodel/tensor_source.h"
 
 namespace uniwm::worldmodel {
@@ -133,49 +133,20 @@ void write_anole_folder(const fs::path& dir, const json& input, const AnoleLayou
                    {"resample", 1}, {"rescale_factor", 0.0078}, {"size", {{"shortest_edge", options.image_size}}}});
 
   // Every tensor's name and shape: the language model's and the VQGAN's.
-  std::vector<std::pair<std::string, std::vector<std::int64_t>>> tensors;
+  std::vector<TensorToWrite> tensors;
   {
     ParameterSet declared;
     declare_model_tensors(lm, declared);
-    for (const auto& t : declared.tensors()) tensors.emplace_back(t.name, t.shape);
+    for (const auto& t : declared.tensors()) tensors.push_back({t.name, t.shape});
     ShapeRecorder recorder;
     ChameleonImageProcessor processor;
     processor.set_size(vq.resolution);
     ChameleonVqgan(vq, recorder, processor);
-    tensors.insert(tensors.end(), recorder.shapes.begin(), recorder.shapes.end());
+    for (const auto& [name, shape] : recorder.shapes) tensors.push_back({name, shape});
   }
-  std::sort(tensors.begin(), tensors.end());
-  // Shards of about shard_bytes, each generated and written before the next.
-  std::vector<std::vector<std::size_t>> shards(1);
-  std::size_t bytes = 0;
-  for (std::size_t i = 0; i < tensors.size(); ++i) {
-    std::size_t size = dtype_size(options.dtype);
-    for (auto d : tensors[i].second) size *= static_cast<std::size_t>(d);
-    if (bytes > 0 && bytes + size > options.shard_bytes) {
-      shards.emplace_back();
-      bytes = 0;
-    }
-    shards.back().push_back(i);
-    bytes += size;
-  }
-  const RandomTensors random(options.seed, /*keep=*/false);
-  json weight_map = json::object();
-  std::size_t total = 0;
-  for (std::size_t s = 0; s < shards.size(); ++s) {
-    char file[64];
-    std::snprintf(file, sizeof file, "model-%05zu-of-%05zu.safetensors", s + 1, shards.size());
-    SafetensorsWriter w;
-    w.set_metadata("format", "pt");
-    for (std::size_t i : shards[s]) {
-      const auto& [name, shape] = tensors[i];
-      const auto values = random.read_f32(name, shape);
-      w.add_f32(name, shape, values, options.dtype);
-      weight_map[name] = file;
-      total += values.size() * dtype_size(options.dtype);
-    }
-    w.write(dir / file);
-  }
-  write_json_file(dir / "model.safetensors.index.json", {{"metadata", {{"total_size", total}}}, {"weight_map", weight_map}});
+  std::sort(tensors.begin(), tensors.end(), [](const TensorToWrite& a, const TensorToWrite& b) { return a.name < b.name; });
+  // Generated and written a shard at a time; Anole always has the index.
+  write_checkpoint(dir, tensors, RandomTensors(options.seed), options.dtype, options.shard_bytes, /*always_index=*/true);
 }
 
 }  // namespace uniwm::worldmodel

@@ -33,12 +33,14 @@ std::map<std::string, std::vector<std::string>> read_index(const fs::path& index
 
 }  // namespace
 
-void write_checkpoint(const fs::path& dir, const std::vector<TensorToWrite>& tensors, DType dtype, std::size_t shard_bytes) {
+void write_checkpoint(const fs::path& dir, const std::vector<TensorToWrite>& tensors, const TensorSource& values, DType dtype,
+                      std::size_t shard_bytes, bool always_index) {
   fs::create_directories(dir);
   std::vector<std::vector<const TensorToWrite*>> shards(1);
   std::size_t bytes = 0;
   for (const auto& t : tensors) {
-    const std::size_t size = t.values.size() * dtype_size(dtype);
+    std::size_t size = dtype_size(dtype);
+    for (auto d : t.shape) size *= static_cast<std::size_t>(d);
     if (shard_bytes > 0 && bytes > 0 && bytes + size > shard_bytes) {
       shards.emplace_back();
       bytes = 0;
@@ -46,26 +48,27 @@ void write_checkpoint(const fs::path& dir, const std::vector<TensorToWrite>& ten
     shards.back().push_back(&t);
     bytes += size;
   }
-  auto write = [&](const std::vector<const TensorToWrite*>& part, const fs::path& path) {
-    SafetensorsWriter w;
-    w.set_metadata("format", "pt");
-    for (const auto* t : part) w.add_f32(t->name, t->shape, t->values, dtype);
-    w.write(path);
-  };
-  if (shards.size() == 1) {
-    write(shards[0], dir / "model.safetensors");
-    return;
-  }
   nlohmann::json weight_map = nlohmann::json::object();
   std::size_t total = 0;
+  auto write = [&](const std::vector<const TensorToWrite*>& part, const std::string& file) {
+    SafetensorsWriter w;
+    w.set_metadata("format", "pt");
+    for (const auto* t : part) {
+      const auto v = values.read_f32(t->name, t->shape);
+      w.add_f32(t->name, t->shape, v, dtype);
+      weight_map[t->name] = file;
+      total += v.size() * dtype_size(dtype);
+    }
+    w.write(dir / file);
+  };
+  if (shards.size() == 1 && !always_index) {
+    write(shards[0], "model.safetensors");
+    return;
+  }
   for (std::size_t s = 0; s < shards.size(); ++s) {
     char file[64];
     std::snprintf(file, sizeof file, "model-%05zu-of-%05zu.safetensors", s + 1, shards.size());
-    write(shards[s], dir / file);
-    for (const auto* t : shards[s]) {
-      weight_map[t->name] = file;
-      total += t->values.size() * dtype_size(dtype);
-    }
+    write(shards[s], file);
   }
   write_json_file(dir / "model.safetensors.index.json", {{"metadata", {{"total_size", total}}}, {"weight_map", weight_map}});
 }

@@ -6,7 +6,6 @@
 #include <filesystem>
 #include <map>
 #include <memory>
-#include <span>
 #include <string>
 #include <vector>
 
@@ -15,18 +14,18 @@
 
 namespace uniwm::worldmodel {
 
-// One tensor to write: its values as F32, stored as the writer's dtype.
+// One tensor to write, by name and shape; its values come from a TensorSource.
 struct TensorToWrite {
   std::string name;
   std::vector<std::int64_t> shape;
-  std::span<const float> values;
 };
 
 // Writes tensors as Hugging Face does: one model.safetensors, or (when they exceed
-// shard_bytes > 0) shards model-0000K-of-0000N.safetensors of about shard_bytes each and
-// model.safetensors.index.json. Each file is written atomically.
-void write_checkpoint(const std::filesystem::path& dir, const std::vector<TensorToWrite>& tensors, DType dtype,
-                      std::size_t shard_bytes = 0);
+// shard_bytes > 0, or always_index) shards model-0000K-of-0000N.safetensors of about
+// shard_bytes each and model.safetensors.index.json. Values are read from `values` one shard
+// at a time, so memory stays at about a shard. Each file is written atomically.
+void write_checkpoint(const std::filesystem::path& dir, const std::vector<TensorToWrite>& tensors, const TensorSource& values,
+                      DType dtype, std::size_t shard_bytes = 0, bool always_index = false);
 
 class Checkpoint final : public TensorSource {
  public:

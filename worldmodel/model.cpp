@@ -204,9 +204,18 @@ void Model::save(const fs::path& dir, DType dtype, std::size_t shard_bytes) cons
   weights();  // throws for a mapped model
   fs::create_directories(dir);
   config_.save(dir / "config.json");
+  // The owned buffer as a tensor source for the writer.
+  struct Values final : TensorSource {
+    const ParameterSet& set;
+    explicit Values(const ParameterSet& s) : set(s) {}
+    std::vector<float> read_f32(const std::string& name, const std::vector<std::int64_t>&) const override {
+      const auto v = set.tensor(name);
+      return {v.begin(), v.end()};
+    }
+  };
   std::vector<TensorToWrite> tensors;
-  for (const auto& t : weights_.tensors()) tensors.push_back({t.name, t.shape, weights_.tensor(t.name)});
-  write_checkpoint(dir, tensors, dtype, shard_bytes);
+  for (const auto& t : weights_.tensors()) tensors.push_back({t.name, t.shape});
+  write_checkpoint(dir, tensors, Values(weights_), dtype, shard_bytes);
 }
 
 }  // namespace uniwm::worldmodel

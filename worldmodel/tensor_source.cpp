@@ -5,7 +5,6 @@
 #include <random>
 
 #include "worldmodel/error.h"
-#include "worldmodel/checkpoint.h"
 #include "worldmodel/safetensors.h"
 
 namespace uniwm::worldmodel {
@@ -26,13 +25,6 @@ std::uint64_t name_hash(const std::string& name) {
 }  // namespace
 
 std::vector<float> RandomTensors::read_f32(const std::string& name, const std::vector<std::int64_t>& shape) const {
-  auto it = tensors_.find(name);
-  if (it != tensors_.end()) {
-    if (it->second.shape != shape)
-      throw Error("random weights: tensor '" + name + "' asked for as " + shape_to_string(shape) + " and as " +
-                  shape_to_string(it->second.shape));
-    return it->second.values;
-  }
   std::int64_t numel = 1, fan_in = 1;
   for (std::size_t i = 0; i < shape.size(); ++i) {
     numel *= shape[i];
@@ -49,14 +41,7 @@ std::vector<float> RandomTensors::read_f32(const std::string& name, const std::v
     const float n = normal(rng);
     v = is_norm ? 1.0f + 0.1f * n : is_bias ? 0.05f * n : is_embedding ? n : n * scale;
   }
-  if (keep_) tensors_[name] = {shape, values};
   return values;
-}
-
-void RandomTensors::save_shards(const std::filesystem::path& dir, DType dtype, std::size_t shard_bytes) const {
-  std::vector<TensorToWrite> out;
-  for (const auto& [name, t] : tensors_) out.push_back({name, t.shape, t.values});
-  write_checkpoint(dir, out, dtype, shard_bytes);
 }
 
 }  // namespace uniwm::worldmodel
