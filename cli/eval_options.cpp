@@ -28,7 +28,10 @@ void add_memory_options(CLI::App& cmd, memory::MemoryOverrides& o) {
 }
 
 void add_eval_options(CLI::App& cmd, planner::EvalConfig& c, bool require_data) {
-  cmd.add_option("--model", c.model, "model folder")->required();
+  cmd.add_option("--model", c.model, "model folder: this project's, or a Hugging Face Anole folder (official UniWM conventions)")->required();
+  cmd.add_option("--adapter", c.adapter, "PEFT LoRA adapter folder (adapter_config.json) for --model, run unmerged")
+      ->check(CLI::ExistingDirectory);
+  cmd.add_flag("--merge", c.merge_adapter, "merge --adapter into the weights (widens them to F32 in memory)");
   cmd.add_option("--data", c.data, "dataset folders")->required(require_data);
   cmd.add_option("--out", c.out, "output folder")->required(require_data);
   cmd.add_option("--baseline", c.baseline, "direct-policy model folder (trained with planner_only)");

@@ -61,7 +61,7 @@ nlohmann::json ActionProbe::to_json() const {
 ActionProbe probe_actions(const ModelBundle& m, const ProbeConfig& c, bool direct_policy) {
   const std::vector<dataset::Episode> eps = probe_tasks(c, "action probe");
   CodeCache codes(*m.images);
-  LocalBackbone backbone(*m.model, m.vocab, m.images->tokens_per_image());
+  LocalBackbone backbone(m);
   const Transformer transformer(*m.model);
   std::vector<Eigen::Vector3d> truth, predicted;
   ActionProbe r;

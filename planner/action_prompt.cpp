@@ -5,6 +5,7 @@ namespace uniwm::planner {
 using namespace worldmodel;
 
 Prompt action_prompt(const Vocabulary& vocab, const BpeTokenizer& text, PromptTemplate t, const PromptInputs& in) {
+  if (t == PromptTemplate::Official) return official_action_prompt(vocab, text, in);
   PromptBuilder b(vocab, text);
   Prompt p;
   b.special(vocab.bos());

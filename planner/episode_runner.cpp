@@ -83,6 +83,7 @@ EpisodeRecord run_episode(const Variant& v, const EpisodeTask& task, Backbone& b
   in.goal = codes.codes(e.frames.back());
   in.start_pose = e.poses.front();
   in.episode = rec.episode;
+  in.dataset = task.dataset;
   std::optional<SimulatedRobot> robot;
   if (v.closed_loop) {
     if (!task.generator) throw Error(task.dataset + ": closed-loop variant " + v.name + " needs a generated dataset");

@@ -31,6 +31,7 @@ void check_pair(const ModelBundle& planner, const ModelBundle& world, const std:
 
 void apply_overrides(ModelBundle& m, const EvalConfig& c, const std::string& who) {
   c.decoding.apply(m.decoding);
+  if (m.image_decoding) c.decoding.apply(*m.image_decoding);  // what a command line sets holds for both substeps
   c.memory.apply(m.memory);
   try {
     m.decoding.validate("decoding");
@@ -49,7 +50,7 @@ EvalModels EvalModels::load(const EvalConfig& c) {
     throw UsageError("eval: --stop-threshold " + std::to_string(*c.decoding.stop_threshold) + " is not inside (0, 1)");
   if (c.decoding.top_p && !(*c.decoding.top_p > 0.0f && *c.decoding.top_p <= 1.0f))
     throw UsageError("eval: --top-p " + std::to_string(*c.decoding.top_p) + " is not inside (0, 1]");
-  EvalModels m{ModelBundle::load(c.model)};
+  EvalModels m{ModelBundle::load(c.model, {c.adapter, c.merge_adapter})};
   if (!c.baseline.empty()) m.baseline.emplace(ModelBundle::load(c.baseline));
   if (c.pair_planner.empty() != c.pair_world.empty()) throw UsageError("eval: the separate pair needs both a planner and a world model");
   if (!c.pair_planner.empty()) {
@@ -77,6 +78,7 @@ RolloutConfig rollout_config(const ModelBundle& m, MemoryMode memory, int max_st
   rc.memory = memory;
   rc.memory_config = m.memory;
   rc.decoding = m.decoding;
+  rc.image_decoding = m.image_decoding;
   rc.step_strategy = m.step_strategy;
   return rc;
 }

@@ -49,10 +49,10 @@ struct Dataset {
 class VariantComponents {
  public:
   VariantComponents(const Variant& v, const EvalModels& models, const EvalComponents& remote)
-      : local_(*v.bundle->model, v.bundle->vocab, v.bundle->images->tokens_per_image()), store_(v.config.memory_config) {
+      : local_(*v.bundle), store_(v.config.memory_config) {
     const bool is_main = v.bundle == &models.main;
     if (v.world) {
-      world_.emplace(*v.world->model, v.world->vocab, v.world->images->tokens_per_image());
+      world_.emplace(*v.world);
       pair_.emplace(local_, *world_);
     }
     backbone_ = pair_ ? static_cast<Backbone*>(&*pair_) : is_main && remote.backbone ? remote.backbone : &local_;
@@ -131,7 +131,7 @@ json evaluate(const EvalConfig& c, const EvalModels& models, const EvalComponent
       plot_overlays(fs::path(c.out) / overlay_file_name(d.name, v.name), records, d.name + " " + v.name);
     }
     if (c.image_episodes > 0) {
-      LocalBackbone local(*models.main.model, models.main.vocab, models.main.images->tokens_per_image());
+      LocalBackbone local(models.main);
       Backbone& backbone = remote.backbone ? *remote.backbone : local;
       metrics[d.name]["imagination"] = imagination(models.main, tokenizer_of(models.main), backbone, cache_for(models.main), d.episodes,
                                                    c.image_episodes, fs::path(c.out) / ("imagination_" + d.name + ".png"));

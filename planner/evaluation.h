@@ -16,6 +16,8 @@ namespace uniwm::planner {
 
 struct EvalConfig {
   std::string model;
+  std::string adapter;        // a PEFT LoRA adapter for the main model (run unmerged unless merge_adapter)
+  bool merge_adapter = false;
   std::vector<std::string> data;
   std::string out;
   std::string baseline;  // optional: a direct-policy model folder (trained with planner_only)

@@ -1,6 +1,7 @@
 #include "planner/local_components.h"
 
 #include "worldmodel/error.h"
+#include "worldmodel/official_prompt.h"
 
 namespace uniwm::planner {
 
@@ -14,9 +15,13 @@ std::vector<LayerKv> LocalBackbone::extract(std::span<const int> prompt, Segment
 
 std::vector<int> LocalBackbone::generate(std::span<const int> prompt, Role role, const DecodingSettings& decoding,
                                          const AttentionMemory* memory) {
-  const int extra = role == Role::Action ? vocab_.actions().dims() + 1 : image_tokens_ + 3;
+  const int action_tokens = official_ ? official::kActionMaxNewTokens : vocab_.actions().dims();
+  const int extra = role == Role::Action ? action_tokens + 1 : image_tokens_ + 3;
   KvCache cache(transformer_.config(), static_cast<int>(prompt.size()) + extra);
   Sampler sampler(decoding.sampling);
+  if (role == Role::Action && official_)
+    return worldmodel::generate(transformer_, cache, prompt, FreeConstraint(action_tokens, {vocab_.end_of_turn(), vocab_.eos()}), sampler,
+                                memory);
   if (role == Role::Action)
     return worldmodel::generate(transformer_, cache, prompt, ActionConstraint(vocab_, decoding.stop_threshold, decoding.bins), sampler, memory);
   return worldmodel::generate(transformer_, cache, prompt, ImageConstraint(vocab_, image_tokens_), sampler, memory);

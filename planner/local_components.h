@@ -3,6 +3,8 @@
 #include <map>
 
 #include "planner/interfaces.h"
+#include "planner/model_bundle.h"
+#include "worldmodel/prompt.h"
 #include "worldmodel/transformer.h"
 
 namespace uniwm::planner {
@@ -11,6 +13,17 @@ class LocalBackbone final : public Backbone {
  public:
   LocalBackbone(const worldmodel::Model& model, const worldmodel::Vocabulary& vocab, int image_tokens)
       : transformer_(model), vocab_(vocab), image_tokens_(image_tokens) {}
+  // A model folder's backbone: its model, vocabulary, image length, prompt template, adapter.
+  explicit LocalBackbone(const ModelBundle& b)
+      : LocalBackbone(*b.model, b.vocab, b.images->tokens_per_image(), b.prompt_template, b.lora ? &*b.lora : nullptr) {}
+  // With the model's prompt template (the official one decodes actions as free text, as the
+  // official code does) and an unmerged LoRA adapter when given.
+  LocalBackbone(const worldmodel::Model& model, const worldmodel::Vocabulary& vocab, int image_tokens,
+                worldmodel::PromptTemplate prompt_template, const worldmodel::LoraAdapters* lora)
+      : transformer_(lora ? worldmodel::Transformer(model, *lora) : worldmodel::Transformer(model)),
+        vocab_(vocab),
+        image_tokens_(image_tokens),
+        official_(prompt_template == worldmodel::PromptTemplate::Official) {}
   std::vector<worldmodel::LayerKv> extract(std::span<const int> prompt, worldmodel::Segment span,
                                            std::span<const int> layers) override;
   std::vector<int> generate(std::span<const int> prompt, Role role, const worldmodel::DecodingSettings& decoding,
@@ -20,6 +33,7 @@ class LocalBackbone final : public Backbone {
   worldmodel::Transformer transformer_;
   const worldmodel::Vocabulary& vocab_;
   int image_tokens_;
+  bool official_ = false;
 };
 
 // The separate planner + world-model pair behind one Backbone: actions from one model, imagined

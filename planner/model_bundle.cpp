@@ -5,14 +5,67 @@
 
 #include "worldmodel/json_file.h"
 #include "worldmodel/error.h"
+#include "worldmodel/chameleon_vocabulary_map.h"
+#include "worldmodel/chameleon_vqgan.h"
+#include "worldmodel/official_frames.h"
+#include "worldmodel/official_prompt.h"
 #include "worldmodel/patch_vq_tokenizer.h"
+#include "worldmodel/peft_adapter.h"
 
 namespace uniwm::planner {
 
 namespace fs = std::filesystem;
 
-ModelBundle ModelBundle::load(const fs::path& dir) {
+namespace {
+
+// The official code's sampling: actions with the library defaults (temperature 1, top-k 50),
+// images at temperature 0.7, top-p 0.9.
+void set_official_decoding(ModelBundle& b) {
+  b.decoding.sampling = {1.0f, 50, 1.0f, 0};
+  worldmodel::DecodingSettings image = b.decoding;
+  image.sampling = {0.7f, 0, 0.9f, 0};
+  b.image_decoding = image;
+}
+
+memory::MemoryConfig official_memory(int num_layers) {
+  memory::MemoryConfig m = memory::MemoryConfig::published_code();
+  std::erase_if(m.layers, [&](int l) { return l >= num_layers; });
+  if (m.layers.empty()) m.layers = memory::spread_layers(num_layers, 1);
+  return m;
+}
+
+// Runs the adapter on the model: saved modules replace the model's (the vocabulary may grow),
+// the LoRA factors merge into owned weights or stay beside mapped ones (returned).
+std::optional<worldmodel::LoraAdapters> apply_adapter(worldmodel::Model& model, const ModelLoadOptions& o) {
+  if (o.adapter.empty()) return std::nullopt;
+  const auto adapter = worldmodel::PeftAdapter::load(o.adapter, model.config());
+  adapter.apply_to(model, o.merge);
+  if (o.merge) return std::nullopt;
+  return adapter.lora();
+}
+
+ModelBundle load_anole(const fs::path& dir, const ModelLoadOptions& options) {
+  auto model = std::make_unique<worldmodel::Model>(
+      worldmodel::Model::load(dir, options.merge ? worldmodel::WeightStorage::Owned : worldmodel::WeightStorage::Mapped));
+  auto lora = apply_adapter(*model, options);  // before the vocabulary: it may resize the embedding
+  auto images = worldmodel::official::load_framed_image_tokenizer(dir);
+  auto text = worldmodel::BpeTokenizer::load(dir / "tokenizer.json");
+  text.add_special_tokens(worldmodel::official::bin_tokens());  // a no-op for tokens it has
+  const auto map = worldmodel::ChameleonVocabularyMap::load(dir, images->codebook_size());
+  auto vocab = worldmodel::Vocabulary::anole(map, text, model->config().vocab_size, dir.string());
+  ModelBundle b{std::move(vocab), std::move(text), std::move(images), std::move(model)};
+  b.lora = std::move(lora);
+  b.prompt_template = worldmodel::PromptTemplate::Official;
+  b.memory = official_memory(b.model->config().num_hidden_layers);
+  set_official_decoding(b);
+  return b;
+}
+
+}  // namespace
+
+ModelBundle ModelBundle::load(const fs::path& dir, const ModelLoadOptions& options) {
   if (!fs::is_directory(dir)) throw Error(dir.string() + ": no such model folder");
+  if (worldmodel::is_chameleon_folder(dir)) return load_anole(dir, options);
   for (const char* f : {"config.json", "uniwm_vocabulary.json", "tokenizer.json", "image_tokenizer.safetensors", "uniwm.json"})
     if (!fs::exists(dir / f)) throw Error(dir.string() + ": model file '" + f + "' is missing");
   ModelBundle b{worldmodel::Vocabulary::load(dir / worldmodel::Vocabulary::kFileName),
@@ -50,6 +103,7 @@ ModelBundle ModelBundle::load(const fs::path& dir) {
                 std::to_string(b.vocab.image().size));
   for (int l : b.memory.layers)
     if (l < 0 || l >= b.model->config().num_hidden_layers) throw Error(where + "memory layer " + std::to_string(l) + " outside the model");
+  b.lora = apply_adapter(*b.model, options);
   return b;
 }
 

@@ -4,18 +4,33 @@
 // and the memory settings, loaded and saved together and checked against each other.
 #include <filesystem>
 #include <memory>
+#include <optional>
 
 #include "memory/hierarchical_memory.h"
 #include "planner/step_strategy.h"
 #include "worldmodel/bpe_tokenizer.h"
 #include "worldmodel/generation.h"
 #include "worldmodel/image_tokenizer.h"
+#include "worldmodel/lora.h"
 #include "worldmodel/model.h"
 #include "worldmodel/prompt.h"
 #include "worldmodel/vocabulary.h"
 
 namespace uniwm::planner {
 
+// How a model folder is opened: a PEFT LoRA adapter to run on it (unmerged, or merged into
+// owned weights).
+struct ModelLoadOptions {
+  std::filesystem::path adapter;  // empty: none
+  bool merge = false;
+};
+
+// A Hugging Face Chameleon/Anole folder (config.json with vocabulary_map, tokenizer.json,
+// safetensors shards) opens as an official UniWM model: weights mapped in their stored dtype,
+// the VQGAN at 448 px behind the official 256 x 256 frames, the official bin tokens (added to
+// the tokenizer as the official train.py does when tokenizer.json lacks them), the official
+// prompt template, decoding and memory settings (MemoryConfig::published_code, restricted to
+// the model's layers).
 struct ModelBundle {
   worldmodel::Vocabulary vocab;
   worldmodel::BpeTokenizer text;
@@ -30,8 +45,12 @@ struct ModelBundle {
   worldmodel::DecodingSettings decoding;
   // step_strategy: how the model was trained to predict a step ("interleave" when absent).
   StepStrategy step_strategy = StepStrategy::Interleave;
+  // The image substep's own decoding settings (the official model's); none: `decoding`.
+  std::optional<worldmodel::DecodingSettings> image_decoding;
+  // An adapter run unmerged on the (mapped) weights.
+  std::optional<worldmodel::LoraAdapters> lora;
 
-  static ModelBundle load(const std::filesystem::path& dir);
+  static ModelBundle load(const std::filesystem::path& dir, const ModelLoadOptions& options = {});
   void save(const std::filesystem::path& dir) const;
 };
 

@@ -1,9 +1,12 @@
 #include "planner/rollout.h"
 
+#include <array>
+#include <cctype>
 #include <chrono>
 
 #include "planner/action_prompt.h"
 #include "worldmodel/error.h"
+#include "worldmodel/official_prompt.h"
 
 namespace uniwm::planner {
 
@@ -32,6 +35,44 @@ std::vector<int> image_prompt(const RolloutContext& ctx, StepStrategy strategy, 
   return tokens;
 }
 
+namespace {
+
+// The text of generated ids as the official code reads it (batch_decode keeping special
+// tokens, then strip), without the turn's closing <reserved08706> or </s>. An id the text
+// tokenizer does not know decodes to nothing, as in Hugging Face.
+std::string official_text(const RolloutContext& ctx, std::span<const int> ids) {
+  std::string text;
+  for (std::size_t i = 0; i < ids.size(); ++i) {
+    const int id = ids[i];
+    if (i + 1 == ids.size() && (id == ctx.vocab.end_of_turn() || id == ctx.vocab.eos())) break;
+    try {
+      text += ctx.text.decode(std::span<const int>(&id, 1));
+    } catch (const Error&) {
+    }
+  }
+  const auto first = text.find_first_not_of(" \t\n\r"), last = text.find_last_not_of(" \t\n\r");
+  return first == std::string::npos ? "" : text.substr(first, last - first + 1);
+}
+
+}  // namespace
+
+std::optional<std::vector<ActionBin>> read_action(const RolloutContext& ctx, std::span<const int> act) {
+  if (act.empty()) throw Error("rollout: the backbone returned no action tokens");
+  if (ctx.prompt_template != PromptTemplate::Official) {
+    if (ctx.vocab.has_stop() && act[0] == ctx.vocab.stop()) return std::nullopt;
+    std::vector<ActionBin> bins;
+    for (int id : act) bins.push_back(ctx.vocab.action_bin(id));
+    return bins;
+  }
+  std::string text = official_text(ctx, act);
+  std::string lower = text;
+  for (char& c : lower) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  if (lower == "stop") return std::nullopt;
+  const auto values = official::parse_action_text(text);
+  if (!values || (*values == std::array<double, 3>{0.0, 0.0, 0.0})) return std::nullopt;  // navigation.py stops on a zero move
+  return ctx.vocab.actions().encode(*values);
+}
+
 RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore& store, const RolloutInputs& in,
                       const RolloutConfig& config) {
   RolloutResult r;
@@ -45,6 +86,7 @@ RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore
     pin.goal = in.goal;
     pin.current = config.imagine ? std::span<const int>(current) : std::span<const int>(in.start);
     pin.start_pose = {in.start_pose.x, in.start_pose.y, in.start_pose.yaw};
+    pin.dataset = in.dataset;
     const Prompt ap = action_prompt(ctx.vocab, ctx.text, ctx.prompt_template, pin);
 
     // Intra-step memory of the current observation, fused with the cross-step bank.
@@ -68,8 +110,8 @@ RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore
     const AttentionMemory* mem = use_memory ? &fused : nullptr;
     const std::vector<int> act = backbone.generate(ap.tokens, Role::Action, config.decoding, mem);
     RolloutStep step;
-    if (act.empty()) throw Error("rollout: the backbone returned no action tokens");
-    if (act[0] == ctx.vocab.stop()) {
+    const auto move = read_action(ctx, act);
+    if (!move) {
       step.stop = true;
       step.pose = r.poses.back();
       step.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -78,16 +120,19 @@ RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore
       r.stopped = true;
       break;
     }
-    std::vector<ActionBin> bins;
-    for (int id : act) bins.push_back(ctx.vocab.action_bin(id));
+    const std::vector<ActionBin>& bins = *move;
     const auto values = ctx.vocab.actions().decode(bins);
     step.action = {values.at(0), values.size() > 1 ? values[1] : 0.0, values.size() > 2 ? values[2] : 0.0};
-    step.pose = dataset::apply_action(r.poses.back(), step.action);
+    // The official code adds the move to the pose as it is (x += dx, y += dy, yaw += dyaw).
+    step.pose = ctx.prompt_template == PromptTemplate::Official
+                    ? dataset::Pose2{r.poses.back().x + step.action.x(), r.poses.back().y + step.action.y(), r.poses.back().yaw + step.action.z()}
+                    : dataset::apply_action(r.poses.back(), step.action);
     r.poses.push_back(step.pose);
     // Imagine the next observation with the same fused memory.
     if (config.imagine) {
       pin.current = current;
-      const std::vector<int> img = backbone.generate(image_prompt(ctx, config.step_strategy, pin, bins), Role::Image, config.decoding, mem);
+      const std::vector<int> img = backbone.generate(image_prompt(ctx, config.step_strategy, pin, bins), Role::Image,
+                                                     config.image_decoding.value_or(config.decoding), mem);
       for (std::size_t k = 1; k + 1 < img.size(); ++k) step.imagined.push_back(ctx.vocab.image_code(img[k]));
     }
     if (use_memory && config.memory == MemoryMode::IntraCross) store.append(in.episode, intra);

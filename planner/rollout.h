@@ -27,6 +27,9 @@ struct RolloutConfig {
   // store that fuses must use the same ones (a remote store's are checked on every fuse).
   memory::MemoryConfig memory_config;
   worldmodel::DecodingSettings decoding;  // sent with every generate request
+  // The image substep's settings when they differ (the official code samples images at
+  // temperature 0.7, top-p 0.9, actions with the library defaults).
+  std::optional<worldmodel::DecodingSettings> image_decoding;
   bool imagine = true;                    // false: the direct policy (the current observation stays the start)
   // Interleave: the image substep gets its own visualization prompt with the action. Predict
   // both: it continues the action prompt right after the predicted move (the model must have
@@ -39,6 +42,7 @@ struct RolloutInputs {
   std::vector<int> start, goal;  // image codes
   dataset::Pose2 start_pose;     // normalised units
   std::uint64_t episode = 0;
+  std::string dataset;           // the official prompt's action ranges by dataset name
   // Closed loop: called with each predicted action (normalised), returns the real next
   // observation's codes; empty: the loop feeds back its own imagination (open loop).
   std::function<std::vector<int>(const Eigen::Vector3d&)> execute;
@@ -68,6 +72,11 @@ struct RolloutContext {
 // prompt (interleave), or the action prompt followed by the move's bin tokens (predict both).
 std::vector<int> image_prompt(const RolloutContext& ctx, StepStrategy strategy, const worldmodel::PromptInputs& in,
                               std::span<const worldmodel::ActionBin> bins);
+
+// The move that an action substep's tokens say, nullopt for Stop: one bin token per dimension
+// (this project's templates), or the official model's text read as its navigation code reads
+// it ("Stop", or the bins in "Move by dx: <..>, dy: <..>, dyaw: <..>"; a zero move stops).
+std::optional<std::vector<worldmodel::ActionBin>> read_action(const RolloutContext& ctx, std::span<const int> action_tokens);
 
 RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore& memory, const RolloutInputs& in,
                       const RolloutConfig& config);

@@ -23,6 +23,7 @@ add_library(uniwm_worldmodel STATIC
   model.cpp
   model_config.cpp
   official_prompt.cpp
+  official_frames.cpp
   optimizer.cpp
   parameters.cpp
   peft_adapter.cpp

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <functional>
 #include <map>
 #include <regex>
 
@@ -129,11 +130,18 @@ std::optional<std::array<double, 3>> parse_action_text(const std::string& text) 
   return out;
 }
 
-PromptIds prompt_ids(const BpeTokenizer& text, const ChameleonVocabularyMap& vocab, const std::string& prompt,
-                     const std::vector<std::span<const int>>& images) {
+namespace {
+
+struct PromptMarkers {
+  int bos, begin_image, end_image;
+  std::function<int(int)> image_id;
+};
+
+PromptIds build_prompt_ids(const BpeTokenizer& text, const PromptMarkers& m, const std::string& prompt,
+                           const std::vector<std::span<const int>>& images) {
   const std::string placeholder = ChameleonVocabularyMap::kImagePlaceholder;
   PromptIds out;
-  out.ids.push_back(vocab.id_of(ChameleonVocabularyMap::kBos));
+  out.ids.push_back(m.bos);
   std::size_t at = 0, image = 0;
   while (true) {
     const std::size_t next = prompt.find(placeholder, at);
@@ -144,9 +152,9 @@ PromptIds prompt_ids(const BpeTokenizer& text, const ChameleonVocabularyMap& voc
     if (image >= images.size())
       throw Error("official prompt: it has more <image> placeholders than the " + std::to_string(images.size()) + " images given");
     const int begin = static_cast<int>(out.ids.size());
-    out.ids.push_back(vocab.id_of(ChameleonVocabularyMap::kBeginImage));
-    for (int code : images[image]) out.ids.push_back(vocab.image_id(code));
-    out.ids.push_back(vocab.id_of(ChameleonVocabularyMap::kEndImage));
+    out.ids.push_back(m.begin_image);
+    for (int code : images[image]) out.ids.push_back(m.image_id(code));
+    out.ids.push_back(m.end_image);
     out.image_spans.emplace_back(begin, static_cast<int>(out.ids.size()));
     ++image;
     at = next + placeholder.size();
@@ -154,6 +162,22 @@ PromptIds prompt_ids(const BpeTokenizer& text, const ChameleonVocabularyMap& voc
   if (image != images.size())
     throw Error("official prompt: " + std::to_string(images.size()) + " images given for " + std::to_string(image) + " <image> placeholders");
   return out;
+}
+
+}  // namespace
+
+PromptIds prompt_ids(const BpeTokenizer& text, const ChameleonVocabularyMap& vocab, const std::string& prompt,
+                     const std::vector<std::span<const int>>& images) {
+  return build_prompt_ids(text,
+                          {vocab.id_of(ChameleonVocabularyMap::kBos), vocab.id_of(ChameleonVocabularyMap::kBeginImage),
+                           vocab.id_of(ChameleonVocabularyMap::kEndImage), [&](int code) { return vocab.image_id(code); }},
+                          prompt, images);
+}
+
+PromptIds prompt_ids(const BpeTokenizer& text, const Vocabulary& vocab, const std::string& prompt,
+                     const std::vector<std::span<const int>>& images) {
+  return build_prompt_ids(text, {vocab.bos(), vocab.begin_image(), vocab.end_image(), [&](int code) { return vocab.image_token(code); }},
+                          prompt, images);
 }
 
 cv::Mat frame(const cv::Mat& image) {

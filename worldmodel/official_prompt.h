@@ -14,6 +14,7 @@
 
 #include "worldmodel/bpe_tokenizer.h"
 #include "worldmodel/chameleon_vocabulary_map.h"
+#include "worldmodel/vocabulary.h"
 
 namespace uniwm::worldmodel::official {
 
@@ -38,6 +39,10 @@ std::string viz_prompt(const std::string& decoded_action, const std::string& sta
 // (bin width 0.01, floor of |value| / width, sign from value >= 0).
 std::string action_text(double dx, double dy, double dyaw);
 inline constexpr const char* kStopText = "Stop";
+// The action substep generates free text until <reserved08706> or </s> (train.py's stopping
+// criteria), at most this many tokens (its max_new_tokens is the longest target + 100; an
+// action text is about 20).
+inline constexpr int kActionMaxNewTokens = 128;
 // extract_bin_values for dx, dy and dyaw of an action text (a missing dimension is 0);
 // nullopt for "Stop".
 std::optional<std::array<double, 3>> parse_action_text(const std::string& text);
@@ -60,6 +65,9 @@ struct PromptIds {
   std::vector<std::pair<int, int>> image_spans;  // [begin, end) of each image with its markers
 };
 PromptIds prompt_ids(const BpeTokenizer& text, const ChameleonVocabularyMap& vocab, const std::string& prompt,
+                     const std::vector<std::span<const int>>& images);
+// The same with a UniWM vocabulary of an Anole folder (Vocabulary::anole).
+PromptIds prompt_ids(const BpeTokenizer& text, const Vocabulary& vocab, const std::string& prompt,
                      const std::vector<std::span<const int>>& images);
 
 }  // namespace uniwm::worldmodel::official

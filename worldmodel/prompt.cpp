@@ -3,13 +3,42 @@
 #include <cstdio>
 
 #include "worldmodel/error.h"
+#include "worldmodel/official_prompt.h"
 
 namespace uniwm::worldmodel {
 
 PromptTemplate parse_prompt_template(const std::string& name) {
   if (name == "compact") return PromptTemplate::Compact;
   if (name == "paper") return PromptTemplate::Paper;
-  throw Error("unknown prompt template '" + name + "' (compact or paper)");
+  if (name == "official") return PromptTemplate::Official;
+  throw Error("unknown prompt template '" + name + "' (compact, paper or official)");
+}
+
+std::string to_string(PromptTemplate t) {
+  switch (t) {
+    case PromptTemplate::Compact: return "compact";
+    case PromptTemplate::Paper: return "paper";
+    case PromptTemplate::Official: return "official";
+  }
+  return "?";
+}
+
+namespace {
+
+// The official prompts: the images in the order start, goal, current.
+Prompt official_prompt(const Vocabulary& vocab, const BpeTokenizer& text, const std::string& prompt, const PromptInputs& in) {
+  const auto ids = official::prompt_ids(text, vocab, prompt, {in.start, in.goal, in.current});
+  const auto [begin, end] = ids.image_spans.at(2);
+  return {ids.ids, Segment{begin + 1, end - begin - 2}};
+}
+
+}  // namespace
+
+Prompt official_action_prompt(const Vocabulary& vocab, const BpeTokenizer& text, const PromptInputs& in) {
+  return official_prompt(vocab, text,
+                         official::action_prompt(official::start_pose_text(in.start_pose.x, in.start_pose.y, in.start_pose.yaw),
+                                                 official::ranges_for(in.dataset)),
+                         in);
 }
 
 PromptBuilder& PromptBuilder::special(int id) {
@@ -53,6 +82,11 @@ const char* const kActionFormatText =
 
 Prompt visualization_prompt(const Vocabulary& vocab, const BpeTokenizer& text, PromptTemplate t, const PromptInputs& in,
                             std::span<const ActionBin> action) {
+  if (t == PromptTemplate::Official)
+    return official_prompt(vocab, text,
+                           official::viz_prompt(vocab.actions().action_text(action),
+                                                official::start_pose_text(in.start_pose.x, in.start_pose.y, in.start_pose.yaw)),
+                           in);
   PromptBuilder b(vocab, text);
   Prompt p;
   b.special(vocab.bos());

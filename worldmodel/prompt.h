@@ -12,7 +12,10 @@
 
 namespace uniwm::worldmodel {
 
-enum class PromptTemplate { Compact, Paper };
+// Official: the authors' code's exact texts and image markers on a Hugging Face Anole folder
+// (official_prompt.h); the current span is the third image's codes.
+enum class PromptTemplate { Compact, Paper, Official };
+std::string to_string(PromptTemplate t);
 PromptTemplate parse_prompt_template(const std::string& name);
 
 struct PosePrompt {
@@ -23,6 +26,7 @@ struct PosePrompt {
 struct PromptInputs {
   std::span<const int> start, goal, current;
   PosePrompt start_pose;
+  std::string dataset;  // the official template's action ranges (official::ranges_for); empty: the defaults
 };
 
 struct Prompt {
@@ -50,6 +54,9 @@ std::string format_pose(const PosePrompt& p, PromptTemplate t);
 
 // The paper's "Action Format" paragraph, shared by both roles' full templates.
 extern const char* const kActionFormatText;
+
+// The official action prompt (the planner's action_prompt dispatches here).
+Prompt official_action_prompt(const Vocabulary& vocab, const BpeTokenizer& text, const PromptInputs& in);
 
 // The world-model role: task text, the next action, start pose, Start, Goal, Current; ends with
 // the end-of-turn separator. The target that follows is <boi> N codes <eoi>.

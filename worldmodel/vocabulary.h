@@ -5,10 +5,14 @@
 #include <map>
 #include <nlohmann/json_fwd.hpp>
 #include <string>
+#include <vector>
 
 #include "worldmodel/action_tokenizer.h"
 
 namespace uniwm::worldmodel {
+
+class BpeTokenizer;
+class ChameleonVocabularyMap;
 
 enum class TokenKind { Special, Text, Image, Action, Unused };
 
@@ -35,6 +39,13 @@ class Vocabulary {
 
   // Sequential layout: the 7 special tokens, then text, image codes, action bins.
   static Vocabulary compose(int text_tokens, int image_codes, const ActionBinConfig& actions = {});
+  // A Hugging Face Chameleon/Anole folder's ids with the official UniWM bin tokens: the image
+  // ids from vocabulary_map (in any order of codes, on a contiguous block), the bins as the
+  // text tokenizer numbers them (contiguous, in the official order), text ids as the
+  // tokenizer gives them, <eot> = <reserved08706>, <boi> = <racm3:break>, <eoi> = <eoss>, and
+  // no <stop> (the official model says "Stop" in text). Throws naming the token at fault.
+  static Vocabulary anole(const ChameleonVocabularyMap& map, const BpeTokenizer& text, int model_vocab_size,
+                          const std::string& where);
 
   static Vocabulary from_json(const nlohmann::json& j, const std::string& where);
   nlohmann::json to_json() const;
@@ -50,6 +61,7 @@ class Vocabulary {
   int begin_image() const { return special(SpecialToken::kBeginImage); }
   int end_image() const { return special(SpecialToken::kEndImage); }
   int stop() const { return special(SpecialToken::kStop); }
+  bool has_stop() const { return specials_.count(SpecialToken::kStop) != 0; }
   const std::map<std::string, int>& specials() const { return specials_; }
 
   const Segment& text() const { return text_; }
@@ -72,8 +84,11 @@ class Vocabulary {
 
  private:
   Vocabulary(int size, std::map<std::string, int> specials, Segment text, Segment image, ActionBinConfig actions,
-             int action_offset, const std::string& where);
+             int action_offset, const std::string& where, std::vector<int> image_ids = {}, int text_base = 0);
   int size_ = 0;
+  // Image code -> id when the codes are not in id order (Anole), with the inverse; empty: offset.
+  std::vector<int> image_ids_, image_codes_;
+  int text_base_ = 0;  // the text tokenizer's id of the text segment's first token
   std::map<std::string, int> specials_;
   Segment text_, image_, action_;
   ActionBinTokenizer actions_;

@@ -23,7 +23,7 @@ std::size_t bytes_of(const std::vector<LayerKv>& layers) {
 }  // namespace
 
 BackboneService::BackboneService(const planner::ModelBundle& b, std::size_t cache_bytes)
-    : bundle_(b), backbone_(*b.model, b.vocab, b.images->tokens_per_image()), cache_bytes_(cache_bytes) {}
+    : bundle_(b), backbone_(b), cache_bytes_(cache_bytes) {}
 
 void BackboneService::trim_caches() {
   // Oldest first; the memory cache only serves the request right after the one that brought it.

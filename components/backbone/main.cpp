@@ -13,13 +13,18 @@ int main(int argc, char** argv) {
   std::string model = "models/default";
   int threads = 2;
   std::size_t cache_mb = 1024;
-  app.add_option("--model", model, "model folder")->check(CLI::ExistingDirectory);
+  planner::ModelLoadOptions load;
+  std::string adapter;
+  app.add_option("--model", model, "model folder: this project's, or a Hugging Face Anole folder")->check(CLI::ExistingDirectory);
+  app.add_option("--adapter", adapter, "PEFT LoRA adapter folder for --model, run unmerged")->check(CLI::ExistingDirectory);
+  app.add_flag("--merge", load.merge, "merge --adapter into the weights");
   app.add_option("--kv-cache-mb", cache_mb, "MiB of extracted K/V kept so that requests can refer to it")->capture_default_str();
   app.add_option("--threads", threads, "compute threads")->check(CLI::Range(1, 256));
   add_participant_options(app, po);
   return run_node("uniwm-backbone", app, argc, argv, [&] {
     worldmodel::set_num_threads(threads);
-    const auto bundle = planner::ModelBundle::load(model);
+    load.adapter = adapter;
+    const auto bundle = planner::ModelBundle::load(model, load);
     BackboneService service(bundle, cache_mb << 20);
     Participant p(po);
     BackboneServer server(p, kBackboneService, [&](const auto& rq, auto&& kv) { return service.handle(rq, std::move(kv)); });

@@ -29,7 +29,7 @@ int main(int argc, char** argv) {
       std::cout << std::ifstream(c.out + "/table.md").rdbuf();
       return;
     }
-    planner::ModelBundle bundle = planner::ModelBundle::load(c.model);
+    planner::ModelBundle bundle = planner::ModelBundle::load(c.model, {c.adapter, c.merge_adapter});
     planner::apply_overrides(bundle, c, c.model);
     RemoteSystem system(bundle, o);
     NavigationService service(bundle, system);

@@ -32,15 +32,30 @@ std::vector<worldmodel::LayerKv> assemble(const std::vector<uniwm::msg::KvBlock>
   return a.take(id, count, std::chrono::milliseconds(1));
 }
 
+// Whether every earlier request whose K/V this one names by reference (its fused memory's
+// extracts, or the memory of request memory_ref) was re-issued: a recording that started late
+// lacks the first ones, and the fresh server would answer "missing reference".
+bool references_issued(const uniwm::msg::BackboneRequest& rq, const std::set<std::uint64_t>& issued) {
+  if (rq.kv_blocks() == 0 && rq.memory_ref() != 0 && rq.memory_parts().empty() && !issued.count(rq.memory_ref())) return false;
+  for (const auto& part : rq.memory_parts())
+    if (!issued.count(part.origin())) return false;
+  return true;
+}
+bool references_issued(const uniwm::msg::MemoryRequest&, const std::set<std::uint64_t>&) { return true; }
+
 template <class Client, class ReqType, class RepType>
 bool verify_one(Client& client, const typename ReqType::type& rq, std::uint32_t kv_in, const Recorded& rec, const CallOptions& call,
-                VerifyReport& r, const std::string& service,
+                VerifyReport& r, std::set<std::uint64_t>& issued, const std::string& service,
                 const std::function<std::string(const typename RepType::type&, const typename RepType::type&)>& compare) {
   const auto id = rq.request_id();
   const auto rep_bytes = rec.replies.find(id);
   auto req_kv = rec.request_kv.find(id);
   const std::vector<uniwm::msg::KvBlock> none;
   const auto& blocks = req_kv == rec.request_kv.end() ? none : req_kv->second;
+  if (!references_issued(rq, issued)) {  // it names K/V of a request the recording lacks
+    ++r.skipped;
+    return false;
+  }
   try {
     if (kv_in) assemble(blocks, id, kv_in);  // the request's own K/V must be complete to re-issue it
   } catch (const Error&) {
@@ -63,6 +78,7 @@ bool verify_one(Client& client, const typename ReqType::type& rq, std::uint32_t 
     comparable = false;
   }
   const auto got = client.call(rq, blocks, call);
+  issued.insert(id);
   if (!comparable) {
     ++r.skipped;
     return false;
@@ -106,6 +122,7 @@ VerifyReport verify_recording(Participant& p, const std::filesystem::path& file,
   VerifyReport r;
   std::map<std::uint64_t, bool> seen;
   std::set<std::uint64_t> broken, reset;  // a request re-issued during the recording appears twice
+  std::set<std::uint64_t> issued;
   for (const auto& m : f.messages) {
     const std::string& t = topic.at(m.channel_id);
     if (t == "rq/uniwm/backboneRequest") {
@@ -113,7 +130,7 @@ VerifyReport verify_recording(Participant& p, const std::filesystem::path& file,
       if (!decode<uniwm::msg::BackboneRequestPubSubType>(m.data, rq) || seen[rq.request_id()]) continue;
       seen[rq.request_id()] = true;
       verify_one<BackboneClient, uniwm::msg::BackboneRequestPubSubType, uniwm::msg::BackboneReplyPubSubType>(
-          backbone, rq, rq.kv_blocks(), rec, call, r, "backbone", [](const auto& got, const auto& want) -> std::string {
+          backbone, rq, rq.kv_blocks(), rec, call, r, issued, "backbone", [](const auto& got, const auto& want) -> std::string {
             if (got.status() != want.status()) return "status " + std::to_string(got.status()) + " vs " + std::to_string(want.status());
             if (got.tokens() != want.tokens()) return "tokens differ";
             return "";
@@ -131,7 +148,7 @@ VerifyReport verify_recording(Participant& p, const std::filesystem::path& file,
         continue;
       }
       const bool done = verify_one<MemoryClient, uniwm::msg::MemoryRequestPubSubType, uniwm::msg::MemoryReplyPubSubType>(
-          memory, rq, rq.kv_blocks(), rec, call, r, "memory", [](const auto& got, const auto& want) -> std::string {
+          memory, rq, rq.kv_blocks(), rec, call, r, issued, "memory", [](const auto& got, const auto& want) -> std::string {
             if (got.status() != want.status()) return "status " + std::to_string(got.status()) + " vs " + std::to_string(want.status());
             if (got.entries() != want.entries()) return "bank size " + std::to_string(got.entries()) + " vs " + std::to_string(want.entries());
             return "";

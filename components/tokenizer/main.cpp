@@ -12,12 +12,15 @@ int main(int argc, char** argv) {
   po.name = "uniwm-tokenizer";
   std::string model = "models/default";
   int image_size = 0;
+  bool official_frames = false;
   app.add_option("--model", model, "model folder (image_tokenizer.safetensors, tokenizer.json), or a Hugging Face Chameleon/Anole folder")
       ->check(CLI::ExistingDirectory);
   app.add_option("--image-size", image_size, "Anole folder: the VQGAN processor's size (default: its preprocessor_config.json)");
+  app.add_flag("--official-frames", official_frames,
+               "Anole folder: tokenize as an official UniWM model does (frames to 256 x 256, VQGAN at 448 px), as `uniwm navigate` does");
   add_participant_options(app, po);
   return run_node("uniwm-tokenizer", app, argc, argv, [&] {
-    TokenizerService service(model, image_size);
+    TokenizerService service(model, image_size, official_frames);
     Participant p(po);
     TokenizerServer server(p, kTokenizerService, [&](const auto& rq, auto&&) { return service.handle(rq); });
     serve_until_stopped("uniwm-tokenizer", server, "serving " + model + " on domain " + std::to_string(po.domain));

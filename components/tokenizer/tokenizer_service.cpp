@@ -3,13 +3,27 @@
 #include "components/common/conversions.h"
 #include "worldmodel/chameleon_vqgan.h"
 #include "worldmodel/error.h"
+#include "worldmodel/official_frames.h"
+#include "worldmodel/official_prompt.h"
 
 namespace uniwm::components {
 
-TokenizerService::TokenizerService(const std::filesystem::path& dir, int image_size)
-    : images_(worldmodel::load_image_tokenizer(worldmodel::is_chameleon_folder(dir) ? dir : dir / "image_tokenizer.safetensors",
-                                               image_size)),
-      text_(worldmodel::BpeTokenizer::load(dir / "tokenizer.json")) {}
+namespace {
+
+std::unique_ptr<worldmodel::ImageTokenizer> open_images(const std::filesystem::path& dir, int image_size, bool official_frames) {
+  const bool anole = worldmodel::is_chameleon_folder(dir);
+  if (!official_frames) return worldmodel::load_image_tokenizer(anole ? dir : dir / "image_tokenizer.safetensors", image_size);
+  if (!anole) throw UsageError(dir.string() + ": --official-frames needs a Hugging Face Chameleon/Anole folder");
+  if (image_size != 0 && image_size != worldmodel::official::kImageSize)
+    throw UsageError("--official-frames runs the VQGAN at " + std::to_string(worldmodel::official::kImageSize) + " px, not " +
+                     std::to_string(image_size));
+  return worldmodel::official::load_framed_image_tokenizer(dir);
+}
+
+}  // namespace
+
+TokenizerService::TokenizerService(const std::filesystem::path& dir, int image_size, bool official_frames)
+    : images_(open_images(dir, image_size, official_frames)), text_(worldmodel::BpeTokenizer::load(dir / "tokenizer.json")) {}
 
 TokenizerServer::Answer TokenizerService::handle(const uniwm::msg::TokenizerRequest& rq) {
   TokenizerServer::Answer a;

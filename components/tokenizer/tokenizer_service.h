@@ -16,7 +16,9 @@ using TokenizerServer = ServiceServer<uniwm::msg::TokenizerRequestPubSubType, un
 class TokenizerService {
  public:
   // image_size > 0: the VQGAN's processor size (UniWM runs it at 448).
-  explicit TokenizerService(const std::filesystem::path& model_dir, int image_size = 0);
+  // official_frames: an Anole folder as an official UniWM model's tokenizer (448 px, frames
+  // resized to 256 x 256 first), as `uniwm navigate --model ANOLE_DIR` tokenizes.
+  explicit TokenizerService(const std::filesystem::path& model_dir, int image_size = 0, bool official_frames = false);
   TokenizerServer::Answer handle(const uniwm::msg::TokenizerRequest& rq);
 
  private:

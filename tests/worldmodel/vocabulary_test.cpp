@@ -60,8 +60,12 @@ TEST(Vocabulary, RejectsBrokenLayouts) {
   j["size"] = 20;
   EXPECT_THROW_WITH(Vocabulary::from_json(j, "v.json"), Error, "outside the vocabulary");
   j = good;
-  j["special"].erase("<stop>");
-  EXPECT_THROW_WITH(Vocabulary::from_json(j, "v.json"), Error, "'<stop>' is missing");
+  j["special"].erase("<boi>");
+  EXPECT_THROW_WITH(Vocabulary::from_json(j, "v.json"), Error, "'<boi>' is missing");
+  j = good;
+  j["special"].erase("<stop>");  // optional: the official UniWM model says Stop in text
+  EXPECT_FALSE(Vocabulary::from_json(j, "v.json").has_stop());
+  EXPECT_TRUE(Vocabulary::from_json(good, "v.json").has_stop());
   j = good;
   j["action"]["size"] = 3;
   EXPECT_THROW_WITH(Vocabulary::from_json(j, "v.json"), Error, "action.size");
