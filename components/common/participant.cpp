@@ -138,7 +138,11 @@ DataReader* Participant::create_reader(Topic* topic, Channel c, DataReaderListen
 }
 
 void Participant::delete_writer(DataWriter* w) {
-  if (w) publisher_->delete_datawriter(w);
+  if (!w) return;
+  // A process that ends right after its last write must not take unacknowledged samples with
+  // it: give the readers a moment to acknowledge (a reader that died is dropped at its lease).
+  w->wait_for_acknowledgments(eprosima::fastrtps::Duration_t(2, 0));
+  publisher_->delete_datawriter(w);
 }
 
 void Participant::delete_reader(DataReader* r) {

@@ -15,6 +15,10 @@ void add_remote_options(CLI::App& cmd, RemoteNavigationOptions& o) {
   cmd.add_option("--discovery-timeout", o.discovery_seconds, "seconds to wait for each server at the start")->capture_default_str();
   cmd.add_option("--call-timeout", o.call_timeout_seconds, "seconds before a request without reply fails")->capture_default_str();
   cmd.add_option("--resend-after", o.resend_seconds, "seconds before an unanswered request is re-issued")->capture_default_str();
+  cmd.add_option("--wait-recorders", o.recorders,
+                 "wait (up to --discovery-timeout) until this many recorders (uniwm-logger, or any reader of "
+                 "rt/uniwm/imagined_view) have matched before the first request, so that a recording misses nothing")
+      ->capture_default_str();
 }
 
 RemoteSystem::RemoteSystem(const planner::ModelBundle& bundle, const RemoteNavigationOptions& o) {
@@ -45,6 +49,12 @@ RemoteSystem::RemoteSystem(const planner::ModelBundle& bundle, const RemoteNavig
   };
   require(backbone_->client().wait_for_server(wait), "uniwm-backbone");
   require(memory_->client().wait_for_server(wait), "uniwm-memory");
+  // Readers of the views are recorders; the logger matches all of this participant's writers at
+  // once (one discovery exchange), so its view reader stands for them all.
+  if (o.recorders > 0 && !views_->wait_for_readers(o.recorders, wait))
+    throw Error(std::to_string(o.recorders) + " recorder(s) asked for (--wait-recorders), " + std::to_string(views_->matched()) +
+                " matched on domain " + std::to_string(o.participant.domain) + " within " +
+                std::to_string(static_cast<int>(o.discovery_seconds)) + " s");
 }
 
 void RemoteSystem::control(const planner::EpisodeRecord& r, std::uint8_t command) {

@@ -21,6 +21,7 @@ struct RemoteNavigationOptions {
   double discovery_seconds = 30;  // wait this long for each server at the start
   double call_timeout_seconds = 120;
   double resend_seconds = 5;
+  int recorders = 0;  // wait for this many readers of the imagined views (recorders) before starting
 };
 
 void add_remote_options(CLI::App& cmd, RemoteNavigationOptions& o);

@@ -159,7 +159,7 @@ TEST_F(Distributed, RolloutIsBitIdenticalToInProcessRecordedToMcapAndReplayed) {
   NodeProcess& store = start("memory", {"--log", (work_->path() / "memory.log").string()}, "memory.log.txt");
   start("tokenizer", {}, "tokenizer.log");
   const fs::path out = work_->path() / "remote";
-  NodeProcess& nav = navigate(out);
+  NodeProcess& nav = navigate(out, {"--wait-recorders", "1"});  // the recording must start with the first request
   ASSERT_TRUE(nav.wait_exit(std::chrono::seconds(90))) << nav.output();
   ASSERT_EQ(nav.exit_code(), 0) << nav.output();
   expect_same_as_reference(out);
