@@ -27,6 +27,7 @@ void add_model_commands(CLI::App& app, Action& run) {
       std::uint64_t seed = 0;
       float std = 0.02f, norm_jitter = 0.0f;
       double shard_mb = 0;
+      bool bin_tokens = false;
     };
     auto o = std::make_shared<Opts>();
     cmd->add_option("--config", o->config, "Hugging Face style config.json")->required()->check(CLI::ExistingFile);
@@ -41,6 +42,9 @@ void add_model_commands(CLI::App& app, Action& run) {
         ->check(CLI::IsMember({"uniwm", "anole"}))
         ->capture_default_str();
     cmd->add_option("--image-size", o->image_size, "anole layout: the image processor's size")->capture_default_str();
+    cmd->add_flag("--bin-tokens", o->bin_tokens,
+                  "anole layout: an official UniWM model's folder (the 1554 bin tokens added after the vocabulary, the "
+                  "embedding resized), which `uniwm navigate --model` runs");
     cmd->add_option("--shard-mb", o->shard_mb, "write shards of about this many MB with model.safetensors.index.json (0: one file)")
         ->check(CLI::NonNegativeNumber);
     cmd->callback([&run, o] {
@@ -53,6 +57,7 @@ void add_model_commands(CLI::App& app, Action& run) {
           options.dtype = *dtype;
           options.seed = o->seed;
           options.image_size = o->image_size;
+          options.bin_tokens = o->bin_tokens;
           if (o->shard_mb > 0) options.shard_bytes = static_cast<std::size_t>(o->shard_mb * 1e6);
           worldmodel::write_anole_folder(o->out, worldmodel::read_json_file(o->config, "config"), options);
           return;

@@ -94,6 +94,13 @@ void MemoryOverrides::apply(MemoryConfig& c) const {
   if (current_span_only) c.current_span_only = *current_span_only;
 }
 
+MemoryConfig MemoryConfig::published_code_for(int num_layers) {
+  MemoryConfig c = published_code();
+  std::erase_if(c.layers, [&](int l) { return l >= num_layers; });
+  if (c.layers.empty() && num_layers > 0) c.layers = {num_layers - 1};
+  return c;
+}
+
 MemoryConfig MemoryConfig::published_code() {
   MemoryConfig c;
   c.layers = {7, 13, 19, 25, 31};

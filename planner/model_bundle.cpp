@@ -27,13 +27,6 @@ void set_official_decoding(ModelBundle& b) {
   b.image_decoding = image;
 }
 
-memory::MemoryConfig official_memory(int num_layers) {
-  memory::MemoryConfig m = memory::MemoryConfig::published_code();
-  std::erase_if(m.layers, [&](int l) { return l >= num_layers; });
-  if (m.layers.empty()) m.layers = memory::spread_layers(num_layers, 1);
-  return m;
-}
-
 // Runs the adapter on the model: saved modules replace the model's (the vocabulary may grow),
 // the LoRA factors merge into owned weights or stay beside mapped ones (returned).
 std::optional<worldmodel::LoraAdapters> apply_adapter(worldmodel::Model& model, const ModelLoadOptions& o) {
@@ -56,7 +49,7 @@ ModelBundle load_anole(const fs::path& dir, const ModelLoadOptions& options) {
   ModelBundle b{std::move(vocab), std::move(text), std::move(images), std::move(model)};
   b.lora = std::move(lora);
   b.prompt_template = worldmodel::PromptTemplate::Official;
-  b.memory = official_memory(b.model->config().num_hidden_layers);
+  b.memory = memory::MemoryConfig::published_code_for(b.model->config().num_hidden_layers);
   set_official_decoding(b);
   return b;
 }

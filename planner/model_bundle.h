@@ -29,8 +29,7 @@ struct ModelLoadOptions {
 // safetensors shards) opens as an official UniWM model: weights mapped in their stored dtype,
 // the VQGAN at 448 px behind the official 256 x 256 frames, the official bin tokens (added to
 // the tokenizer as the official train.py does when tokenizer.json lacks them), the official
-// prompt template, decoding and memory settings (MemoryConfig::published_code, restricted to
-// the model's layers).
+// prompt template, decoding and memory settings (MemoryConfig::published_code_for the model).
 struct ModelBundle {
   worldmodel::Vocabulary vocab;
   worldmodel::BpeTokenizer text;

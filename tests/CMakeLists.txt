@@ -68,7 +68,7 @@ add_dependencies(planner_tests uniwm)
 
 # The distributed system: real node processes on loopback (a domain id per test).
 # Each distributed test runs five node processes: one at a time, so two never share the cores.
-uniwm_test(components_tests SOURCES components/kv_blocks_test.cpp components/node_services_test.cpp components/distributed_test.cpp LIBS uniwm_node_services uniwm_dds uniwm_memory uniwm_recording
+uniwm_test(components_tests SOURCES components/kv_blocks_test.cpp components/node_services_test.cpp components/distributed_test.cpp components/anole_navigation_test.cpp LIBS uniwm_node_services uniwm_dds uniwm_memory uniwm_recording
   LOCK dds_nodes)
 target_compile_definitions(components_tests PRIVATE UNIWM_NODE_DIR="$<TARGET_FILE_DIR:uniwm-backbone>")
 add_dependencies(components_tests uniwm uniwm-backbone uniwm-memory uniwm-tokenizer uniwm-logger uniwm-gateway uniwm-planner)

@@ -3,6 +3,7 @@
 #include <nlohmann/json.hpp>
 
 #include "worldmodel/bpe_tokenizer.h"
+#include "worldmodel/official_prompt.h"
 #include "worldmodel/chameleon_image_processor.h"
 #include "worldmodel/chameleon_vocabulary_map.h"
 #include "worldmodel/chameleon_vqgan.h"
@@ -105,9 +106,16 @@ std::pair<json, json> vocabulary(int vocab_size, int codes) {
 }  // namespace
 
 void write_anole_folder(const fs::path& dir, const json& input, const AnoleLayoutOptions& options) {
-  const ModelConfig lm = ModelConfig::from_json(input, "config");
+  ModelConfig lm = ModelConfig::from_json(input, "config");
   const VqganConfig vq = VqganConfig::from_json(input.value("vq_config", json::object()), "config");
   auto [map, tokenizer] = vocabulary(lm.vocab_size, vq.num_embeddings);
+  if (options.bin_tokens) {
+    // As the official train.py: add_tokens(bins, special_tokens=True), then resize the embedding.
+    BpeTokenizer with_bins = BpeTokenizer::from_json(tokenizer, "generated tokenizer.json");
+    with_bins.add_special_tokens(official::bin_tokens());
+    tokenizer = with_bins.to_json();
+    lm.vocab_size = with_bins.vocab_size();
+  }
   // Check the tokenizer parses as we will read it, before writing anything large.
   BpeTokenizer::from_json(tokenizer, "generated tokenizer.json");
   ChameleonVocabularyMap::from_json(map, "generated vocabulary_map", vq.num_embeddings);

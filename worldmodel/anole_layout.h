@@ -19,6 +19,9 @@ struct AnoleLayoutOptions {
   std::size_t shard_bytes = std::size_t{5} << 30;  // Anole's shards are about 5 GB
   std::uint64_t seed = 0;
   int image_size = 512;  // preprocessor_config.json's size and crop
+  // An official UniWM model's folder: the 1554 bin tokens added to tokenizer.json after the
+  // base vocabulary and the embedding and lm_head resized to hold them (vocab_size grows).
+  bool bin_tokens = false;
 };
 
 // Vocabulary layout (as Anole's): <s> 0, <pad> 1, </s> 2, <unk> 3, the K image codes at 4..K+3,

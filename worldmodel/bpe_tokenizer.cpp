@@ -187,7 +187,10 @@ void BpeTokenizer::finish_setup(const std::string& where) {
 
 int BpeTokenizer::token_to_id(const std::string& token) const {
   auto it = vocab_.find(token);
-  return it == vocab_.end() ? -1 : it->second;
+  if (it != vocab_.end()) return it->second;
+  for (const auto& t : added_)  // added tokens need not be in the model's vocab (Hugging Face's add_tokens)
+    if (t.content == token) return t.id;
+  return -1;
 }
 
 std::string BpeTokenizer::id_to_token(int id) const {

@@ -2,6 +2,7 @@
 #include "cli/eval_options.h"
 #include "components/common/node_runtime.h"
 #include "components/memory/memory_service.h"
+#include "worldmodel/chameleon_vqgan.h"
 #include "worldmodel/json_file.h"
 #include "worldmodel/model_config.h"
 
@@ -21,8 +22,11 @@ int main(int argc, char** argv) {
   return run_node("uniwm-memory", app, argc, argv, [&] {
     const std::filesystem::path dir(model);
     const auto config = worldmodel::ModelConfig::load(dir / "config.json");
-    const auto settings = worldmodel::read_json_file(dir / "uniwm.json", "model settings");
-    auto memory_config = memory::MemoryConfig::from_json(settings.at("memory"), (dir / "uniwm.json").string());
+    // A Hugging Face Anole folder is an official UniWM model: the official code's memory settings.
+    auto memory_config = worldmodel::is_chameleon_folder(dir)
+                             ? memory::MemoryConfig::published_code_for(config.num_hidden_layers)
+                             : memory::MemoryConfig::from_json(worldmodel::read_json_file(dir / "uniwm.json", "model settings").at("memory"),
+                                                               (dir / "uniwm.json").string());
     overrides.apply(memory_config);
     memory_config.validate("uniwm-memory options");
     MemoryService service(log, memory_config, config.num_key_value_heads);

@@ -1,0 +1,127 @@
+// An official UniWM model end to end: a tiny random Hugging Face Anole folder (sharded BF16,
+// vocabulary_map, Chameleon tokenizer.json, VQGAN at 448 px) with a PEFT LoRA adapter written
+// by an independent Python writer (resized embedding for the 1554 bin tokens, lm_head saved
+// whole), navigated by `uniwm navigate` in process (unmerged and merged) and through the nodes
+// (uniwm-tokenizer --official-frames, uniwm-backbone --adapter, uniwm-memory): the same
+// trajectories, actions and imagined codes.
+#include <gtest/gtest.h>
+
+#include <nlohmann/json.hpp>
+
+#include "../test_util.h"
+#include "node_process.h"
+
+namespace uniwm::test {
+namespace {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+const std::string kNodes = UNIWM_NODE_DIR;
+const std::string kProfiles = std::string(UNIWM_SOURCE_DIR) + "/deploy/fastdds/loopback.xml";
+
+std::vector<json> episodes_of(const fs::path& out) {
+  std::vector<json> v;
+  std::ifstream in(out / "trajectories.jsonl");
+  for (std::string line; std::getline(in, line);) {
+    json j = json::parse(line);
+    j.erase("step_seconds");
+    v.push_back(j);
+  }
+  return v;
+}
+
+class AnoleNavigation : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new TempDir();
+    // 448 px through five levels: 28 x 28 = 784 codes per view, as the official UniWM.
+    const json config = {{"vocab_size", 1200},        {"hidden_size", 64},          {"intermediate_size", 128},
+                         {"num_hidden_layers", 2},    {"num_attention_heads", 4},   {"num_key_value_heads", 4},
+                         {"max_position_embeddings", 8192},
+                         {"vq_config",
+                          {{"embed_dim", 8}, {"num_embeddings", 64}, {"latent_channels", 32}, {"base_channels", 32},
+                           {"channel_multiplier", {1, 1, 1, 1, 1}}, {"num_res_blocks", 1}, {"attn_resolutions", json::array()},
+                           {"resolution", 448}}}};
+    write_bytes(dir_->path() / "config.json", config.dump());
+    const std::string cli = UNIWM_CLI;
+    for (const std::string& cmd :
+         {cli + " model init --layout anole --config " + (dir_->path() / "config.json").string() + " --out " + base().string() +
+              " --shard-mb 1 --seed 3",
+          std::string(UNIWM_PYTHON) + " " + UNIWM_SOURCE_DIR + "/tests/worldmodel/peft_reference.py make " + base().string() + " " +
+              adapter().string() + " 7 --rank 4 --extra-vocab 1554 --dtype BF16",
+          cli + " sim generate --style office --trajectories 2 --seed 5 --out " + data().string(),
+          // The reference: in process, the adapter unmerged over the mapped BF16 weights.
+          cli + navigate_args(reference()) + " --adapter " + adapter().string()}) {
+      const auto r = run_command(cmd + " 2>&1");
+      ASSERT_EQ(r.exit_code, 0) << cmd << "\n" << r.out;
+    }
+  }
+  static void TearDownTestSuite() { delete dir_; }
+  void TearDown() override { run_command("/usr/bin/fastdds shm clean > /dev/null 2>&1"); }
+
+  static fs::path base() { return dir_->path() / "anole"; }
+  static fs::path adapter() { return dir_->path() / "adapter"; }
+  static fs::path data() { return dir_->path() / "office"; }
+  static fs::path reference() { return dir_->path() / "reference"; }
+  static std::string navigate_args(const fs::path& out) {
+    return " navigate --model " + base().string() + " --data " + data().string() + " --out " + out.string() +
+           " --max-episodes 1 --max-steps 2 --memory intra+cross --closed-loop false --image-episodes 0 --test-fraction 1 --threads 1";
+  }
+  static TempDir* dir_;
+};
+
+TempDir* AnoleNavigation::dir_ = nullptr;
+
+TEST_F(AnoleNavigation, FollowsTheOfficialConventionsAndMergedEqualsUnmerged) {
+  const auto eps = episodes_of(reference());
+  ASSERT_EQ(eps.size(), 1u);
+  ASSERT_FALSE(eps[0]["actions"].empty());
+  // The official conventions: 784 codes per imagined view, actions read from the model's text.
+  ASSERT_FALSE(eps[0]["imagined"].empty());
+  for (const auto& codes : eps[0]["imagined"]) EXPECT_EQ(codes.size(), 784u);
+  for (const auto& a : eps[0]["actions"]) EXPECT_EQ(a.size(), 3u);
+  TempDir work;
+  const auto merged = run_command(std::string(UNIWM_CLI) + navigate_args(work.path() / "merged") + " --adapter " + adapter().string() +
+                                  " --merge 2>&1");
+  ASSERT_EQ(merged.exit_code, 0) << merged.out;
+  EXPECT_EQ(episodes_of(work.path() / "merged"), eps);
+}
+
+TEST_F(AnoleNavigation, ThroughTheNodesEqualsInProcess) {
+  TempDir work;
+  const int domain = unique_domain(40);
+  const std::vector<std::string> dds = {"--domain", std::to_string(domain), "--profiles", kProfiles};
+  std::vector<std::unique_ptr<NodeProcess>> nodes;
+  auto start = [&](const std::string& node, std::vector<std::string> args) {
+    std::vector<std::string> argv = {kNodes + "/uniwm-" + node, "--model", base().string()};
+    argv.insert(argv.end(), args.begin(), args.end());
+    argv.insert(argv.end(), dds.begin(), dds.end());
+    nodes.push_back(std::make_unique<NodeProcess>(argv, work.path() / (node + ".log")));
+    EXPECT_TRUE(nodes.back()->wait_for_output("serving", std::chrono::seconds(30))) << nodes.back()->output();
+  };
+  start("tokenizer", {"--official-frames"});
+  start("backbone", {"--threads", "1", "--adapter", adapter().string()});
+  start("memory", {"--log", (work.path() / "memory.log").string()});
+  std::string cmd = std::string(UNIWM_CLI) + navigate_args(work.path() / "remote") + " --adapter " + adapter().string() +
+                    " --remote --discovery-timeout 20";
+  for (const auto& a : dds) cmd += " " + a;
+  const auto remote = run_command(cmd + " 2>&1");
+  ASSERT_EQ(remote.exit_code, 0) << remote.out;
+  EXPECT_EQ(episodes_of(work.path() / "remote"), episodes_of(reference()));
+}
+
+TEST_F(AnoleNavigation, ABaseFolderWithoutTheAdapterOrAPlainFolderForOfficialFramesFailsClearly) {
+  TempDir work;
+  const auto r = run_command(std::string(UNIWM_CLI) + navigate_args(work.path() / "x") + " 2>&1");
+  EXPECT_EQ(r.exit_code, 1) << r.out;
+  EXPECT_NE(r.out.find("no room for the bin tokens"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("--adapter"), std::string::npos) << r.out;
+  // --official-frames needs an Anole folder: one line, exit 2 (a usage error).
+  const auto t = run_command(kNodes + "/uniwm-tokenizer --model " + std::string(UNIWM_SOURCE_DIR) + "/models/default --official-frames 2>&1");
+  EXPECT_EQ(t.exit_code, 2) << t.out;
+  EXPECT_NE(t.out.find("--official-frames needs a Hugging Face Chameleon/Anole folder"), std::string::npos) << t.out;
+}
+
+}  // namespace
+}  // namespace uniwm::test
