@@ -63,7 +63,7 @@ add_dependencies(worldmodel_tests uniwm)
 uniwm_test(dataset_tests SOURCES dataset/dataset_test.cpp LIBS uniwm_dataset)
 uniwm_test(sim_tests SOURCES sim/sim_test.cpp LIBS uniwm_sim)
 uniwm_test(memory_tests SOURCES memory/memory_test.cpp memory/memory_log_test.cpp LIBS uniwm_memory)
-uniwm_test(planner_tests SOURCES planner/metrics_test.cpp planner/rollout_test.cpp planner/trainer_test.cpp planner/probes_test.cpp planner/augmentation_test.cpp planner/evaluation_test.cpp LIBS uniwm_planner uniwm_sim)
+uniwm_test(planner_tests SOURCES planner/metrics_test.cpp planner/rollout_test.cpp planner/trainer_test.cpp planner/probes_test.cpp planner/augmentation_test.cpp planner/evaluation_test.cpp planner/official_style_test.cpp LIBS uniwm_planner uniwm_sim)
 add_dependencies(planner_tests uniwm)
 
 # The distributed system: real node processes on loopback (a domain id per test).

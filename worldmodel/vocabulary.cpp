@@ -185,8 +185,7 @@ Vocabulary Vocabulary::anole(const ChameleonVocabularyMap& map, const BpeTokeniz
                                       {SpecialToken::kEndOfTurn, map.id_of(ChameleonVocabularyMap::kEndOfTurn)},
                                       {SpecialToken::kBeginImage, map.id_of(ChameleonVocabularyMap::kBeginImage)},
                                       {SpecialToken::kEndImage, map.id_of(ChameleonVocabularyMap::kEndImage)}};
-  const int codes = map.image_codes();
-  if (codes == 0) throw Error(where + ": vocabulary_map names no image tokens (IMGIMG...Z)");
+  const int codes = map.image_codes();  // at least one: the map refuses a vocabulary_map without
   std::vector<int> image_ids(codes);
   int first = std::numeric_limits<int>::max();
   for (int c = 0; c < codes; ++c) first = std::min(first, image_ids[c] = map.image_id(c));
