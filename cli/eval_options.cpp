@@ -25,6 +25,9 @@ void add_memory_options(CLI::App& cmd, memory::MemoryOverrides& o) {
   cmd.add_option("--memory-current-scale", o.current_scale, "factor on the current entry once history exists (default: memory.current_scale)");
   cmd.add_option("--memory-current-span-only", o.current_span_only,
                  "memory attention for the current-observation queries only: true or false (default: memory.current_span_only)");
+  cmd.add_option("--memory-replace-queries", o.replace_queries,
+                 "the memory's attention output replaces the span's queries (the published code) instead of joining the keys: "
+                 "true or false (default: memory.replace_queries)");
 }
 
 void add_eval_options(CLI::App& cmd, planner::EvalConfig& c, bool require_data) {

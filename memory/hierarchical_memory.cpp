@@ -14,11 +14,12 @@ namespace uniwm::memory {
 nlohmann::json MemoryConfig::to_json() const {
   return {{"layers", layers},           {"top_k", top_k},
           {"gamma", gamma},             {"history_scale", history_scale},
-          {"current_scale", current_scale}, {"current_span_only", current_span_only}};
+          {"current_scale", current_scale}, {"current_span_only", current_span_only},
+          {"replace_queries", replace_queries}};
 }
 
 MemoryConfig MemoryConfig::from_json(const nlohmann::json& j, const std::string& where) {
-  worldmodel::reject_unknown_keys(j, {"layers", "top_k", "gamma", "history_scale", "current_scale", "current_span_only"}, where, "memory");
+  worldmodel::reject_unknown_keys(j, {"layers", "top_k", "gamma", "history_scale", "current_scale", "current_span_only", "replace_queries"}, where, "memory");
   MemoryConfig c;
   try {
     c.layers = j.value("layers", c.layers);
@@ -27,6 +28,7 @@ MemoryConfig MemoryConfig::from_json(const nlohmann::json& j, const std::string&
     c.history_scale = j.value("history_scale", c.history_scale);
     c.current_scale = j.value("current_scale", c.current_scale);
     c.current_span_only = j.value("current_span_only", c.current_span_only);
+    c.replace_queries = j.value("replace_queries", c.replace_queries);
   } catch (const nlohmann::json::exception& e) {
     throw Error(where + ": invalid memory config: " + e.what());
   }
@@ -66,7 +68,8 @@ std::vector<std::pair<std::string, std::string>> fields(const MemoryConfig& c) {
           {"gamma", text(c.gamma)},
           {"history_scale", text(c.history_scale)},
           {"current_scale", text(c.current_scale)},
-          {"current_span_only", text(c.current_span_only)}};
+          {"current_span_only", text(c.current_span_only)},
+          {"replace_queries", text(c.replace_queries)}};
 }
 
 }  // namespace
@@ -92,6 +95,7 @@ void MemoryOverrides::apply(MemoryConfig& c) const {
   if (history_scale) c.history_scale = *history_scale;
   if (current_scale) c.current_scale = *current_scale;
   if (current_span_only) c.current_span_only = *current_span_only;
+  if (replace_queries) c.replace_queries = *replace_queries;
 }
 
 MemoryConfig MemoryConfig::published_code_for(int num_layers) {
@@ -108,6 +112,7 @@ MemoryConfig MemoryConfig::published_code() {
   c.history_scale = 0.1f;
   c.current_scale = 0.1f;
   c.current_span_only = true;
+  c.replace_queries = true;
   return c;
 }
 

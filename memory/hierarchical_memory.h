@@ -27,6 +27,10 @@ struct MemoryConfig {
   float current_scale = 1.0f;
   // Restrict memory attention to the queries of the current-observation span (published code).
   bool current_span_only = false;
+  // How the span's queries use the fused memory. false (the paper): its K/V join the keys the
+  // queries attend to. true (the published code, memory_bank.py): the queries' attention over
+  // the fused memory alone replaces the queries themselves, then the normal attention runs.
+  bool replace_queries = false;
 
   nlohmann::json to_json() const;
   static MemoryConfig from_json(const nlohmann::json& j, const std::string& where);
@@ -48,7 +52,7 @@ struct MemoryOverrides {
   std::optional<int> top_k;
   std::optional<double> gamma;
   std::optional<float> history_scale, current_scale;
-  std::optional<bool> current_span_only;
+  std::optional<bool> current_span_only, replace_queries;
   void apply(MemoryConfig& config) const;
 };
 

@@ -28,11 +28,11 @@ std::string memory_mode_name(MemoryMode m) {
   return "?";
 }
 
-std::vector<int> image_prompt(const RolloutContext& ctx, StepStrategy strategy, const PromptInputs& in, std::span<const ActionBin> bins) {
-  if (strategy == StepStrategy::Interleave) return visualization_prompt(ctx.vocab, ctx.text, ctx.prompt_template, in, bins).tokens;
-  std::vector<int> tokens = action_prompt(ctx.vocab, ctx.text, ctx.prompt_template, in).tokens;
-  for (const ActionBin& b : bins) tokens.push_back(ctx.vocab.action_token(b));
-  return tokens;
+Prompt image_prompt(const RolloutContext& ctx, StepStrategy strategy, const PromptInputs& in, std::span<const ActionBin> bins) {
+  if (strategy == StepStrategy::Interleave) return visualization_prompt(ctx.vocab, ctx.text, ctx.prompt_template, in, bins);
+  Prompt p = action_prompt(ctx.vocab, ctx.text, ctx.prompt_template, in);
+  for (const ActionBin& b : bins) p.tokens.push_back(ctx.vocab.action_token(b));
+  return p;
 }
 
 namespace {
@@ -102,10 +102,11 @@ RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore
       } else {
         fused.layers = intra.layers;
       }
-      if (config.memory_config.current_span_only) {
+      if (config.memory_config.current_span_only || config.memory_config.replace_queries) {
         fused.query_begin = ap.current_span.offset;
         fused.query_end = ap.current_span.offset + ap.current_span.size;
       }
+      fused.replace_queries = config.memory_config.replace_queries;
     }
     const AttentionMemory* mem = use_memory ? &fused : nullptr;
     const std::vector<int> act = backbone.generate(ap.tokens, Role::Action, config.decoding, mem);
@@ -131,8 +132,18 @@ RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore
     // Imagine the next observation with the same fused memory.
     if (config.imagine) {
       pin.current = current;
-      const std::vector<int> img = backbone.generate(image_prompt(ctx, config.step_strategy, pin, bins), Role::Image,
-                                                     config.image_decoding.value_or(config.decoding), mem);
+      const Prompt ip = image_prompt(ctx, config.step_strategy, pin, bins);
+      // The memory's query span is the current observation in this prompt (it moves with the text).
+      AttentionMemory image_memory;
+      const AttentionMemory* image_mem = mem;
+      if (mem && mem->query_begin == ap.current_span.offset && mem->query_end == ap.current_span.offset + ap.current_span.size) {
+        image_memory = fused;
+        image_memory.query_begin = ip.current_span.offset;
+        image_memory.query_end = ip.current_span.offset + ip.current_span.size;
+        image_mem = &image_memory;
+      }
+      const std::vector<int> img =
+          backbone.generate(ip.tokens, Role::Image, config.image_decoding.value_or(config.decoding), image_mem);
       for (std::size_t k = 1; k + 1 < img.size(); ++k) step.imagined.push_back(ctx.vocab.image_code(img[k]));
     }
     if (use_memory && config.memory == MemoryMode::IntraCross) store.append(in.episode, intra);

@@ -70,7 +70,7 @@ struct RolloutContext {
 
 // The tokens the image substep continues from, for a move given as bins: the visualization
 // prompt (interleave), or the action prompt followed by the move's bin tokens (predict both).
-std::vector<int> image_prompt(const RolloutContext& ctx, StepStrategy strategy, const worldmodel::PromptInputs& in,
+worldmodel::Prompt image_prompt(const RolloutContext& ctx, StepStrategy strategy, const worldmodel::PromptInputs& in,
                               std::span<const worldmodel::ActionBin> bins);
 
 // The move that an action substep's tokens say, nullopt for Stop: one bin token per dimension

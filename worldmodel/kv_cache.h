@@ -44,6 +44,9 @@ struct AttentionMemory {
   std::vector<LayerKv> layers;
   int query_begin = 0;
   int query_end = 1 << 30;
+  // The published code's use: the span's queries are replaced by their attention over the
+  // memory alone (no mask), then attend normally (without the memory).
+  bool replace_queries = false;
   const LayerKv* find(int layer) const {
     for (const auto& l : layers)
       if (l.layer == layer) return &l;

@@ -130,6 +130,24 @@ void swiglu_backward(const RowMatrix& da, const RowMatrix& g, const RowMatrix& u
   }
 }
 
+void replace_queries_by_memory(RowMatrix& q, int first, const MemoryKv& memory, int heads, int kv_heads) {
+  const int T = static_cast<int>(q.rows());
+  const int begin = std::max(memory.query_begin - first, 0), end = std::min(memory.query_end - first, T);
+  if (begin >= end || !memory.k || memory.k->rows() == 0) return;
+  const int d = static_cast<int>(q.cols()) / heads, group = heads / kv_heads, n = end - begin;
+  const float scale = 1.0f / std::sqrt(static_cast<float>(d));
+  for (int h = 0; h < heads; ++h) {
+    const int kvh = h / group;
+    RowMatrix s = (q.block(begin, h * d, n, d) * memory.k->middleCols(kvh * d, d).transpose()) * scale;
+    for (int r = 0; r < n; ++r) {
+      auto row = s.row(r);
+      row = (row.array() - row.maxCoeff()).exp();
+      row /= row.sum();
+    }
+    q.block(begin, h * d, n, d) = s * memory.v->middleCols(kvh * d, d);
+  }
+}
+
 void causal_attention(const RowMatrix& q, const RowMatrix& k, const RowMatrix& v, int first, const MemoryKv& memory, int heads,
                       int kv_heads, RowMatrix& out, std::vector<RowMatrix>* probs) {
   const int T = static_cast<int>(q.rows());

@@ -51,6 +51,10 @@ struct MemoryKv {
 // heads. probs (when given) keeps each head's probabilities over the sequence, [T, first + T].
 void causal_attention(const RowMatrix& q, const RowMatrix& k, const RowMatrix& v, int first, const MemoryKv& memory, int heads,
                       int kv_heads, RowMatrix& out, std::vector<RowMatrix>* probs);
+// The published code's use of the memory (memory_bank.py): each query at a position in
+// [query_begin, query_end) (rows of q are positions first ...) is replaced by its attention
+// over the memory rows alone (no mask, scale 1 / sqrt(head_dim), grouped-query heads).
+void replace_queries_by_memory(RowMatrix& q, int first, const MemoryKv& memory, int heads, int kv_heads);
 // Causal self-attention of a full sequence (first = 0, no memory), keeping the probabilities
 // ([heads] x [T, T]) for backward.
 void attention_forward(const RowMatrix& q, const RowMatrix& k, const RowMatrix& v, int heads, int kv_heads,

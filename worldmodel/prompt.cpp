@@ -25,11 +25,12 @@ std::string to_string(PromptTemplate t) {
 
 namespace {
 
-// The official prompts: the images in the order start, goal, current.
+// The official prompts: the images in the order start, goal, current; the memory's span is the
+// third image with its markers (memory_bank.py's third <racm3:break> ... <eoss> pair).
 Prompt official_prompt(const Vocabulary& vocab, const BpeTokenizer& text, const std::string& prompt, const PromptInputs& in) {
   const auto ids = official::prompt_ids(text, vocab, prompt, {in.start, in.goal, in.current});
   const auto [begin, end] = ids.image_spans.at(2);
-  return {ids.ids, Segment{begin + 1, end - begin - 2}};
+  return {ids.ids, Segment{begin, end - begin}};
 }
 
 }  // namespace

@@ -13,7 +13,7 @@
 namespace uniwm::worldmodel {
 
 // Official: the authors' code's exact texts and image markers on a Hugging Face Anole folder
-// (official_prompt.h); the current span is the third image's codes.
+// (official_prompt.h); the current span is the third image with its two markers.
 enum class PromptTemplate { Compact, Paper, Official };
 std::string to_string(PromptTemplate t);
 PromptTemplate parse_prompt_template(const std::string& name);

@@ -100,6 +100,13 @@ void Transformer::attend(int layer, const RowMatrix& q, const KvCache& cache, in
                 ", " + std::to_string(mem->k.cols()) + "], expected [M, " + std::to_string(c.kv_dim()) + "]");
   MemoryKv m;
   if (mem) m = {&mem->k, &mem->v, memory->query_begin, memory->query_end};
+  if (mem && memory->replace_queries) {
+    RowMatrix replaced = q;
+    replace_queries_by_memory(replaced, first, m, c.num_attention_heads, c.num_key_value_heads);
+    causal_attention(replaced, cache.keys(layer), cache.values(layer), first, MemoryKv{}, c.num_attention_heads, c.num_key_value_heads,
+                     out, nullptr);
+    return;
+  }
   causal_attention(q, cache.keys(layer), cache.values(layer), first, m, c.num_attention_heads, c.num_key_value_heads, out, nullptr);
 }
 

@@ -88,6 +88,7 @@ BackboneServer::Answer BackboneService::handle(const uniwm::msg::BackboneRequest
   }
   mem.query_begin = rq.query_begin();
   mem.query_end = rq.query_end();
+  mem.replace_queries = rq.replace_queries();
   if (!mem.layers.empty()) {
     memories_.emplace_front(rq.request_id(), mem);
     trim_caches();

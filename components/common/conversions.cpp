@@ -102,6 +102,7 @@ uniwm::msg::FusionSettings to_msg(const memory::MemoryConfig& c) {
   m.history_scale(c.history_scale);
   m.current_scale(c.current_scale);
   m.current_span_only(c.current_span_only);
+  m.replace_queries(c.replace_queries);
   return m;
 }
 
@@ -113,6 +114,7 @@ memory::MemoryConfig from_msg(const uniwm::msg::FusionSettings& m) {
   c.history_scale = m.history_scale();
   c.current_scale = m.current_scale();
   c.current_span_only = m.current_span_only();
+  c.replace_queries = m.replace_queries();
   return c;
 }
 

@@ -59,7 +59,8 @@ std::vector<int> RemoteBackbone::generate(std::span<const int> prompt, planner::
     for (const auto& layer : *parts)
       for (const auto& part : layer) composed &= part.origin >= first_held_origin_;
   const bool repeat = memory && sent_memory_id_ != 0 && memory->query_begin == sent_memory_.query_begin &&
-                      memory->query_end == sent_memory_.query_end && same_kv(memory->layers, sent_memory_.layers);
+                      memory->query_end == sent_memory_.query_end &&
+                      memory->replace_queries == sent_memory_.replace_queries && same_kv(memory->layers, sent_memory_.layers);
   enum class Send { Parts, Reference, Full };
   for (Send how = composed ? Send::Parts : repeat ? Send::Reference : Send::Full;;) {
     const bool as_parts = how == Send::Parts, by_reference = how == Send::Reference;
@@ -80,6 +81,7 @@ std::vector<int> RemoteBackbone::generate(std::span<const int> prompt, planner::
       }
       rq.query_begin(memory->query_begin);
       rq.query_end(memory->query_end);
+      rq.replace_queries(memory->replace_queries);
     }
     auto r = client_.call(rq, blocks, options_);
     // A backbone that restarted since holds no memory of ours: send it in full.

@@ -95,8 +95,11 @@ TEST_F(OfficialStyle, PromptsAreTheOfficialOnesAndTheCurrentSpanIsTheThirdImages
   const auto want = official::prompt_ids(
       tok, map, official::action_prompt(official::start_pose_text(1.5, -2.25, 0.3), official::ranges_for("recon")), {start, goal, current});
   EXPECT_EQ(p.tokens, want.ids);
-  ASSERT_EQ(p.current_span.size, 16);
-  for (int c = 0; c < 16; ++c) EXPECT_EQ(p.tokens[p.current_span.offset + c], map.image_id(current[c]));
+  // The memory's span: the third image with its markers, as memory_bank.py takes it.
+  ASSERT_EQ(p.current_span.size, 18);
+  EXPECT_EQ(p.tokens[p.current_span.offset], map.id_of("<racm3:break>"));
+  for (int c = 0; c < 16; ++c) EXPECT_EQ(p.tokens[p.current_span.offset + 1 + c], map.image_id(current[c]));
+  EXPECT_EQ(p.tokens[p.current_span.offset + 17], map.id_of("<eoss>"));
 
   const std::vector<ActionBin> move{{0, false, 5}, {1, true, 3}, {2, false, 40}};
   const Prompt viz = visualization_prompt(v, tok, PromptTemplate::Official, in, move);
@@ -106,7 +109,8 @@ TEST_F(OfficialStyle, PromptsAreTheOfficialOnesAndTheCurrentSpanIsTheThirdImages
                            official::start_pose_text(1.5, -2.25, 0.3)),
       {start, goal, current});
   EXPECT_EQ(viz.tokens, want_viz.ids);
-  EXPECT_EQ(viz.tokens[viz.current_span.offset], map.image_id(current[0]));
+  EXPECT_EQ(viz.tokens[viz.current_span.offset + 1], map.image_id(current[0]));
+  EXPECT_NE(viz.current_span.offset, p.current_span.offset);  // the span moves with the text
 }
 
 TEST_F(OfficialStyle, ActionTextIsReadAsTheOfficialNavigationCodeReadsIt) {

@@ -171,8 +171,9 @@ TEST_F(RolloutTest, PredictBothContinuesTheActionPromptAndIsEvaluated) {
   pin.start = codes.codes(dataset::load_episodes(dir_->path() / "campus")[0].frames.front());
   pin.goal = pin.current = pin.start;
   const std::vector<worldmodel::ActionBin> bins = both.vocab.actions().encode(std::vector<double>{1.0, 0.0, 0.1});
-  EXPECT_EQ(image_prompt(ctx, StepStrategy::Interleave, pin, bins),
-            worldmodel::visualization_prompt(both.vocab, both.text, both.prompt_template, pin, bins).tokens);
+  const auto viz = worldmodel::visualization_prompt(both.vocab, both.text, both.prompt_template, pin, bins);
+  EXPECT_EQ(image_prompt(ctx, StepStrategy::Interleave, pin, bins).tokens, viz.tokens);
+  EXPECT_EQ(image_prompt(ctx, StepStrategy::Interleave, pin, bins).current_span.offset, viz.current_span.offset);
 
   EvalConfig c = quick_eval("eval-both", 1);
   c.predict_both = (dir_->path() / "both").string();

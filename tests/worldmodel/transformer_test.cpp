@@ -202,6 +202,66 @@ TEST(Transformer, MemoryAttentionMatchesADirectComputation) {
   EXPECT_THROW_WITH(tf.attend(1, q, cache, first, &memory, out), Error, "layer 1");
 }
 
+// The published code's use of the memory (memory_bank.py): the span's queries are replaced by
+// softmax(q K_mem^T / sqrt(d)) V_mem (no mask), then attend causally to the sequence alone;
+// checked against a direct double-precision computation.
+TEST(Transformer, MemoryReplacingTheSpansQueriesMatchesADirectComputation) {
+  const ModelConfig c = tiny(false, 2);
+  const Model m = Model::random(c, 8, 0.3f, 0.5f);
+  const Transformer tf(m);
+  const int first = 4, T = 4, M = 6, d = c.head_dim(), group = c.num_attention_heads / c.num_key_value_heads;
+  std::mt19937 rng(2);
+  std::normal_distribution<float> n(0.0f, 1.0f);
+  auto randm = [&](int r, int cols) {
+    RowMatrix x(r, cols);
+    for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = n(rng);
+    return x;
+  };
+  KvCache cache(c, 16);
+  cache.keys(1).topRows(first + T) = randm(first + T, c.kv_dim());
+  cache.values(1).topRows(first + T) = randm(first + T, c.kv_dim());
+  const RowMatrix q = randm(T, c.hidden_size);
+  AttentionMemory memory;
+  memory.layers.push_back({1, randm(M, c.kv_dim()), randm(M, c.kv_dim())});
+  memory.query_begin = first + 1;
+  memory.query_end = first + 3;
+  memory.replace_queries = true;
+  RowMatrix out;
+  tf.attend(1, q, cache, first, &memory, out);
+  // softmax(a K^T / sqrt(d)) V over rows [0, rows) of K, V at kv head g.
+  auto attend_rows = [&](const std::vector<double>& a, const RowMatrix& K, const RowMatrix& V, int rows, int g) {
+    std::vector<double> s(rows), o(d, 0.0);
+    for (int j = 0; j < rows; ++j) {
+      double dot = 0;
+      for (int e = 0; e < d; ++e) dot += a[e] * K(j, g * d + e);
+      s[j] = dot / std::sqrt(double(d));
+    }
+    const double mx = *std::max_element(s.begin(), s.end());
+    double z = 0;
+    for (auto& x : s) z += (x = std::exp(x - mx));
+    for (int j = 0; j < rows; ++j)
+      for (int e = 0; e < d; ++e) o[e] += s[j] / z * V(j, g * d + e);
+    return o;
+  };
+  for (int i = 0; i < T; ++i) {
+    const bool in_span = first + i >= memory.query_begin && first + i < memory.query_end;
+    for (int h = 0; h < c.num_attention_heads; ++h) {
+      const int g = h / group;
+      std::vector<double> query(d);
+      for (int e = 0; e < d; ++e) query[e] = q(i, h * d + e);
+      if (in_span) query = attend_rows(query, memory.layers[0].k, memory.layers[0].v, M, g);
+      const auto o = attend_rows(query, cache.keys(1), cache.values(1), first + i + 1, g);
+      for (int e = 0; e < d; ++e) EXPECT_NEAR(out(i, h * d + e), o[e], 1e-5) << "query " << i << " head " << h;
+    }
+  }
+  // Outside the span the memory changes nothing: the plain attention, bit for bit.
+  RowMatrix plain;
+  tf.attend(1, q, cache, first, nullptr, plain);
+  EXPECT_TRUE((out.row(0).array() == plain.row(0).array()).all());
+  EXPECT_TRUE((out.row(3).array() == plain.row(3).array()).all());
+  EXPECT_FALSE((out.row(1).array() == plain.row(1).array()).all());
+}
+
 TEST(Transformer, MemoryChangesOnlyWhatItShould) {
   const Model m = Model::random(tiny(), 9, 0.3f, 0.5f);
   const Transformer tf(m);
