@@ -245,8 +245,8 @@ TEST_F(Distributed, RolloutIsBitIdenticalToInProcessRecordedToMcapAndReplayed) {
   // --verify: the recorded requests into fresh backbone and memory nodes give the recorded replies.
   backbone.stop();
   store.stop();
-  start("backbone", {"--threads", "1"}, "backbone-fresh.log");  // K/V bits may depend on the thread count
-  start("memory", {"--log", (work_->path() / "fresh-memory.log").string()}, "memory-fresh.log.txt");
+  NodeProcess& fresh_backbone = start("backbone", {"--threads", "1"}, "backbone-fresh.log");  // K/V bits may depend on the thread count
+  NodeProcess& fresh_store = start("memory", {"--log", (work_->path() / "fresh-memory.log").string()}, "memory-fresh.log.txt");
   {
     const auto v = run_command(std::string(UNIWM_CLI) + " replay " + (rec / "uniwm.mcap").string() + " --verify --timeout 30 --domain " +
                                std::to_string(domain_) + " --profiles " + kProfiles + " 2>&1");
@@ -254,6 +254,36 @@ TEST_F(Distributed, RolloutIsBitIdenticalToInProcessRecordedToMcapAndReplayed) {
     std::cout << v.out;
     EXPECT_NE(v.out.find(" 0 different"), std::string::npos) << v.out;
     EXPECT_EQ(v.out.find("verified 0 requests"), std::string::npos) << v.out;
+  }
+  // A recorder that joined late lacks the first requests, among them extracts that later
+  // requests name by reference: those are skipped, never reported as differences.
+  {
+    const fs::path late = work_->path() / "late.mcap";
+    {
+      recording::McapWriter w(late);
+      std::map<std::uint16_t, std::uint16_t> schema_ids, channel_ids;
+      for (const auto& [id, sc] : mcap.schemas) schema_ids[id] = w.add_schema(sc.name, sc.encoding, sc.data);
+      for (const auto& [id, ch] : mcap.channels)
+        channel_ids[id] = w.add_channel(schema_ids.at(ch.schema_id), ch.topic, ch.message_encoding, ch.metadata);
+      int requests = 0;
+      for (const auto& m : mcap.messages) {
+        if (mcap.channels.at(m.channel_id).topic == "rq/uniwm/backboneRequest") ++requests;
+        if (requests <= 3) continue;  // the first three backbone requests and all before them are missing
+        recording::McapMessage copy = m;
+        copy.channel_id = channel_ids.at(m.channel_id);
+        w.write(copy);
+      }
+      w.close();
+    }
+    fresh_backbone.stop();  // nodes that never saw the missing requests
+    fresh_store.stop();
+    start("backbone", {"--threads", "1"}, "backbone-late.log");
+    start("memory", {"--log", (work_->path() / "late-memory.log").string()}, "memory-late.log.txt");
+    const auto v = run_command(std::string(UNIWM_CLI) + " replay " + late.string() + " --verify --timeout 30 --domain " +
+                               std::to_string(domain_) + " --profiles " + kProfiles + " 2>&1");
+    EXPECT_EQ(v.exit_code, 0) << v.out;
+    EXPECT_NE(v.out.find(" 0 different"), std::string::npos) << v.out;
+    EXPECT_EQ(v.out.find(" 0 skipped"), std::string::npos) << v.out;
   }
 
   // Foxglove's own reader agrees.
