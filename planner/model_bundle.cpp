@@ -1,12 +1,15 @@
 #include "planner/model_bundle.h"
 
+#include <array>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
+#include <random>
 
-#include "worldmodel/json_file.h"
-#include "worldmodel/error.h"
 #include "worldmodel/chameleon_vocabulary_map.h"
 #include "worldmodel/chameleon_vqgan.h"
+#include "worldmodel/error.h"
+#include "worldmodel/json_file.h"
 #include "worldmodel/official_frames.h"
 #include "worldmodel/official_prompt.h"
 #include "worldmodel/patch_vq_tokenizer.h"
@@ -37,6 +40,32 @@ std::optional<worldmodel::LoraAdapters> apply_adapter(worldmodel::Model& model, 
   return adapter.lora();
 }
 
+// Resizes the embedding and lm_head to `rows`, as resize_token_embeddings does before the
+// official fine-tune: the old rows kept, each new row the old rows' mean plus Gaussian noise of
+// their per-column spread (seeded), so that every new token starts distinct (Hugging Face's
+// mean resizing draws with a 1e-9-scaled covariance instead).
+void grow_vocabulary(worldmodel::Model& model, int rows, std::uint64_t seed) {
+  using worldmodel::RowMatrix;
+  auto grown = std::make_shared<std::array<RowMatrix, 2>>();
+  std::map<std::string, worldmodel::WeightMatrix> views;
+  const char* names[2] = {"model.embed_tokens.weight", "lm_head.weight"};
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<float> normal(0.0f, 1.0f);
+  for (int i = 0; i < 2; ++i) {
+    const worldmodel::WeightMatrix old = model.matrix(names[i]);
+    RowMatrix& m = (*grown)[i];
+    m.resize(rows, old.cols());
+    for (Eigen::Index r = 0; r < old.rows(); ++r) old.row_to(r, m.row(r).data());
+    const auto kept = m.topRows(old.rows());
+    const Eigen::RowVectorXf mean = kept.colwise().mean();
+    const Eigen::RowVectorXf spread = ((kept.rowwise() - mean).array().square().colwise().mean()).sqrt();
+    for (Eigen::Index r = old.rows(); r < rows; ++r)
+      for (Eigen::Index c = 0; c < m.cols(); ++c) m(r, c) = mean(c) + spread(c) * normal(rng);
+    views.emplace(names[i], worldmodel::ConstMatrixMap(m.data(), m.rows(), m.cols()));
+  }
+  model.replace_matrices(views, grown, "the bin tokens' new rows");
+}
+
 ModelBundle load_anole(const fs::path& dir, const ModelLoadOptions& options) {
   auto model = std::make_unique<worldmodel::Model>(
       worldmodel::Model::load(dir, options.merge ? worldmodel::WeightStorage::Owned : worldmodel::WeightStorage::Mapped));
@@ -44,6 +73,7 @@ ModelBundle load_anole(const fs::path& dir, const ModelLoadOptions& options) {
   auto images = worldmodel::official::load_framed_image_tokenizer(dir);
   auto text = worldmodel::BpeTokenizer::load(dir / "tokenizer.json");
   text.add_special_tokens(worldmodel::official::bin_tokens());  // a no-op for tokens it has
+  if (options.grow_vocabulary && model->config().vocab_size < text.vocab_size()) grow_vocabulary(*model, text.vocab_size(), options.seed);
   const auto map = worldmodel::ChameleonVocabularyMap::load(dir, images->codebook_size());
   auto vocab = worldmodel::Vocabulary::anole(map, text, model->config().vocab_size, dir.string());
   ModelBundle b{std::move(vocab), std::move(text), std::move(images), std::move(model)};

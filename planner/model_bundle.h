@@ -23,6 +23,10 @@ namespace uniwm::planner {
 struct ModelLoadOptions {
   std::filesystem::path adapter;  // empty: none
   bool merge = false;
+  // Training an Anole folder that lacks rows for the bin tokens: resize the embedding and
+  // lm_head to the tokenizer (new rows seeded, see grow_vocabulary in model_bundle.cpp).
+  bool grow_vocabulary = false;
+  std::uint64_t seed = 0;
 };
 
 // A Hugging Face Chameleon/Anole folder (config.json with vocabulary_map, tokenizer.json,

@@ -12,6 +12,7 @@
 #include "worldmodel/peft_adapter.h"
 #include "worldmodel/atomic_write.h"
 #include "worldmodel/backprop.h"
+#include "worldmodel/chameleon_vqgan.h"
 #include "worldmodel/json_file.h"
 #include "worldmodel/error.h"
 #include "worldmodel/transformer.h"
@@ -184,12 +185,34 @@ ModelBundle new_model(const TrainConfig& c, const std::vector<dataset::Episode>&
 struct TrainingState {
   std::optional<LoraAdapters> lora;
   std::optional<AdamW> optimizer;
+  // An Anole folder's LoRA run also trains lm_head whole (the official fine-tune's
+  // modules_to_save): its values (the model reads them in place), gradient and optimizer.
+  std::optional<ParameterSet> head, head_grads;
+  std::optional<MatrixMap> head_grad_view;
+  std::optional<AdamW> head_optimizer;
   int start_step = 0;
   bool finished = false;  // a LoRA run that merged and exported already
   ParameterSet& trained(ModelBundle& b) { return lora ? lora->params() : b.model->weights(); }
 };
 
-TrainingState training_state(const TrainConfig& c, ModelBundle& bundle, bool resume, const fs::path& out) {
+constexpr const char* kHead = "lm_head.weight";
+constexpr const char* kHeadOptimizer = "optimizer_lm_head.safetensors";
+
+// lm_head as a trainable tensor the model reads where it lies.
+void train_head(TrainingState& s, Model& model, const AdamWConfig& optimizer) {
+  const WeightMatrix current = model.matrix(kHead);
+  s.head.emplace();
+  s.head->declare(kHead, {current.rows(), current.cols()});
+  s.head->allocate();
+  MatrixMap values = s.head->matrix(kHead);
+  for (Eigen::Index r = 0; r < current.rows(); ++r) current.row_to(r, values.row(r).data());
+  model.replace_matrices({{kHead, ConstMatrixMap(values.data(), values.rows(), values.cols())}}, nullptr, "trained lm_head");
+  s.head_grads.emplace(s.head->zeros_like());
+  s.head_grad_view.emplace(s.head_grads->matrix(kHead));
+  s.head_optimizer.emplace(*s.head, optimizer);
+}
+
+TrainingState training_state(const TrainConfig& c, ModelBundle& bundle, bool resume, const fs::path& out, bool anole) {
   TrainingState s;
   if (c.lora) s.lora.emplace(bundle.model->config(), *c.lora);
   if (resume) {
@@ -201,6 +224,10 @@ TrainingState training_state(const TrainConfig& c, ModelBundle& bundle, bool res
   }
   s.optimizer.emplace(s.trained(bundle), c.optimizer);
   if (resume) s.optimizer->load(out / "optimizer.safetensors");
+  if (anole) {
+    train_head(s, *bundle.model, c.optimizer);
+    if (resume) s.head_optimizer->load(out / kHeadOptimizer);
+  }
   return s;
 }
 
@@ -219,7 +246,8 @@ BatchLosses accumulate_batch(const TrainConfig& c, SampleStream& stream, const T
     const bool world = !stream.has_planner_samples() || (stream.has_world_samples() && b % 2 == 1);
     const TrainingSequence seq = stream.next(k, world);
     const auto v = forward_backward(transformer, st.lora ? &*st.lora : nullptr, seq.tokens, seq.loss,
-                                    st.lora ? Gradients{nullptr, &grads} : Gradients{&grads, nullptr});
+                                    st.lora ? Gradients{nullptr, &grads, st.head_grad_view ? &*st.head_grad_view : nullptr}
+                                            : Gradients{&grads, nullptr});
     // L_world is the codebook terms, L_plan the rest (a predict-both sample carries both).
     double world_part = 0;
     for (double term : v.codebook) world_part += term;
@@ -237,9 +265,16 @@ BatchLosses accumulate_batch(const TrainConfig& c, SampleStream& stream, const T
 }
 
 void save_checkpoint(const fs::path& out, const TrainConfig& c, const ModelBundle& bundle, const TrainingState& st, int step) {
-  // In PEFT's layout (adapter_config.json + adapter_model.safetensors), so PEFT loads it.
-  if (st.lora) PeftAdapter::save(out, *st.lora, c.init_from);
-  bundle.save(out);
+  // In PEFT's layout (adapter_config.json + adapter_model.safetensors), so PEFT loads it. An
+  // Anole folder's adapter is the whole result: with lm_head and the resized embedding saved
+  // whole (the official fine-tune's), and no copy of the base.
+  if (st.head) {
+    PeftAdapter::save(out, *st.lora, c.init_from, bundle.model.get(), {kHead, "model.embed_tokens.weight"});
+    st.head_optimizer->save(out / kHeadOptimizer);
+  } else {
+    if (st.lora) PeftAdapter::save(out, *st.lora, c.init_from);
+    bundle.save(out);
+  }
   st.optimizer->save(out / "optimizer.safetensors");
   write_state(out, step, c, false);
 }
@@ -254,10 +289,17 @@ TrainProgress train(const TrainConfig& c, const std::function<void(const TrainPr
   const auto train_eps = split_episodes(c.data, c.test_fraction, c.split_seed, false);
   if (train_eps.empty()) throw Error("train: no usable training trajectory in " + json(c.data).dump());
   const bool resume = fs::exists(out / "trainer_state.json") && fs::exists(out / "optimizer.safetensors");
-  ModelBundle bundle = resume ? ModelBundle::load(out) : !c.init_from.empty() ? ModelBundle::load(c.init_from) : new_model(c, train_eps);
+  // A Hugging Face Anole folder is fine-tuned as the official code does: LoRA (plus lm_head),
+  // the official prompts, the bin tokens' rows added; a resumed run reopens it with its adapter.
+  const bool anole = !c.init_from.empty() && is_chameleon_folder(c.init_from);
+  if (anole && !c.lora) throw Error("train: 'init_from' " + c.init_from + " is an Anole folder: it is fine-tuned with LoRA only (set 'lora')");
+  ModelBundle bundle = anole ? ModelBundle::load(c.init_from, {resume ? out : fs::path(), false, true, c.seed})
+                       : resume ? ModelBundle::load(out)
+                       : !c.init_from.empty() ? ModelBundle::load(c.init_from)
+                                              : new_model(c, train_eps);
   bundle.step_length = train_eps.front().step_length;
   bundle.step_strategy = c.step_strategy;
-  TrainingState st = training_state(c, bundle, resume, out);
+  TrainingState st = training_state(c, bundle, resume, out, anole);
   if (st.finished) return TrainProgress{st.start_step, c.steps};
   ParameterSet& trained = st.trained(bundle);
   write_json_file(out / "train_config.json", c.to_json());
@@ -274,6 +316,11 @@ TrainProgress train(const TrainConfig& c, const std::function<void(const TrainPr
     const BatchLosses l = accumulate_batch(c, stream, transformer, st, grads, step);
     scale_in_place(grads, 1.0f / static_cast<float>(c.batch));
     st.optimizer->step(trained, grads);
+    if (st.head) {
+      scale_in_place(*st.head_grads, 1.0f / static_cast<float>(c.batch));
+      st.head_optimizer->step(*st.head, *st.head_grads);
+      zero(*st.head_grads);
+    }
     tokens += l.tokens;
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     p.step = step + 1;
@@ -284,7 +331,9 @@ TrainProgress train(const TrainConfig& c, const std::function<void(const TrainPr
     if (progress) progress(p);
     if ((step + 1) % c.checkpoint_every == 0 || step + 1 == c.steps) save_checkpoint(out, c, bundle, st, step + 1);
   }
-  if (st.lora) {
+  // An Anole folder's adapter is the result as checkpointed (`--model BASE --adapter OUT`); a
+  // later run with more steps continues it.
+  if (st.lora && !st.head) {
     st.lora->merge_into(*bundle.model);  // export: the merged model is what inference loads
     bundle.save(out);
     write_state(out, c.steps, c, true);

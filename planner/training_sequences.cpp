@@ -4,6 +4,7 @@
 
 #include "planner/action_prompt.h"
 #include "worldmodel/error.h"
+#include "worldmodel/official_prompt.h"
 
 namespace uniwm::planner {
 
@@ -24,12 +25,34 @@ PromptInputs prompt_inputs(CodeCache& codes, const dataset::Episode& e, int star
   return in;
 }
 
+namespace {
+
+// The official fine-tune's labels (interleaved_tokenized_dataset.py): the label text as the
+// processor tokenizes it, closed by <reserved08706>, every token under the full-vocabulary
+// cross-entropy (label smoothing as configured).
+void append_official_label(TrainingSequence& seq, const ModelBundle& m, const std::string& label, float weight, const LossWeights& w) {
+  std::vector<int> ids = m.text.encode(label);
+  ids.push_back(m.vocab.end_of_turn());
+  for (int id : ids) {
+    seq.loss.cross_entropy.push_back({{{static_cast<int>(seq.tokens.size()) - 1, id, 1.0f}}, weight / static_cast<float>(ids.size()),
+                                      w.label_smoothing});
+    seq.tokens.push_back(id);
+  }
+}
+
+}  // namespace
+
 TrainingSequence planner_sequence(const ModelBundle& m, CodeCache& codes, const dataset::PlannerSample& s, const LossWeights& w,
                                   bool direct_policy, const CurrentOverride& current) {
   PromptInputs in = prompt_inputs(codes, *s.episode, s.start, s.goal, direct_policy ? s.start : s.current);
   if (!current.codes.empty()) in.current = current.codes;
   TrainingSequence seq;
   seq.tokens = action_prompt(m.vocab, m.text, m.prompt_template, in).tokens;
+  if (m.prompt_template == PromptTemplate::Official) {  // "Stop" or "Move by dx: <..>, dy: <..>, dyaw: <..>"
+    const auto bins = m.vocab.actions().encode(std::vector<double>(s.action.data(), s.action.data() + s.action.size()));
+    append_official_label(seq, m, s.stop ? official::kStopText : m.vocab.actions().action_text(bins), w.plan, w);
+    return seq;
+  }
   const int first = static_cast<int>(seq.tokens.size()) - 1;  // logits here predict the first target
   if (w.stop_vs_move > 0)
     seq.loss.decisions.push_back({Segment{m.vocab.stop(), 1}, m.vocab.action_dim(0), {{first, s.stop, 1.0f}}, w.plan * w.stop_vs_move});
@@ -69,6 +92,10 @@ TrainingSequence world_sequence(const ModelBundle& m, CodeCache& codes, const da
   seq.planner = false;
   seq.tokens = visualization_prompt(m.vocab, m.text, m.prompt_template, in, bins).tokens;
   append_image_target(seq, m, codes.codes(s.episode->frames.at(s.next)), distance, w);
+  if (m.prompt_template == PromptTemplate::Official) {  // the label "<image>" closes the turn
+    seq.loss.cross_entropy.push_back({{{static_cast<int>(seq.tokens.size()) - 1, m.vocab.end_of_turn(), 1.0f}}, w.world, w.label_smoothing});
+    seq.tokens.push_back(m.vocab.end_of_turn());
+  }
   return seq;
 }
 

@@ -144,7 +144,7 @@ LossValues forward_backward(const Transformer& transformer, const LoraAdapters* 
   const ModelConfig& c = transformer.config();
   const ModelWeights& w = transformer.weights();
   const std::optional<LoraWeights> lw = lora ? std::optional<LoraWeights>(std::in_place, *lora, c.num_hidden_layers) : std::nullopt;
-  const bool backward = grads.model || grads.lora;
+  const bool backward = grads.model || grads.lora || grads.lm_head;
   Transformer::TrainingActivations acts;
   const RowMatrix logits = transformer.forward_sequence(tokens, lw ? &*lw : nullptr, backward ? &acts : nullptr);
   const int T = static_cast<int>(tokens.size());
@@ -155,7 +155,7 @@ LossValues forward_backward(const Transformer& transformer, const LoraAdapters* 
 
   PassGradients g(c, lora, grads);
   RowMatrix dnormed = RowMatrix::Zero(T, c.hidden_size);
-  linear_grad(dlogits, acts.final_normed, w.lm_head, g.model ? &g.model->lm_head : nullptr, dnormed);
+  linear_grad(dlogits, acts.final_normed, w.lm_head, g.model ? &g.model->lm_head : grads.lm_head, dnormed);
   RowMatrix dx = RowMatrix::Zero(T, c.hidden_size);
   std::vector<float> scratch(g.model ? 0 : w.final_norm.size(), 0.0f);
   rmsnorm_backward(dnormed, acts.final_in, w.final_norm, acts.final_rstd, dx, g.model ? g.model->final_norm : std::span<float>(scratch));

@@ -13,6 +13,8 @@ namespace uniwm::worldmodel {
 struct Gradients {
   ParameterSet* model = nullptr;  // full training: every model tensor
   ParameterSet* lora = nullptr;   // LoRA training: the adapters only (the base stays frozen)
+  // LoRA training that also trains lm_head whole (PEFT's modules_to_save): its gradient.
+  MatrixMap* lm_head = nullptr;
 };
 
 class Transformer;

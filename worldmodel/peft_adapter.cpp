@@ -115,8 +115,11 @@ void PeftAdapter::save(const fs::path& dir, const LoraAdapters& lora, const std:
   for (const auto& info : lora.params().tensors()) w.add_f32(kPrefix + info.name, info.shape, lora.params().tensor(info.name));
   for (const auto& name : modules_to_save) {
     if (!model) throw Error("PEFT save: modules_to_save needs the model");
-    const auto& info = model->weights().info(name);
-    w.add_f32(kPrefix + name, info.shape, model->weights().tensor(name));
+    // Read as the forward reads it: mapped models keep their matrices where they lie.
+    const WeightMatrix m = model->matrix(name);
+    std::vector<float> values(static_cast<std::size_t>(m.rows() * m.cols()));
+    for (Eigen::Index r = 0; r < m.rows(); ++r) m.row_to(r, values.data() + r * m.cols());
+    w.add_f32(kPrefix + name, {m.rows(), m.cols()}, values);
     modules.push_back(name.substr(0, name.rfind('.')) == "model.embed_tokens" ? "embed_tokens" : name.substr(0, name.rfind('.')));
   }
   w.write(dir / kWeightsFile);

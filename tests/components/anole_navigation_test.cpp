@@ -31,26 +31,38 @@ std::vector<json> episodes_of(const fs::path& out) {
   return v;
 }
 
+// 448 px through five levels: 28 x 28 = 784 codes per view, as the official UniWM.
+json tiny_anole_config() {
+  return {{"vocab_size", 1200},        {"hidden_size", 64},          {"intermediate_size", 128},
+          {"num_hidden_layers", 2},    {"num_attention_heads", 4},   {"num_key_value_heads", 4},
+          {"max_position_embeddings", 8192},
+          {"vq_config",
+           {{"embed_dim", 8}, {"num_embeddings", 64}, {"latent_channels", 32}, {"base_channels", 32},
+            {"channel_multiplier", {1, 1, 1, 1, 1}}, {"num_res_blocks", 1}, {"attn_resolutions", json::array()},
+            {"resolution", 448}}}};
+}
+
+// A base Anole folder (no bin tokens: an adapter or a fine-tune adds them) and a dataset.
+void write_base_and_data(const fs::path& dir) {
+  write_bytes(dir / "config.json", tiny_anole_config().dump());
+  const std::string cli = UNIWM_CLI;
+  for (const std::string& cmd : {cli + " model init --layout anole --config " + (dir / "config.json").string() + " --out " +
+                                     (dir / "anole").string() + " --shard-mb 1 --seed 3",
+                                 cli + " sim generate --style office --trajectories 2 --seed 5 --out " + (dir / "office").string()}) {
+    const auto r = run_command(cmd + " 2>&1");
+    ASSERT_EQ(r.exit_code, 0) << cmd << "\n" << r.out;
+  }
+}
+
 class AnoleNavigation : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = new TempDir();
-    // 448 px through five levels: 28 x 28 = 784 codes per view, as the official UniWM.
-    const json config = {{"vocab_size", 1200},        {"hidden_size", 64},          {"intermediate_size", 128},
-                         {"num_hidden_layers", 2},    {"num_attention_heads", 4},   {"num_key_value_heads", 4},
-                         {"max_position_embeddings", 8192},
-                         {"vq_config",
-                          {{"embed_dim", 8}, {"num_embeddings", 64}, {"latent_channels", 32}, {"base_channels", 32},
-                           {"channel_multiplier", {1, 1, 1, 1, 1}}, {"num_res_blocks", 1}, {"attn_resolutions", json::array()},
-                           {"resolution", 448}}}};
-    write_bytes(dir_->path() / "config.json", config.dump());
+    write_base_and_data(dir_->path());
     const std::string cli = UNIWM_CLI;
     for (const std::string& cmd :
-         {cli + " model init --layout anole --config " + (dir_->path() / "config.json").string() + " --out " + base().string() +
-              " --shard-mb 1 --seed 3",
-          std::string(UNIWM_PYTHON) + " " + UNIWM_SOURCE_DIR + "/tests/worldmodel/peft_reference.py make " + base().string() + " " +
+         {std::string(UNIWM_PYTHON) + " " + UNIWM_SOURCE_DIR + "/tests/worldmodel/peft_reference.py make " + base().string() + " " +
               adapter().string() + " 7 --rank 4 --extra-vocab 1554 --dtype BF16",
-          cli + " sim generate --style office --trajectories 2 --seed 5 --out " + data().string(),
           // The reference: in process, the adapter unmerged over the mapped BF16 weights.
           cli + navigate_args(reference()) + " --adapter " + adapter().string()}) {
       const auto r = run_command(cmd + " 2>&1");
@@ -109,6 +121,48 @@ TEST_F(AnoleNavigation, ThroughTheNodesEqualsInProcess) {
   const auto remote = run_command(cmd + " 2>&1");
   ASSERT_EQ(remote.exit_code, 0) << remote.out;
   EXPECT_EQ(episodes_of(work.path() / "remote"), episodes_of(reference()));
+}
+
+// `uniwm train` fine-tunes the Anole folder as the official code does (LoRA on q/k/v/o_proj and
+// lm_head whole, the bin tokens' rows added, the official prompts and labels) and writes a PEFT
+// adapter: an independent reader (peft_reference.py + chameleon_reference.py) gives the logits
+// that `uniwm forward --adapter` gives, and a longer run continues it.
+TEST(AnoleFineTuning, LoraWritesAPeftAdapterThatAnIndependentReaderRunsAndALongerRunContinues) {
+  TempDir work;
+  write_base_and_data(work.path());
+  const fs::path base = work.path() / "anole", out = work.path() / "tuned";
+  json c = {{"data", {(work.path() / "office").string()}}, {"test_fraction", 0.0}, {"init_from", base.string()}, {"out", out.string()},
+            {"lora", {{"rank", 4}, {"alpha", 8.0}, {"adapt_o_proj", true}}}, {"optimizer", {{"lr", 0.01}}},
+            {"steps", 1}, {"batch", 2}, {"checkpoint_every", 1}, {"seed", 3}, {"threads", 2}};
+  write_bytes(work.path() / "train.json", c.dump());
+  const std::string cli = UNIWM_CLI;
+  auto r = run_command(cli + " train --config " + (work.path() / "train.json").string() + " 2>&1");
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  const json adapter_config = json::parse(read_bytes(out / "adapter_config.json"));
+  EXPECT_EQ(adapter_config["peft_type"], "LORA");
+  EXPECT_EQ(adapter_config["r"], 4);
+  EXPECT_EQ(adapter_config["target_modules"], json({"q_proj", "k_proj", "v_proj", "o_proj"}));
+  EXPECT_NE(adapter_config["modules_to_save"].dump().find("lm_head"), std::string::npos);
+  const json state = json::parse(read_bytes(out / "trainer_state.json"));
+  EXPECT_EQ(state["step"], 1);
+
+  // The PEFT layout, read by the independent Python reader, gives our logits.
+  const std::string tokens = "0,1300,1500,2000,1200,2753,5,900";
+  r = run_command(cli + " forward --model " + base.string() + " --adapter " + out.string() + " --tokens " + tokens + " --out " +
+                  (work.path() / "logits.f32").string() + " 2>&1");
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  r = run_command(std::string(UNIWM_PYTHON) + " " + UNIWM_SOURCE_DIR + "/tests/worldmodel/chameleon_reference.py " + base.string() + " " +
+                  tokens + " " + (work.path() / "logits.f32").string() + " 1e-4 --adapter " + out.string() + " 2>&1");
+  EXPECT_EQ(r.exit_code, 0) << r.out;
+
+  // A longer run continues from the checkpoint (the adapter, lm_head and both optimizers).
+  const std::string first_weights = read_bytes(out / "adapter_model.safetensors");
+  c["steps"] = 2;
+  write_bytes(work.path() / "train.json", c.dump());
+  r = run_command(cli + " train --config " + (work.path() / "train.json").string() + " 2>&1");
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_EQ(json::parse(read_bytes(out / "trainer_state.json"))["step"], 2);
+  EXPECT_NE(read_bytes(out / "adapter_model.safetensors"), first_weights);
 }
 
 TEST_F(AnoleNavigation, ABaseFolderWithoutTheAdapterOrAPlainFolderForOfficialFramesFailsClearly) {
