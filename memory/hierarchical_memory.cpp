@@ -101,7 +101,7 @@ void MemoryOverrides::apply(MemoryConfig& c) const {
 MemoryConfig MemoryConfig::published_code_for(int num_layers) {
   MemoryConfig c = published_code();
   std::erase_if(c.layers, [&](int l) { return l >= num_layers; });
-  if (c.layers.empty() && num_layers > 0) c.layers = {num_layers - 1};
+  if (c.layers.empty() && num_layers > 0) c.layers = {0};
   return c;
 }
 

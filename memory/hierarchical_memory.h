@@ -35,7 +35,8 @@ struct MemoryConfig {
   nlohmann::json to_json() const;
   static MemoryConfig from_json(const nlohmann::json& j, const std::string& where);
   static MemoryConfig published_code();  // layers {7, 13, 19, 25, 31}, gamma 0.3, 0.1 scaling
-  // The same for a model of num_layers: its layers among those (the last layer when none is).
+  // The same for a model of num_layers: its layers among those; layer 0 when none is (not the
+  // last: a replaced query changes later tokens only through the layers above it).
   static MemoryConfig published_code_for(int num_layers);
   void validate(const std::string& where) const;  // throws naming the field
   bool operator==(const MemoryConfig&) const = default;

@@ -28,7 +28,8 @@ json imagination(const ModelBundle& m, const ImageTokenizer& images, Backbone& b
       auto imagine = [&](std::span<const int> cur) {
         pin.current = cur;
         const RolloutContext ctx{m.vocab, m.text, m.prompt_template};
-        const auto img = backbone.generate(image_prompt(ctx, m.step_strategy, pin, bins).tokens, Role::Image, m.decoding, nullptr);
+        const auto img = backbone.generate(image_prompt(ctx, m.step_strategy, pin, bins).tokens, Role::Image,
+                                           m.image_decoding.value_or(m.decoding), nullptr);
         std::vector<int> out;
         for (std::size_t k = 1; k + 1 < img.size(); ++k) out.push_back(m.vocab.image_code(img[k]));
         return out;

@@ -67,6 +67,24 @@ TEST(Memory, FusionMatchesHandComputedValues) {
   EXPECT_NEAR(f.v(4, 0), 30 * a2, 1e-5);
 }
 
+TEST(Memory, PublishedCodeSettingsForAModelOfAnyDepth) {
+  const MemoryConfig pc = MemoryConfig::published_code();
+  EXPECT_TRUE(pc.replace_queries);
+  EXPECT_TRUE(pc.current_span_only);
+  EXPECT_EQ(MemoryConfig::published_code_for(32).layers, (std::vector<int>{7, 13, 19, 25, 31}));
+  EXPECT_EQ(MemoryConfig::published_code_for(20).layers, (std::vector<int>{7, 13, 19}));
+  // Below layer 7: layer 0, whose replaced queries reach later tokens through the layers above.
+  EXPECT_EQ(MemoryConfig::published_code_for(2).layers, (std::vector<int>{0}));
+  MemoryConfig c = MemoryConfig::published_code_for(32);
+  c.layers = pc.layers;
+  EXPECT_EQ(c, pc);
+  // The setting travels in JSON and is named where two stores differ.
+  EXPECT_TRUE(MemoryConfig::from_json(pc.to_json(), "x").replace_queries);
+  MemoryConfig paper = pc;
+  paper.replace_queries = false;
+  EXPECT_NE(first_difference(pc, paper).find("replace_queries"), std::string::npos);
+}
+
 TEST(Memory, PublishedScalingAndEmptyBank) {
   CrossStepBank bank;
   const IntraStepMemory cur = entry(1, m2(1, 2, 3, 4), m2(5, 6, 7, 8));
