@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "../test_util.h"
+#include "episodes.h"
 #include "node_process.h"
 
 namespace uniwm::test {
@@ -19,17 +20,6 @@ using json = nlohmann::json;
 
 const std::string kNodes = UNIWM_NODE_DIR;
 const std::string kProfiles = std::string(UNIWM_SOURCE_DIR) + "/deploy/fastdds/loopback.xml";
-
-std::vector<json> episodes_of(const fs::path& out) {
-  std::vector<json> v;
-  std::ifstream in(out / "trajectories.jsonl");
-  for (std::string line; std::getline(in, line);) {
-    json j = json::parse(line);
-    j.erase("step_seconds");
-    v.push_back(j);
-  }
-  return v;
-}
 
 // 448 px through five levels: 28 x 28 = 784 codes per view, as the official UniWM.
 json tiny_anole_config() {

@@ -20,6 +20,7 @@
 #include <map>
 #include <random>
 #include <set>
+#include "episodes.h"
 #include "node_process.h"
 #include "planner/action_prompt.h"
 #include "planner/model_bundle.h"
@@ -33,18 +34,6 @@ using json = nlohmann::json;
 const std::string kModel = std::string(UNIWM_SOURCE_DIR) + "/models/default";
 const std::string kNodes = UNIWM_NODE_DIR;
 const std::string kProfiles = std::string(UNIWM_SOURCE_DIR) + "/deploy/fastdds/loopback.xml";
-
-// Episodes without timings: what must match between runs.
-std::vector<json> episodes_of(const fs::path& out) {
-  std::vector<json> v;
-  std::ifstream in(out / "trajectories.jsonl");
-  for (std::string line; std::getline(in, line);) {
-    json j = json::parse(line);
-    j.erase("step_seconds");
-    v.push_back(j);
-  }
-  return v;
-}
 
 class Distributed : public ::testing::Test {
  protected:
