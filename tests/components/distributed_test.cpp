@@ -271,6 +271,7 @@ TEST_F(Distributed, RolloutIsBitIdenticalToInProcessRecordedToMcapAndReplayed) {
     const auto v = run_command(std::string(UNIWM_CLI) + " replay " + late.string() + " --verify --timeout 30 --domain " +
                                std::to_string(domain_) + " --profiles " + kProfiles + " 2>&1");
     EXPECT_EQ(v.exit_code, 0) << v.out;
+    std::cout << v.out;
     EXPECT_NE(v.out.find(" 0 different"), std::string::npos) << v.out;
     EXPECT_EQ(v.out.find(" 0 skipped"), std::string::npos) << v.out;
   }
