@@ -146,25 +146,36 @@ TEST(Transformer, EmptyMemoryIsBitIdenticalToThePlainPass) {
   EXPECT_TRUE((with.array() == plain.array()).all());
 }
 
+// Random inputs of attend() at layer 1: a cache of first + T rows, T queries, M memory rows.
+struct AttentionInputs {
+  AttentionInputs(const ModelConfig& c, int first, int T, int M, unsigned seed) : rng(seed), cache(c, 16) {
+    cache.keys(1).topRows(first + T) = random(first + T, c.kv_dim());
+    cache.values(1).topRows(first + T) = random(first + T, c.kv_dim());
+    q = random(T, c.hidden_size);
+    memory.layers.push_back({1, random(M, c.kv_dim()), random(M, c.kv_dim())});
+  }
+  RowMatrix random(int rows, int cols) {
+    RowMatrix x(rows, cols);
+    for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = normal(rng);
+    return x;
+  }
+  std::mt19937 rng;
+  std::normal_distribution<float> normal{0.0f, 1.0f};
+  KvCache cache;
+  RowMatrix q;
+  AttentionMemory memory;
+};
+
 // attend() against a direct double-precision computation of softmax(q [K_mem; K]^T / sqrt(d)) [V_mem; V].
 TEST(Transformer, MemoryAttentionMatchesADirectComputation) {
   const ModelConfig c = tiny(false, 2);
   const Model m = Model::random(c, 8, 0.3f, 0.5f);
   const Transformer tf(m);
   const int first = 4, T = 3, M = 5, d = c.head_dim();
-  std::mt19937 rng(1);
-  std::normal_distribution<float> n(0.0f, 1.0f);
-  auto randm = [&](int r, int cols) {
-    RowMatrix x(r, cols);
-    for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = n(rng);
-    return x;
-  };
-  KvCache cache(c, 16);
-  cache.keys(1).topRows(first + T) = randm(first + T, c.kv_dim());
-  cache.values(1).topRows(first + T) = randm(first + T, c.kv_dim());
-  const RowMatrix q = randm(T, c.hidden_size);
-  AttentionMemory memory;
-  memory.layers.push_back({1, randm(M, c.kv_dim()), randm(M, c.kv_dim())});
+  AttentionInputs in(c, first, T, M, 1);
+  KvCache& cache = in.cache;
+  const RowMatrix& q = in.q;
+  AttentionMemory& memory = in.memory;
   for (int restrict_span : {0, 1}) {
     memory.query_begin = restrict_span ? first + 1 : 0;
     memory.query_end = restrict_span ? first + 2 : 1 << 30;
@@ -197,7 +208,7 @@ TEST(Transformer, MemoryAttentionMatchesADirectComputation) {
     }
   }
   // Memory of the wrong width is an error naming the layer.
-  memory.layers[0].k = randm(M, c.kv_dim() + 1);
+  memory.layers[0].k = in.random(M, c.kv_dim() + 1);
   RowMatrix out;
   EXPECT_THROW_WITH(tf.attend(1, q, cache, first, &memory, out), Error, "layer 1");
 }
@@ -210,19 +221,10 @@ TEST(Transformer, MemoryReplacingTheSpansQueriesMatchesADirectComputation) {
   const Model m = Model::random(c, 8, 0.3f, 0.5f);
   const Transformer tf(m);
   const int first = 4, T = 4, M = 6, d = c.head_dim(), group = c.num_attention_heads / c.num_key_value_heads;
-  std::mt19937 rng(2);
-  std::normal_distribution<float> n(0.0f, 1.0f);
-  auto randm = [&](int r, int cols) {
-    RowMatrix x(r, cols);
-    for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = n(rng);
-    return x;
-  };
-  KvCache cache(c, 16);
-  cache.keys(1).topRows(first + T) = randm(first + T, c.kv_dim());
-  cache.values(1).topRows(first + T) = randm(first + T, c.kv_dim());
-  const RowMatrix q = randm(T, c.hidden_size);
-  AttentionMemory memory;
-  memory.layers.push_back({1, randm(M, c.kv_dim()), randm(M, c.kv_dim())});
+  AttentionInputs in(c, first, T, M, 2);
+  KvCache& cache = in.cache;
+  const RowMatrix& q = in.q;
+  AttentionMemory& memory = in.memory;
   memory.query_begin = first + 1;
   memory.query_end = first + 3;
   memory.replace_queries = true;
