@@ -31,7 +31,8 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
   ~Writer() override { participant_.delete_writer(writer_); }
 
   // Writes; params (when given) carry related_sample_identity in and the sample identity out.
-  void write(const Sample& s, eprosima::fastrtps::rtps::WriteParams* params = nullptr) {
+  void write(const Sample& s, eprosima::fastrtps::rtps::WriteParams* params = nullptr,
+             std::chrono::milliseconds patience = std::chrono::seconds(10)) {
     auto* data = const_cast<Sample*>(&s);
     // A sample past a bounded type's bound would fail to serialize on every retry (the generated
     // code does not check bounds): refuse it at once, naming the sizes.
@@ -44,7 +45,7 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
     }
     // A full history (readers have not acknowledged yet, or a dead reader awaits its lease
     // expiry) makes write fail at once with data-sharing: retry for a while before giving up.
-    const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+    const auto end = std::chrono::steady_clock::now() + patience;
     bool ok = false;
     while (!(ok = params ? writer_->write(data, *params) : writer_->write(data)) && std::chrono::steady_clock::now() < end)
       std::this_thread::sleep_for(std::chrono::milliseconds(2));

@@ -223,7 +223,7 @@ std::vector<LayerKv> KvAssembler::take(std::uint64_t id, std::uint32_t count, st
   });
   if (!done) {
     pending_.erase(id);
-    throw Error("KV blocks of request " + std::to_string(id) + ": not all " + std::to_string(count) + " arrived in time");
+    throw IncompleteBlocks("KV blocks of request " + std::to_string(id) + ": not all " + std::to_string(count) + " arrived in time");
   }
   Pending p = std::move(pending_.at(id));
   pending_.erase(id);

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "UniwmPubSubTypes.h"
+#include "worldmodel/error.h"
 #include "worldmodel/kv_cache.h"
 
 namespace uniwm::components {
@@ -30,13 +31,20 @@ std::vector<uniwm::msg::KvBlock> to_blocks(const std::vector<worldmodel::LayerKv
 // Bit for bit: the same layers, shapes and every K and V value.
 bool same_kv(const std::vector<worldmodel::LayerKv>& a, const std::vector<worldmodel::LayerKv>& b);
 
+// Thrown by KvAssembler::take when a request's blocks did not all arrive in time (lost to a
+// reader that matched late, or the client died): the request may be re-issued.
+class IncompleteBlocks : public Error {
+ public:
+  using Error::Error;
+};
+
 class KvAssembler {
  public:
   explicit KvAssembler(std::size_t max_pending = 64) : max_pending_(max_pending) {}
 
   void add(const uniwm::msg::KvBlock& block);
   // Waits until all `count` blocks of the request are complete. Throws uniwm::Error naming the
-  // block and field when one is inconsistent, or on timeout. Forgets the request afterwards.
+  // block and field when one is inconsistent, IncompleteBlocks on timeout. Forgets the request afterwards.
   std::vector<worldmodel::LayerKv> take(std::uint64_t request_id, std::uint32_t count, std::chrono::milliseconds timeout);
   void forget(std::uint64_t request_id);
 

@@ -8,7 +8,8 @@
 // Failover: writers assert liveliness (1 s lease), so a client learns within about a second that
 // its server died. It re-issues an outstanding request (same request_id, same blocks) when a
 // new server matches or becomes alive, or no reply came within `resend_after`; servers answer a
-// request id they have already answered from a cache, so re-issuing is idempotent.
+// request id they have already answered from a cache, so re-issuing is idempotent. A send that
+// fails (a full history) and a reply saying STATUS_INCOMPLETE (blocks missed) are re-issues too.
 #include <atomic>
 #include <chrono>
 #include <functional>
@@ -27,6 +28,9 @@ namespace uniwm::components {
 struct CallOptions {
   std::chrono::milliseconds timeout{60000};      // give up after this long without a reply
   std::chrono::milliseconds resend_after{5000};  // re-issue when no reply came this long
+  // How long one write may wait for a full history to drain (readers not yet acknowledging, or a
+  // dead one awaiting its lease expiry) before that send counts as failed and is tried again.
+  std::chrono::milliseconds write_patience{10000};
 };
 
 // Thrown by a handler when a request names K/V (by reference) that the server does not hold,
@@ -100,13 +104,22 @@ class ServiceClient {
     const std::uint64_t id = request.request_id();
     awaiting_ = id;
     int sends = 0;
+    bool unsent = false;  // the last send failed: try again at once
     auto send = [&](const char* why) {
       if (sends++) event("re-issuing request " + std::to_string(id) + " (" + why + ")");
-      new_server_ = false;
-      for (const auto& b : blocks) kv_out_.write(b);
-      eprosima::fastrtps::rtps::WriteParams wp;
-      wp.related_sample_identity().writer_guid(replies_.get()->guid());
-      requests_.write(request, &wp);
+      if (new_server_.exchange(false) && !blocks.empty()) await_kv_reader();
+      try {
+        for (const auto& b : blocks) kv_out_.write(b, nullptr, o.write_patience);
+        eprosima::fastrtps::rtps::WriteParams wp;
+        wp.related_sample_identity().writer_guid(replies_.get()->guid());
+        requests_.write(request, &wp, o.write_patience);
+        unsent = false;
+      } catch (const Error& e) {
+        // A transient state (a dead reader holds the history until its lease expires): the
+        // request is idempotent, so send it again rather than give up before the deadline.
+        event("request " + std::to_string(id) + " not sent (" + e.what() + "): trying again");
+        unsent = true;
+      }
     };
     // Wait for a server before the first send (a request written with none matched is lost).
     while (!requests_.wait_for_readers(1, std::chrono::milliseconds(100)))
@@ -115,6 +128,12 @@ class ServiceClient {
     auto last_send = clock::now();
     for (;;) {
       auto got = replies_.take(std::chrono::milliseconds(50));
+      if (got && got->sample.request_id() == id && got->sample.status() == uniwm::msg::STATUS_INCOMPLETE &&
+          clock::now() < deadline) {
+        send("the server missed some of its K/V blocks");
+        last_send = clock::now();
+        continue;
+      }
       if (got && got->sample.request_id() == id) {
         Response r{std::move(got->sample), {}};
         if (r.reply.kv_blocks() > 0) {
@@ -133,14 +152,22 @@ class ServiceClient {
         throw Error("service " + service_ + ": no reply to request " + std::to_string(id) + " within " +
                     std::to_string(o.timeout.count() / 1000) + " s");
       const bool stale = clock::now() - last_send > o.resend_after;
-      if ((new_server_ || stale) && requests_.matched() > 0) {
-        send(new_server_ ? "a new server appeared" : "no reply yet");
+      if ((new_server_ || stale || unsent) && requests_.matched() > 0) {
+        send(new_server_ ? "a new server appeared" : unsent ? "the last send failed" : "no reply yet");
         last_send = clock::now();
       }
     }
   }
 
  private:
+  // A new server's request reader may match before its K/V reader does: blocks written in
+  // between would never reach it (volatile), so give its K/V reader a moment to match too.
+  void await_kv_reader() {
+    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(2);
+    while (kv_out_.matched() < requests_.matched() && std::chrono::steady_clock::now() < until)
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+
   std::string service_;
   std::uint64_t tag_;
   std::uint64_t counter_ = 0;
@@ -169,12 +196,16 @@ class ServiceServer {
   // Turns a request and its K/V into an answer; throwing uniwm::Error becomes an error reply.
   using Handler = std::function<Answer(const Request&, std::vector<worldmodel::LayerKv>&&)>;
 
-  ServiceServer(Participant& p, const std::string& service, Handler handler)
+  // blocks_timeout: how long a request waits for its K/V blocks before the reply says
+  // STATUS_INCOMPLETE (and the client re-issues it).
+  ServiceServer(Participant& p, const std::string& service, Handler handler,
+                std::chrono::milliseconds blocks_timeout = std::chrono::seconds(10))
       : service_(service),
         server_(p.name()),
         handler_(std::move(handler)),
-        requests_(p, "rq/" + service + "Request", Channel::Control),
+        blocks_timeout_(blocks_timeout),
         kv_in_(p, "rq/" + service + "Kv", Channel::Bulk, [this](auto&& r) { assembler_.add(r.sample); }),
+        requests_(p, "rq/" + service + "Request", Channel::Control),
         replies_(p, "rr/" + service + "Reply", Channel::Control),
         kv_out_(p, "rr/" + service + "Kv", Channel::Bulk) {}
 
@@ -188,7 +219,7 @@ class ServiceServer {
       a = *cached;  // a re-issued request: the same answer again
     } else {
       try {
-        auto kv = assembler_.take(rq.request_id(), rq.kv_blocks(), std::chrono::milliseconds(10000));
+        auto kv = assembler_.take(rq.request_id(), rq.kv_blocks(), blocks_timeout_);
         a = handler_(rq, std::move(kv));
         a.reply.status(uniwm::msg::STATUS_OK);
       } catch (const std::exception& e) {
@@ -201,7 +232,8 @@ class ServiceServer {
       a.reply.server(server_);
       a.reply.kv_blocks(static_cast<std::uint32_t>(count_blocks(a.blocks)));
       for (auto& b : a.blocks) b.request_id(rq.request_id());
-      remember(rq.request_id(), a);
+      // Missing blocks are not the request's answer: its re-issue, with them, is served afresh.
+      if (a.reply.status() != uniwm::msg::STATUS_INCOMPLETE) remember(rq.request_id(), a);
     }
     try {
       for (const auto& b : a.blocks) kv_out_.write(b);
@@ -225,6 +257,7 @@ class ServiceServer {
   static int status_of(const std::exception& e) {
     if (dynamic_cast<const UnknownEpisode*>(&e)) return uniwm::msg::STATUS_UNKNOWN_EPISODE;
     if (dynamic_cast<const MissingReference*>(&e)) return uniwm::msg::STATUS_MISSING_REFERENCE;
+    if (dynamic_cast<const IncompleteBlocks*>(&e)) return uniwm::msg::STATUS_INCOMPLETE;
     return dynamic_cast<const Error*>(&e) ? uniwm::msg::STATUS_BAD_REQUEST : uniwm::msg::STATUS_INTERNAL;
   }
   static std::size_t count_blocks(const std::vector<uniwm::msg::KvBlock>& blocks) {
@@ -242,10 +275,12 @@ class ServiceServer {
 
   std::string service_, server_;
   Handler handler_;
+  std::chrono::milliseconds blocks_timeout_;
   KvAssembler assembler_;
   std::list<std::pair<std::uint64_t, Answer>> cache_;
-  Reader<ReqType> requests_;
+  // The K/V reader first, so that clients mostly match it before the request reader.
   Reader<uniwm::msg::KvBlockPubSubType> kv_in_;
+  Reader<ReqType> requests_;
   Writer<RepType> replies_;
   Writer<uniwm::msg::KvBlockPubSubType> kv_out_;
 };

@@ -16,8 +16,12 @@
 #include "recording/mcap.h"
 #include <fastdds/rtps/common/SerializedPayload.h>
 #include "UniwmPubSubTypes.h"
+#include <algorithm>
+#include <atomic>
 #include <cstring>
 #include <map>
+#include <mutex>
+#include <thread>
 #include <random>
 #include <set>
 #include "episodes.h"
@@ -382,6 +386,100 @@ TEST_F(Distributed, RepeatedRandomRestartsUnderLoadNeverStallThePlanner) {
   ASSERT_EQ(nav.exit_code(), 0) << nav.output();
   EXPECT_GE(restarts, 6) << "the episodes ended before enough restarts happened";
   expect_same_as_reference(out, reference);
+}
+
+using MemoryClient = components::ServiceClient<uniwm::msg::MemoryRequestPubSubType, uniwm::msg::MemoryReplyPubSubType>;
+using MemoryServer = components::ServiceServer<uniwm::msg::MemoryRequestPubSubType, uniwm::msg::MemoryReplyPubSubType>;
+
+components::ParticipantOptions in_process_options(int domain, const std::string& name) {
+  components::ParticipantOptions o;
+  o.domain = domain;
+  o.name = name;
+  o.profiles_file = kProfiles;
+  return o;
+}
+
+// `layers` small layers of K/V as the blocks of request `id`.
+std::vector<uniwm::msg::KvBlock> small_blocks(std::uint64_t id, int layers) {
+  std::vector<worldmodel::LayerKv> kv;
+  for (int l = 0; l < layers; ++l) {
+    worldmodel::LayerKv layer{l, worldmodel::RowMatrix::Constant(2, 8, 0.5f * l), worldmodel::RowMatrix::Constant(2, 8, -0.25f * l)};
+    kv.push_back(std::move(layer));
+  }
+  return components::to_blocks(kv, {id, 1, 0, 0, 1});
+}
+
+// A killed server's K/V reader stays matched until its lease expires, and a reliable writer's
+// bounded history cannot drain past the samples it never acknowledges: a send that runs into it
+// is tried again until the history drains, not given up (the CI failure "write on
+// 'rq/uniwm/memoryKv' failed" after a restart).
+TEST_F(Distributed, ASendHeldUpByADeadReadersHistoryIsTriedAgainUntilItDrains) {
+  const fs::path long_lease = work_->path() / "long_lease.xml";
+  std::string xml = read_bytes(kProfiles);
+  const std::string lease = "<leaseDuration><sec>2</sec>";
+  ASSERT_NE(xml.find(lease), std::string::npos) << kProfiles;
+  xml.replace(xml.find(lease), lease.size(), "<leaseDuration><sec>6</sec>");
+  write_bytes(long_lease, xml);
+  nodes_.push_back(std::make_unique<NodeProcess>(
+      std::vector<std::string>{kNodes + "/uniwm-memory", "--model", kModel, "--domain", std::to_string(domain_), "--profiles",
+                               long_lease.string(), "--name", "dead-store"},
+      work_->path() / "dead.log"));
+  NodeProcess& dead = *nodes_.back();
+  ASSERT_TRUE(dead.wait_for_output("serving", std::chrono::seconds(20))) << dead.output();
+  components::Participant participant(in_process_options(domain_, "test-client"));
+  MemoryClient client(participant, "uniwm/memory");
+  std::vector<std::string> events;
+  std::mutex events_mutex;
+  client.set_event_log([&](const std::string& e) {
+    std::lock_guard lock(events_mutex);
+    events.push_back(e);
+  });
+  ASSERT_TRUE(client.wait_for_server(std::chrono::seconds(20)));
+  dead.kill_hard();
+  start("memory", {}, "live.log");
+  uniwm::msg::MemoryRequest rq;
+  rq.request_id(client.next_request_id());
+  rq.op(uniwm::msg::MEMORY_APPEND);
+  rq.episode(77);
+  const auto blocks = small_blocks(rq.request_id(), 40);  // more than the 32 samples of the bulk history
+  rq.kv_blocks(static_cast<std::uint32_t>(blocks.size()));
+  components::CallOptions o;
+  o.timeout = std::chrono::seconds(40);
+  o.write_patience = std::chrono::milliseconds(200);
+  const auto got = client.call(rq, blocks, o);
+  EXPECT_EQ(got.reply.request_id(), rq.request_id());
+  EXPECT_EQ(got.reply.status(), uniwm::msg::STATUS_UNKNOWN_EPISODE) << got.reply.error();
+  std::lock_guard lock(events_mutex);
+  const bool held_up = std::any_of(events.begin(), events.end(), [](const std::string& e) { return e.find("not sent") != std::string::npos; });
+  EXPECT_TRUE(held_up) << "the dead reader never held the history up: the test did not test the retry";
+}
+
+// A request whose K/V blocks did not all arrive gets STATUS_INCOMPLETE, and that is not its
+// answer: the same request re-issued with every block is served afresh, not from the cache.
+TEST_F(Distributed, ARequestThatMissedSomeBlocksIsServedAfreshWhenReissuedWithAll) {
+  components::Participant participant(in_process_options(domain_, "test"));
+  MemoryServer server(participant, "uniwm/test", [](const uniwm::msg::MemoryRequest&, std::vector<worldmodel::LayerKv>&& kv) {
+    MemoryServer::Answer a;
+    a.reply.error("layers " + std::to_string(kv.size()));
+    return a;
+  }, std::chrono::milliseconds(300));
+  std::atomic<bool> stop{false};
+  std::thread serving([&] { server.run(stop); });
+  MemoryClient client(participant, "uniwm/test");
+  uniwm::msg::MemoryRequest rq;
+  rq.request_id(client.next_request_id());
+  const auto blocks = small_blocks(rq.request_id(), 3);
+  rq.kv_blocks(3);
+  components::CallOptions o;
+  o.timeout = std::chrono::milliseconds(1500);
+  const auto partial = client.call(rq, {blocks[0], blocks[2]}, o);
+  EXPECT_EQ(partial.reply.status(), uniwm::msg::STATUS_INCOMPLETE) << partial.reply.error();
+  EXPECT_NE(partial.reply.error().find("not all 3 arrived"), std::string::npos) << partial.reply.error();
+  const auto whole = client.call(rq, blocks, o);
+  EXPECT_EQ(whole.reply.status(), uniwm::msg::STATUS_OK) << whole.reply.error();
+  EXPECT_EQ(whole.reply.error(), "layers 3");
+  stop = true;
+  serving.join();
 }
 
 // A logger killed and restarted into the same folder keeps what its predecessor recorded (a
