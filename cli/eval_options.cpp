@@ -28,6 +28,9 @@ void add_memory_options(CLI::App& cmd, memory::MemoryOverrides& o) {
   cmd.add_option("--memory-replace-queries", o.replace_queries,
                  "the memory's attention output replaces the span's queries (the published code) instead of joining the keys: "
                  "true or false (default: memory.replace_queries)");
+  cmd.add_option("--memory-published-quirks", o.published_quirks,
+                 "with replace queries: memory_bank.py's arithmetic as it is (no q/k norm in the memory path, K/V appended twice), "
+                 "to run a model trained by the official code exactly as it ran: true or false (default: memory.published_quirks)");
 }
 
 void add_eval_options(CLI::App& cmd, planner::EvalConfig& c, bool require_data) {

@@ -15,11 +15,11 @@ nlohmann::json MemoryConfig::to_json() const {
   return {{"layers", layers},           {"top_k", top_k},
           {"gamma", gamma},             {"history_scale", history_scale},
           {"current_scale", current_scale}, {"current_span_only", current_span_only},
-          {"replace_queries", replace_queries}};
+          {"replace_queries", replace_queries}, {"published_quirks", published_quirks}};
 }
 
 MemoryConfig MemoryConfig::from_json(const nlohmann::json& j, const std::string& where) {
-  worldmodel::reject_unknown_keys(j, {"layers", "top_k", "gamma", "history_scale", "current_scale", "current_span_only", "replace_queries"}, where, "memory");
+  worldmodel::reject_unknown_keys(j, {"layers", "top_k", "gamma", "history_scale", "current_scale", "current_span_only", "replace_queries", "published_quirks"}, where, "memory");
   MemoryConfig c;
   try {
     c.layers = j.value("layers", c.layers);
@@ -29,6 +29,7 @@ MemoryConfig MemoryConfig::from_json(const nlohmann::json& j, const std::string&
     c.current_scale = j.value("current_scale", c.current_scale);
     c.current_span_only = j.value("current_span_only", c.current_span_only);
     c.replace_queries = j.value("replace_queries", c.replace_queries);
+    c.published_quirks = j.value("published_quirks", c.published_quirks);
   } catch (const nlohmann::json::exception& e) {
     throw Error(where + ": invalid memory config: " + e.what());
   }
@@ -42,6 +43,8 @@ void MemoryConfig::validate(const std::string& where) const {
   if (!std::isfinite(history_scale) || !std::isfinite(current_scale)) throw Error(where + ": the scales must be finite");
   for (int l : layers)
     if (l < 0) throw Error(where + ": memory layer " + std::to_string(l) + " is negative");
+  if (published_quirks && !replace_queries)
+    throw Error(where + ": field 'published_quirks' needs 'replace_queries' (they are the published code's use of the memory)");
 }
 
 namespace {
@@ -69,7 +72,8 @@ std::vector<std::pair<std::string, std::string>> fields(const MemoryConfig& c) {
           {"history_scale", text(c.history_scale)},
           {"current_scale", text(c.current_scale)},
           {"current_span_only", text(c.current_span_only)},
-          {"replace_queries", text(c.replace_queries)}};
+          {"replace_queries", text(c.replace_queries)},
+          {"published_quirks", text(c.published_quirks)}};
 }
 
 }  // namespace
@@ -96,6 +100,7 @@ void MemoryOverrides::apply(MemoryConfig& c) const {
   if (current_scale) c.current_scale = *current_scale;
   if (current_span_only) c.current_span_only = *current_span_only;
   if (replace_queries) c.replace_queries = *replace_queries;
+  if (published_quirks) c.published_quirks = *published_quirks;
 }
 
 MemoryConfig MemoryConfig::published_code_for(int num_layers) {

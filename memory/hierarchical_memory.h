@@ -31,6 +31,11 @@ struct MemoryConfig {
   // queries attend to. true (the published code, memory_bank.py): the queries' attention over
   // the fused memory alone replaces the queries themselves, then the normal attention runs.
   bool replace_queries = false;
+  // With replace_queries: memory_bank.py's arithmetic as it is, quirks included (queries and
+  // memory keys without q/k norm, K/V appended twice to the cache); see
+  // worldmodel::AttentionMemory::published_quirks. For running models trained by the official
+  // code exactly as it ran them; off in published_code(), which follows its evident intent.
+  bool published_quirks = false;
 
   nlohmann::json to_json() const;
   static MemoryConfig from_json(const nlohmann::json& j, const std::string& where);
@@ -53,7 +58,7 @@ struct MemoryOverrides {
   std::optional<int> top_k;
   std::optional<double> gamma;
   std::optional<float> history_scale, current_scale;
-  std::optional<bool> current_span_only, replace_queries;
+  std::optional<bool> current_span_only, replace_queries, published_quirks;
   void apply(MemoryConfig& config) const;
 };
 

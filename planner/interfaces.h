@@ -16,9 +16,11 @@ enum class Role { Action, Image };
 class Backbone {
  public:
   virtual ~Backbone() = default;
-  // Runs `prompt` from position 0 without memory and returns the K/V of `span` at `layers`.
-  virtual std::vector<worldmodel::LayerKv> extract(std::span<const int> prompt, worldmodel::Segment span,
-                                                   std::span<const int> layers) = 0;
+  // Runs `prompt` from position 0 without memory and returns the K/V of `span` at `layers`;
+  // published_quirks: as memory_bank.py's initialisation pass computes them (un-normed keys,
+  // see worldmodel::AttentionMemory::published_quirks).
+  virtual std::vector<worldmodel::LayerKv> extract(std::span<const int> prompt, worldmodel::Segment span, std::span<const int> layers,
+                                                   bool published_quirks) = 0;
   // Runs `prompt` (attending to `memory` when given) and decodes the role's constrained output:
   // one bin per action dimension or Stop; or <boi>, the image codes, <eoi>. `decoding` is
   // whole in every call: an implementation keeps no decoding settings of its own.

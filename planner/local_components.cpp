@@ -7,10 +7,17 @@ namespace uniwm::planner {
 
 using namespace worldmodel;
 
-std::vector<LayerKv> LocalBackbone::extract(std::span<const int> prompt, Segment span, std::span<const int> layers) {
+std::vector<LayerKv> LocalBackbone::extract(std::span<const int> prompt, Segment span, std::span<const int> layers,
+                                            bool published_quirks) {
   KvCache cache(transformer_.config(), static_cast<int>(prompt.size()));
-  transformer_.forward(prompt, cache, nullptr, true);
-  return transformer_.span_kv(cache, layers, span.offset, span.offset + span.size);
+  // The published code's initialisation pass: its memory layers already compute their own way,
+  // with no memory to attend to yet.
+  AttentionMemory marks;
+  marks.published_quirks = published_quirks;
+  marks.replace_queries = true;
+  for (int l : layers) marks.layers.push_back({l, RowMatrix(0, transformer_.config().kv_dim()), RowMatrix(0, transformer_.config().kv_dim())});
+  transformer_.forward(prompt, cache, published_quirks ? &marks : nullptr, true);
+  return transformer_.span_kv(cache, layers, span.offset, span.offset + span.size, published_quirks);
 }
 
 std::vector<int> LocalBackbone::generate(std::span<const int> prompt, Role role, const DecodingSettings& decoding,
@@ -27,7 +34,7 @@ std::vector<int> LocalBackbone::generate(std::span<const int> prompt, Role role,
   return worldmodel::generate(transformer_, cache, prompt, ImageConstraint(vocab_, image_tokens_), sampler, memory);
 }
 
-std::vector<LayerKv> PairBackbone::extract(std::span<const int>, Segment, std::span<const int>) {
+std::vector<LayerKv> PairBackbone::extract(std::span<const int>, Segment, std::span<const int>, bool) {
   throw Error("the separate planner + world-model pair runs without memory (its K/V would belong to one model only)");
 }
 

@@ -24,8 +24,8 @@ class LocalBackbone final : public Backbone {
         vocab_(vocab),
         image_tokens_(image_tokens),
         official_(prompt_template == worldmodel::PromptTemplate::Official) {}
-  std::vector<worldmodel::LayerKv> extract(std::span<const int> prompt, worldmodel::Segment span,
-                                           std::span<const int> layers) override;
+  std::vector<worldmodel::LayerKv> extract(std::span<const int> prompt, worldmodel::Segment span, std::span<const int> layers,
+                                           bool published_quirks) override;
   std::vector<int> generate(std::span<const int> prompt, Role role, const worldmodel::DecodingSettings& decoding,
                             const worldmodel::AttentionMemory* memory) override;
 
@@ -42,8 +42,8 @@ class LocalBackbone final : public Backbone {
 class PairBackbone final : public Backbone {
  public:
   PairBackbone(Backbone& planner, Backbone& world) : planner_(planner), world_(world) {}
-  std::vector<worldmodel::LayerKv> extract(std::span<const int> prompt, worldmodel::Segment span,
-                                           std::span<const int> layers) override;
+  std::vector<worldmodel::LayerKv> extract(std::span<const int> prompt, worldmodel::Segment span, std::span<const int> layers,
+                                           bool published_quirks) override;
   std::vector<int> generate(std::span<const int> prompt, Role role, const worldmodel::DecodingSettings& decoding,
                             const worldmodel::AttentionMemory* memory) override;
 

@@ -96,7 +96,7 @@ RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore
     const bool use_memory = config.memory != MemoryMode::None && !layers.empty();
     if (use_memory) {
       intra.step = t;
-      intra.layers = backbone.extract(ap.tokens, ap.current_span, layers);
+      intra.layers = backbone.extract(ap.tokens, ap.current_span, layers, config.memory_config.published_quirks);
       if (config.memory == MemoryMode::IntraCross) {
         fused = store.fuse(in.episode, intra);
       } else {
@@ -107,6 +107,7 @@ RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore
         fused.query_end = ap.current_span.offset + ap.current_span.size;
       }
       fused.replace_queries = config.memory_config.replace_queries;
+      fused.published_quirks = config.memory_config.published_quirks;
     }
     const AttentionMemory* mem = use_memory ? &fused : nullptr;
     const std::vector<int> act = backbone.generate(ap.tokens, Role::Action, config.decoding, mem);

@@ -4,12 +4,25 @@
 
 namespace uniwm::worldmodel {
 
-KvCache::KvCache(const ModelConfig& config, int capacity) : capacity_(capacity) {
+KvCache::KvCache(const ModelConfig& config, int capacity) : capacity_(capacity), kv_dim_(config.kv_dim()) {
   if (capacity <= 0) throw Error("KV cache capacity must be positive");
   for (int l = 0; l < config.num_hidden_layers; ++l) {
     k_.emplace_back(capacity, config.kv_dim());
     v_.emplace_back(capacity, config.kv_dim());
   }
+  raw_k_.resize(k_.size());
+}
+
+RowMatrix& KvCache::raw_keys(int layer) {
+  RowMatrix& k = raw_k_.at(layer);
+  if (k.rows() == 0) k.resize(capacity_, kv_dim_);
+  return k;
+}
+
+const RowMatrix& KvCache::raw_keys(int layer) const {
+  const RowMatrix& k = raw_k_.at(layer);
+  if (k.rows() == 0) throw Error("KV cache: layer " + std::to_string(layer) + " holds no un-normed keys (not a published-code memory layer)");
+  return k;
 }
 
 void KvCache::truncate(int position) {

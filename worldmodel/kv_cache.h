@@ -18,6 +18,10 @@ class KvCache {
   void truncate(int position);  // keeps positions [0, position)
   void clear() { length_ = 0; }
 
+  // Keys without q/k norm (after RoPE), kept only for the layers where the published code's
+  // compatibility setting needs them (AttentionMemory::published_quirks); allocated on first use.
+  RowMatrix& raw_keys(int layer);
+  const RowMatrix& raw_keys(int layer) const;
   RowMatrix& keys(int layer) { return k_.at(layer); }
   RowMatrix& values(int layer) { return v_.at(layer); }
   const RowMatrix& keys(int layer) const { return k_.at(layer); }
@@ -27,7 +31,8 @@ class KvCache {
  private:
   int capacity_;
   int length_ = 0;
-  std::vector<RowMatrix> k_, v_;
+  int kv_dim_;
+  std::vector<RowMatrix> k_, v_, raw_k_;
 };
 
 // K and V rows of one layer: a span of tokens, or a memory bank supplied to attention.
@@ -47,6 +52,12 @@ struct AttentionMemory {
   // The published code's use: the span's queries are replaced by their attention over the
   // memory alone (no mask), then attend normally (without the memory).
   bool replace_queries = false;
+  // Compatibility with memory_bank.py's literal arithmetic at the memory's layers (only with
+  // replace_queries): queries and memory keys without q/k norm; the prompt's queries attend to
+  // the normed keys (SDPA's top-left causal mask over the cache holding both copies), and a
+  // decoded token to both the normed and the un-normed key of every position (K/V appended
+  // twice). Needs a prefill from position 0, then one token per forward, as HF generate does.
+  bool published_quirks = false;
   const LayerKv* find(int layer) const {
     for (const auto& l : layers)
       if (l.layer == layer) return &l;

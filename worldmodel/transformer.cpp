@@ -42,11 +42,18 @@ RowMatrix Transformer::forward(std::span<const int> tokens, KvCache& cache, cons
   for (int t = 0; t < T; ++t) positions[t] = first + t;
   BlockActivations scratch;
   for (int l = 0; l < c.num_hidden_layers; ++l) {
+    const bool published = memory && memory->published_quirks && memory->find(l);
     const BlockAttention attention = [&](const RowMatrix& qn, const RowMatrix& kn, const RowMatrix& v, RowMatrix& out,
                                          std::vector<RowMatrix>*) {
       cache.keys(l).middleRows(first, T) = kn;
       cache.values(l).middleRows(first, T) = v;
-      attend(l, qn, cache, first, memory, out);
+      if (!published) return attend(l, qn, cache, first, memory, out);
+      // block_forward has left this layer's projections before q/k norm in scratch.qkv.
+      RowMatrix q_raw = scratch.qkv[kQProj], k_raw = scratch.qkv[kKProj];
+      rope_apply(q_raw, c.num_attention_heads, positions, c.rope_theta);
+      rope_apply(k_raw, c.num_key_value_heads, positions, c.rope_theta);
+      cache.raw_keys(l).middleRows(first, T) = k_raw;
+      attend_published(l, q_raw, cache, first, T, *memory, out);
     };
     block_forward(c, weights_.layers[l], lora_ ? &lora_->layers[l] : nullptr, lora_ ? lora_->scale : 0.0f, positions, attention, x,
                   scratch, false);
@@ -110,7 +117,33 @@ void Transformer::attend(int layer, const RowMatrix& q, const KvCache& cache, in
   causal_attention(q, cache.keys(layer), cache.values(layer), first, m, c.num_attention_heads, c.num_key_value_heads, out, nullptr);
 }
 
-std::vector<LayerKv> Transformer::span_kv(const KvCache& cache, std::span<const int> layers, int begin, int end) const {
+void Transformer::attend_published(int layer, const RowMatrix& q, const KvCache& cache, int first, int tokens,
+                                   const AttentionMemory& memory, RowMatrix& out) const {
+  const ModelConfig& c = config();
+  if (tokens > 1 && first != 0)
+    throw Error("published-code memory compatibility: " + std::to_string(tokens) + " tokens at position " + std::to_string(first) +
+                " (memory_bank.py only prefills from position 0, then decodes one token at a time)");
+  RowMatrix queries = q;
+  const LayerKv* mem = memory.find(layer);
+  if (memory.replace_queries && mem && mem->k.rows() > 0)
+    replace_queries_by_memory(queries, first, MemoryKv{&mem->k, &mem->v, memory.query_begin, memory.query_end}, c.num_attention_heads,
+                              c.num_key_value_heads);
+  if (tokens > 1) {  // the causal mask's first copy: the normed keys of positions 0 .. i
+    causal_attention(queries, cache.keys(layer), cache.values(layer), first, MemoryKv{}, c.num_attention_heads, c.num_key_value_heads,
+                     out, nullptr);
+    return;
+  }
+  // One token (no mask): the normed and the un-normed key of every position, each with its value.
+  const int n = first + 1;
+  RowMatrix keys(2 * n, c.kv_dim()), values(2 * n, c.kv_dim());
+  keys.topRows(n) = cache.keys(layer).topRows(n);
+  keys.bottomRows(n) = cache.raw_keys(layer).topRows(n);
+  values.topRows(n) = cache.values(layer).topRows(n);
+  values.bottomRows(n) = cache.values(layer).topRows(n);
+  causal_attention(queries, keys, values, 2 * n - 1, MemoryKv{}, c.num_attention_heads, c.num_key_value_heads, out, nullptr);
+}
+
+std::vector<LayerKv> Transformer::span_kv(const KvCache& cache, std::span<const int> layers, int begin, int end, bool raw_keys) const {
   if (begin < 0 || end > cache.length() || begin > end)
     throw Error("span_kv: span [" + std::to_string(begin) + ", " + std::to_string(end) + ") outside the cached " +
                 std::to_string(cache.length()) + " tokens");
@@ -118,7 +151,7 @@ std::vector<LayerKv> Transformer::span_kv(const KvCache& cache, std::span<const 
   for (int l : layers) {
     if (l < 0 || l >= config().num_hidden_layers)
       throw Error("span_kv: layer " + std::to_string(l) + " outside the model's " + std::to_string(config().num_hidden_layers));
-    out.push_back({l, cache.keys(l).middleRows(begin, end - begin), cache.values(l).middleRows(begin, end - begin)});
+    out.push_back({l, (raw_keys ? cache.raw_keys(l) : cache.keys(l)).middleRows(begin, end - begin), cache.values(l).middleRows(begin, end - begin)});
   }
   return out;
 }

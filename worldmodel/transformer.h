@@ -48,12 +48,18 @@ class Transformer {
 
   // The K and V of positions [begin, end) at the given layers, as attention used them
   // (after q/k norm and RoPE): the paper's intra-step memory extraction (Eq. 7).
-  std::vector<LayerKv> span_kv(const KvCache& cache, std::span<const int> layers, int begin, int end) const;
+  // raw_keys: the keys without q/k norm instead (the published code's memory, see
+  // AttentionMemory::published_quirks; the forward must have run with that setting).
+  std::vector<LayerKv> span_kv(const KvCache& cache, std::span<const int> layers, int begin, int end, bool raw_keys = false) const;
 
   // Attention of queries q (positions first ..) over the cached keys/values of `layer` and,
   // when given, that layer's memory. Public so tests can check it against a direct computation.
   void attend(int layer, const RowMatrix& q, const KvCache& cache, int first, const AttentionMemory* memory,
               RowMatrix& out) const;
+  // The same under AttentionMemory::published_quirks: q are the un-normed queries of `tokens`
+  // positions from first; the cache holds this call's normed and un-normed keys already.
+  void attend_published(int layer, const RowMatrix& q, const KvCache& cache, int first, int tokens, const AttentionMemory& memory,
+                        RowMatrix& out) const;
 
  private:
   // Embeds tokens after checking them ("forward" or "training" names the caller in errors).

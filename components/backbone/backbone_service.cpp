@@ -63,7 +63,8 @@ BackboneServer::Answer BackboneService::handle(const uniwm::msg::BackboneRequest
       if (l < 0 || l >= cfg.num_hidden_layers)
         throw Error("backbone request: layer " + std::to_string(l) + " outside the model's " + std::to_string(cfg.num_hidden_layers));
     const std::vector<int> layers(rq.layers().begin(), rq.layers().end());
-    const auto kv = backbone_.extract(std::vector<int>(prompt.begin(), prompt.end()), Segment{rq.span_offset(), rq.span_size()}, layers);
+    const auto kv = backbone_.extract(std::vector<int>(prompt.begin(), prompt.end()), Segment{rq.span_offset(), rq.span_size()}, layers,
+                                      rq.published_quirks());
     a.blocks = to_blocks(kv, {rq.request_id(), rq.episode(), rq.step(), rq.span_offset(), cfg.num_key_value_heads});
     extracted_.emplace_front(rq.request_id(), kv);
     trim_caches();
@@ -89,6 +90,9 @@ BackboneServer::Answer BackboneService::handle(const uniwm::msg::BackboneRequest
   mem.query_begin = rq.query_begin();
   mem.query_end = rq.query_end();
   mem.replace_queries = rq.replace_queries();
+  mem.published_quirks = rq.published_quirks();
+  if (mem.published_quirks && !mem.replace_queries)
+    throw Error("backbone request: 'published_quirks' needs 'replace_queries' (they are the published code's use of the memory)");
   if (!mem.layers.empty()) {
     memories_.emplace_front(rq.request_id(), mem);
     trim_caches();

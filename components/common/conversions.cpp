@@ -103,6 +103,7 @@ uniwm::msg::FusionSettings to_msg(const memory::MemoryConfig& c) {
   m.current_scale(c.current_scale);
   m.current_span_only(c.current_span_only);
   m.replace_queries(c.replace_queries);
+  m.published_quirks(c.published_quirks);
   return m;
 }
 
@@ -115,6 +116,7 @@ memory::MemoryConfig from_msg(const uniwm::msg::FusionSettings& m) {
   c.current_scale = m.current_scale();
   c.current_span_only = m.current_span_only();
   c.replace_queries = m.replace_queries();
+  c.published_quirks = m.published_quirks();
   return c;
 }
 

@@ -33,7 +33,8 @@ void put_memory_parts(uniwm::msg::BackboneRequest& rq, const AttentionMemory& me
 RemoteBackbone::RemoteBackbone(Participant& p, int kv_heads, KvProvenance* provenance, CallOptions o)
     : client_(p, kBackboneService), kv_heads_(kv_heads), provenance_(provenance), options_(o) {}
 
-std::vector<LayerKv> RemoteBackbone::extract(std::span<const int> prompt, Segment span, std::span<const int> layers) {
+std::vector<LayerKv> RemoteBackbone::extract(std::span<const int> prompt, Segment span, std::span<const int> layers,
+                                             bool published_quirks) {
   uniwm::msg::BackboneRequest rq;
   rq.request_id(client_.next_request_id());
   rq.op(uniwm::msg::BACKBONE_EXTRACT);
@@ -41,6 +42,7 @@ std::vector<LayerKv> RemoteBackbone::extract(std::span<const int> prompt, Segmen
   rq.span_offset(span.offset);
   rq.span_size(span.size);
   rq.layers(std::vector<int32_t>(layers.begin(), layers.end()));
+  rq.published_quirks(published_quirks);
   auto r = client_.call(rq, {}, options_);
   check(r.reply, "backbone");
   if (r.kv.size() != layers.size())
@@ -60,7 +62,8 @@ std::vector<int> RemoteBackbone::generate(std::span<const int> prompt, planner::
       for (const auto& part : layer) composed &= part.origin >= first_held_origin_;
   const bool repeat = memory && sent_memory_id_ != 0 && memory->query_begin == sent_memory_.query_begin &&
                       memory->query_end == sent_memory_.query_end &&
-                      memory->replace_queries == sent_memory_.replace_queries && same_kv(memory->layers, sent_memory_.layers);
+                      memory->replace_queries == sent_memory_.replace_queries &&
+                      memory->published_quirks == sent_memory_.published_quirks && same_kv(memory->layers, sent_memory_.layers);
   enum class Send { Parts, Reference, Full };
   for (Send how = composed ? Send::Parts : repeat ? Send::Reference : Send::Full;;) {
     const bool as_parts = how == Send::Parts, by_reference = how == Send::Reference;
@@ -82,6 +85,7 @@ std::vector<int> RemoteBackbone::generate(std::span<const int> prompt, planner::
       rq.query_begin(memory->query_begin);
       rq.query_end(memory->query_end);
       rq.replace_queries(memory->replace_queries);
+      rq.published_quirks(memory->published_quirks);
     }
     auto r = client_.call(rq, blocks, options_);
     // A backbone that restarted since holds no memory of ours: send it in full.

@@ -35,8 +35,8 @@ void put_memory_parts(uniwm::msg::BackboneRequest& rq, const worldmodel::Attenti
 class RemoteBackbone final : public planner::Backbone {
  public:
   RemoteBackbone(Participant& p, int kv_heads, KvProvenance* provenance = nullptr, CallOptions options = {});
-  std::vector<worldmodel::LayerKv> extract(std::span<const int> prompt, worldmodel::Segment span,
-                                           std::span<const int> layers) override;
+  std::vector<worldmodel::LayerKv> extract(std::span<const int> prompt, worldmodel::Segment span, std::span<const int> layers,
+                                           bool published_quirks) override;
   std::vector<int> generate(std::span<const int> prompt, planner::Role role, const worldmodel::DecodingSettings& decoding,
                             const worldmodel::AttentionMemory* memory) override;
   BackboneClient& client() { return client_; }

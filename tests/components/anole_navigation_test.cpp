@@ -113,6 +113,38 @@ TEST_F(AnoleNavigation, ThroughTheNodesEqualsInProcess) {
   EXPECT_EQ(episodes_of(work.path() / "remote"), episodes_of(reference()));
 }
 
+// The published code's memory quirks (--memory-published-quirks): a navigation of their own,
+// the same in process and through the nodes (the backbone told so in every extract and generate).
+TEST_F(AnoleNavigation, PublishedMemoryQuirksChangeTheRunAndTheNodesFollowThem) {
+  TempDir work;
+  const std::string quirks = " --adapter " + adapter().string() + " --memory-published-quirks true";
+  const auto local = run_command(std::string(UNIWM_CLI) + navigate_args(work.path() / "local") + quirks + " 2>&1");
+  ASSERT_EQ(local.exit_code, 0) << local.out;
+  EXPECT_NE(episodes_of(work.path() / "local"), episodes_of(reference())) << "the quirks changed nothing";
+  const int domain = unique_domain(41);
+  const std::vector<std::string> dds = {"--domain", std::to_string(domain), "--profiles", kProfiles};
+  std::vector<std::unique_ptr<NodeProcess>> nodes;
+  auto start = [&](const std::string& node, std::vector<std::string> args) {
+    std::vector<std::string> argv = {kNodes + "/uniwm-" + node, "--model", base().string()};
+    argv.insert(argv.end(), args.begin(), args.end());
+    argv.insert(argv.end(), dds.begin(), dds.end());
+    nodes.push_back(std::make_unique<NodeProcess>(argv, work.path() / (node + ".log")));
+    EXPECT_TRUE(nodes.back()->wait_for_output("serving", std::chrono::seconds(30))) << nodes.back()->output();
+  };
+  start("tokenizer", {"--official-frames"});
+  start("backbone", {"--threads", "1", "--adapter", adapter().string()});
+  start("memory", {"--log", (work.path() / "memory.log").string(), "--memory-published-quirks", "true"});
+  std::string cmd = std::string(UNIWM_CLI) + navigate_args(work.path() / "remote") + quirks + " --remote --discovery-timeout 20";
+  for (const auto& a : dds) cmd += " " + a;
+  const auto remote = run_command(cmd + " 2>&1");
+  ASSERT_EQ(remote.exit_code, 0) << remote.out;
+  EXPECT_EQ(episodes_of(work.path() / "remote"), episodes_of(work.path() / "local"));
+  // Quirks without the query replacement they belong to are refused, naming the field.
+  const auto bad = run_command(std::string(UNIWM_CLI) + navigate_args(work.path() / "bad") + quirks + " --memory-replace-queries false 2>&1");
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_NE(bad.out.find("published_quirks"), std::string::npos) << bad.out;
+}
+
 // `uniwm train` fine-tunes the Anole folder as the official code does (LoRA on q/k/v/o_proj and
 // lm_head whole, the bin tokens' rows added, the official prompts and labels) and writes a PEFT
 // adapter: an independent reader (peft_reference.py + chameleon_reference.py) gives the logits

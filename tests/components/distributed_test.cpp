@@ -577,7 +577,7 @@ TEST_F(Distributed, BadRequestsGetErrorRepliesAndTheNodesKeepServing) {
   const std::vector<int> prompt = {bundle.vocab.bos(), 10, 11, 12};
   expect_error_containing([&] { backbone.generate(prompt, planner::Role::Action, {}, &wrong); }, {"width"});
   const std::vector<int> layers = {cfg.num_hidden_layers + 3};
-  expect_error_containing([&] { backbone.extract(prompt, {1, 2}, layers); }, {"layer"});
+  expect_error_containing([&] { backbone.extract(prompt, {1, 2}, layers, false); }, {"layer"});
   // K/V named by reference that the server does not hold: MISSING_REFERENCE, nothing stored.
   auto status_of = [](const auto& response) { return response.reply.status(); };
   uniwm::msg::BackboneRequest by_ref;

@@ -22,9 +22,9 @@ struct Recorder {
 class RecordingBackbone final : public Backbone {
  public:
   RecordingBackbone(Backbone& inner, Recorder& r) : inner_(inner), r_(r) {}
-  std::vector<worldmodel::LayerKv> extract(std::span<const int> p, worldmodel::Segment s, std::span<const int> l) override {
+  std::vector<worldmodel::LayerKv> extract(std::span<const int> p, worldmodel::Segment s, std::span<const int> l, bool quirks) override {
     r_.calls.push_back("extract");
-    return inner_.extract(p, s, l);
+    return inner_.extract(p, s, l, quirks);
   }
   std::vector<int> generate(std::span<const int> p, Role role, const worldmodel::DecodingSettings& sp,
                             const worldmodel::AttentionMemory* m) override {

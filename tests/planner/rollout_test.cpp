@@ -109,7 +109,7 @@ TEST_F(RolloutTest, SeparatePairRoutesRolesAndIsEvaluated) {
   for (const auto& c : world_calls.calls) EXPECT_EQ(c, "image");
   EXPECT_EQ(planner_calls.calls.size(), r.steps.size());
   EXPECT_EQ(world_calls.calls.size(), r.steps.size() - (r.stopped ? 1 : 0));
-  EXPECT_THROW_WITH(pair.extract(std::vector<int>{1, 2}, {0, 1}, std::vector<int>{0}), Error, "without memory");
+  EXPECT_THROW_WITH(pair.extract(std::vector<int>{1, 2}, {0, 1}, std::vector<int>{0}, false), Error, "without memory");
 
   EvalConfig c = quick_eval("eval-pair", 1);
   c.pair_planner = (dir_->path() / "pair-planner").string();

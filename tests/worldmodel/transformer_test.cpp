@@ -413,5 +413,50 @@ TEST(ModelConfig, JsonRoundTripAndValidation) {
   EXPECT_THROW_WITH(ModelConfig::from_json(j, "config.json"), Error, "'swin_norm'");
 }
 
+// The published-code compatibility setting against memory_bank.py's arithmetic written out
+// literally in PyTorch (tests/worldmodel/memory_bank_reference.py): the initialisation pass's
+// un-normed span K/V, then the prompt with the span's queries replaced and three decoded
+// tokens, whose attention covers both copies of every key.
+TEST(Transformer, PublishedQuirksMatchMemoryBankPyWrittenOutLiterally) {
+  test::TempDir dir;
+  const Model m = Model::random(tiny(false, 2), 9, 0.3f, 0.5f);
+  m.save(dir / "model", DType::F32, 0);
+  const Transformer tf(m);
+  const ModelConfig& c = m.config();
+  const std::vector<int> layers = {1}, decode = {5, 61, 2};
+  const int begin = 3, end = 8, P = static_cast<int>(kTokens.size());
+  AttentionMemory marks;
+  marks.published_quirks = marks.replace_queries = true;
+  for (int l : layers) marks.layers.push_back({l, RowMatrix(0, c.kv_dim()), RowMatrix(0, c.kv_dim())});
+  KvCache init(c, P);
+  tf.forward(kTokens, init, &marks, true);
+  const auto stored = tf.span_kv(init, layers, begin, end, true);
+  AttentionMemory memory = marks;
+  memory.layers = stored;
+  memory.query_begin = begin;
+  memory.query_end = end;
+  KvCache cache(c, P + 5);
+  std::vector<float> out;
+  auto put = [&](const RowMatrix& x) { out.insert(out.end(), x.data(), x.data() + x.size()); };
+  for (const auto& l : stored) put(l.k), put(l.v);
+  const RowMatrix prompt_logits = tf.forward(kTokens, cache, &memory, true);
+  put(prompt_logits);
+  for (int t : decode) put(tf.forward(std::vector<int>{t}, cache, &memory, true));
+  std::ofstream(dir / "ours.f32", std::ios::binary).write(reinterpret_cast<const char*>(out.data()), sizeof(float) * out.size());
+  std::ofstream(dir / "case.json") << nlohmann::json{{"prompt", kTokens}, {"span", {begin, end}}, {"layers", layers}, {"decode", decode}}.dump();
+  const auto r = test::run_command(std::string(UNIWM_PYTHON) + " " + UNIWM_SOURCE_DIR + "/tests/worldmodel/memory_bank_reference.py " +
+                                   (dir / "model").string() + " " + (dir / "case.json").string() + " " + (dir / "ours.f32").string() +
+                                   " 1e-4 2>&1");
+  EXPECT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_NE(r.out.find("max_abs_diff"), std::string::npos) << r.out;
+  // Not the setting's absence: the same memory without the quirks gives other logits.
+  memory.published_quirks = false;
+  KvCache plain(c, P);
+  EXPECT_GT((tf.forward(kTokens, plain, &memory, true) - prompt_logits).cwiseAbs().maxCoeff(), 1e-3);
+  // Several tokens after the prompt is not what the published code runs: an error saying so.
+  memory.published_quirks = true;
+  EXPECT_THROW_WITH(tf.forward(std::vector<int>{4, 5}, cache, &memory), Error, "memory_bank.py only prefills from position 0");
+}
+
 }  // namespace
 }  // namespace uniwm::worldmodel
