@@ -1,9 +1,12 @@
 // An Anole-7B-shaped random folder (32 layers, hidden 4096, vocabulary 65536 + 1554 bin
 // tokens, BF16, Chameleon's VQGAN) written in Anole's layout, loaded mapped, and run: the
-// prefill of an action prompt's length and one decoded token. Reports the seconds of each
-// part and the peak resident memory (getrusage), the figures of docs/PERFORMANCE.md.
+// prefill of an action prompt's length and one decoded token, or (--step) one whole UniWM
+// step as the rollout runs it on an official model: the memory extraction of the action
+// prompt, the action's generation (up to 128 tokens of free text), the visualisation prompt
+// and its 784 generated image codes. Reports the seconds of each part and the peak resident
+// memory (getrusage), the figures of docs/PERFORMANCE.md.
 //
-// usage: anole7b_bench DIR [PREFILL_TOKENS=2400] [THREADS=2]
+// usage: anole7b_bench DIR [PREFILL_TOKENS=2400] [THREADS=2] [--step]
 // DIR is written when it has no config.json (about 14.6 GB; reused by later runs).
 #include <sys/resource.h>
 
@@ -12,6 +15,10 @@
 #include <nlohmann/json.hpp>
 #include <random>
 
+#include "planner/action_prompt.h"
+#include "planner/local_components.h"
+#include "planner/model_bundle.h"
+#include "planner/rollout.h"
 #include "worldmodel/anole_layout.h"
 #include "worldmodel/transformer.h"
 
@@ -29,28 +36,91 @@ double peak_rss_gib() {
   return usage.ru_maxrss / 1024.0 / 1024.0;  // ru_maxrss is in KiB on Linux
 }
 
+// One UniWM step's backbone calls, as planner::rollout makes them with memory intra+cross on
+// an official model. A random model writes no parseable action, so the image substep is given
+// a fixed move; the action's generation still runs (its free text, up to 128 tokens).
+int time_uniwm_step(const std::filesystem::path& dir) {
+  namespace up = uniwm::planner;
+  auto t0 = std::chrono::steady_clock::now();
+  const up::ModelBundle bundle = up::ModelBundle::load(dir);
+  std::cout << "bundle loaded (mapped) in " << seconds_since(t0) << " s; peak RSS " << peak_rss_gib() << " GiB\n";
+  up::LocalBackbone backbone(bundle);
+  up::LocalMemoryStore store(bundle.memory);
+  const up::RolloutContext ctx{bundle.vocab, bundle.text, bundle.prompt_template};
+  const int codes = bundle.images->tokens_per_image();
+  std::mt19937 rng(7);
+  std::uniform_int_distribution<int> code(0, bundle.images->codebook_size() - 1);
+  std::vector<int> start(codes), goal(codes);
+  for (int& c : start) c = code(rng);
+  for (int& c : goal) c = code(rng);
+  uw::PromptInputs in;
+  in.start = start;
+  in.goal = goal;
+  in.current = start;
+  in.start_pose = {0.0, 0.0, 0.0};
+  in.dataset = "go_stanford";
+  const uw::Prompt ap = up::action_prompt(bundle.vocab, bundle.text, bundle.prompt_template, in);
+  double total = 0;
+  auto part = [&](const std::string& what, auto&& f) {
+    const auto t = std::chrono::steady_clock::now();
+    f();
+    const double s = seconds_since(t);
+    total += s;
+    std::cout << what << ": " << s << " s; peak RSS " << peak_rss_gib() << " GiB" << std::endl;
+  };
+  uniwm::memory::IntraStepMemory intra;
+  intra.step = 0;
+  part("extract the current view's K/V (prefill of the " + std::to_string(ap.tokens.size()) + "-token action prompt)",
+       [&] { intra.layers = backbone.extract(ap.tokens, ap.current_span, bundle.memory.layers, bundle.memory.published_quirks); });
+  store.reset(1);
+  uw::AttentionMemory fused = store.fuse(1, intra);
+  fused.query_begin = ap.current_span.offset;
+  fused.query_end = ap.current_span.offset + ap.current_span.size;
+  fused.replace_queries = bundle.memory.replace_queries;
+  std::vector<int> action;
+  part("generate the action (prefill with memory + free text)", [&] { action = backbone.generate(ap.tokens, up::Role::Action, bundle.decoding, &fused); });
+  std::cout << "  the action's tokens: " << action.size() << "\n";
+  const std::vector<double> move = {0.5, 0.0, 0.1};
+  const std::vector<uw::ActionBin> bins = bundle.vocab.actions().encode(move);
+  const uw::Prompt ip = up::image_prompt(ctx, bundle.step_strategy, in, bins);
+  uw::AttentionMemory image_memory = fused;
+  image_memory.query_begin = ip.current_span.offset;
+  image_memory.query_end = ip.current_span.offset + ip.current_span.size;
+  std::vector<int> image;
+  part("imagine the next view (prefill of the " + std::to_string(ip.tokens.size()) + "-token visualisation prompt + " +
+           std::to_string(codes) + " codes)",
+       [&] { image = backbone.generate(ip.tokens, up::Role::Image, bundle.image_decoding.value_or(bundle.decoding), &image_memory); });
+  std::cout << "  the image's tokens: " << image.size() << "\n";
+  store.append(1, intra);
+  std::cout << "one UniWM step: " << total << " s; peak RSS " << peak_rss_gib() << " GiB\n";
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   if (argc < 2) {
-    std::cerr << "usage: anole7b_bench DIR [PREFILL_TOKENS] [THREADS]\n";
+    std::cerr << "usage: anole7b_bench DIR [PREFILL_TOKENS] [THREADS] [--step]\n";
     return 2;
   }
   const std::filesystem::path dir = argv[1];
   const int prefill = argc > 2 ? std::stoi(argv[2]) : 2400;
   const int threads = argc > 3 ? std::stoi(argv[3]) : 2;
+  const bool step = argc > 4 && std::string(argv[4]) == "--step";
   uw::set_num_threads(threads);
   if (!std::filesystem::exists(dir / "config.json")) {
-    const nlohmann::json config = {{"vocab_size", 65536 + 1554}, {"hidden_size", 4096}, {"intermediate_size", 11008},
+    const nlohmann::json config = {{"vocab_size", 65536}, {"hidden_size", 4096}, {"intermediate_size", 11008},
                                    {"num_hidden_layers", 32},     {"num_attention_heads", 32}, {"num_key_value_heads", 32},
                                    {"max_position_embeddings", 4096}, {"rope_theta", 10000.0}, {"rms_norm_eps", 1e-5}};
     uw::AnoleLayoutOptions options;
     options.seed = 1;
     options.image_size = 448;
+    options.bin_tokens = true;  // an official UniWM model's folder: the vocabulary grows to 65536 + 1554
     const auto t0 = std::chrono::steady_clock::now();
     uw::write_anole_folder(dir, config, options);
     std::cout << "wrote " << dir << " in " << seconds_since(t0) << " s\n";
   }
+  if (step) return time_uniwm_step(dir);
   auto t0 = std::chrono::steady_clock::now();
   const uw::Model model = uw::Model::load(dir, uw::WeightStorage::Mapped);
   std::cout << "loaded mapped in " << seconds_since(t0) << " s; peak RSS " << peak_rss_gib() << " GiB\n";

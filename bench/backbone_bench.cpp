@@ -2,10 +2,16 @@
 // layer, and training-step tokens/s for the small config. The machine's dense GEMM peak (a
 // large Eigen float product) is measured first, in the same run, and every figure is also
 // reported as a fraction of it (counter "of_peak"; Google Benchmark prints it with a "/s"
-// suffix because it is computed as a rate: achieved GFLOP/s divided by the peak).
+// suffix because it is computed as a rate: achieved GFLOP/s divided by the peak). Decoding
+// from weights stored as BF16/F16 (mapped, as a Hugging Face folder loads) is bound by memory
+// bandwidth instead: the machine's read bandwidth is measured first too, and those figures are
+// reported against the bound of streaming the weight and cache bytes at it ("of_bandwidth").
 #include <benchmark/benchmark.h>
+#include <omp.h>
+#include <unistd.h>
 
 #include <chrono>
+#include <filesystem>
 #include <iostream>
 
 #include "worldmodel/backprop.h"
@@ -17,6 +23,24 @@ namespace uw = uniwm::worldmodel;
 namespace {
 
 double g_peak_gflops[3] = {0, 0, 0};  // by thread count
+double g_read_gbps[3] = {0, 0, 0};     // by thread count
+
+// The best of five sums over a 1 GiB buffer (far past the caches), in GB/s.
+double measure_read_bandwidth(int threads) {
+  const std::size_t n = (std::size_t{1} << 30) / sizeof(float);
+  std::vector<float> buffer(n, 1.0f);
+  double best = 0;
+  for (int round = 0; round < 5; ++round) {
+    const auto t0 = std::chrono::steady_clock::now();
+    float total = 0;
+#pragma omp parallel for num_threads(threads) reduction(+ : total) schedule(static)
+    for (std::size_t i = 0; i < n; ++i) total += buffer[i];
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    benchmark::DoNotOptimize(total);
+    best = std::max(best, sizeof(float) * static_cast<double>(n) / s / 1e9);
+  }
+  return best;
+}
 
 double measure_gemm_peak(int threads) {
   uw::set_num_threads(threads);
@@ -128,6 +152,34 @@ void BM_Decode(benchmark::State& state, uw::ModelConfig config, int context) {
   state.counters["of_peak"] = benchmark::Counter(flops / 1e9 / g_peak_gflops[threads], benchmark::Counter::kIsIterationInvariantRate);
 }
 
+// Decoding one token over weights stored in `dtype` and memory-mapped, as a Hugging Face folder
+// loads: the bytes it must stream are the weights' and the cache's.
+void BM_DecodeStored(benchmark::State& state, uw::ModelConfig config, int context, uw::DType dtype) {
+  const int threads = static_cast<int>(state.range(0));
+  uw::set_num_threads(threads);
+  const auto dir = std::filesystem::temp_directory_path() / ("uniwm_bench_" + std::to_string(::getpid()) + "_" + std::string(uw::dtype_name(dtype)));
+  uw::Model::random(config, 1).save(dir, dtype, 0);
+  {
+    const uw::Model model = uw::Model::load(dir, uw::WeightStorage::Mapped);
+    const uw::Transformer tf(model);
+    uw::KvCache cache(config, context + 2);
+    tf.forward(prompt(context, config.vocab_size), cache, nullptr, true);
+    const int token = 5;
+    for (auto _ : state) {
+      cache.truncate(context);
+      auto logits = tf.forward(std::span<const int>(&token, 1), cache, nullptr, true);
+      benchmark::DoNotOptimize(logits.data());
+    }
+    const double layer_params = 4.0 * config.hidden_size * config.hidden_size + 3.0 * config.hidden_size * config.intermediate_size;
+    const double bytes = config.num_hidden_layers * (layer_params * uw::dtype_size(dtype) + 2.0 * context * config.kv_dim() * sizeof(float)) +
+                         2.0 * config.vocab_size * config.hidden_size * uw::dtype_size(dtype);
+    report(state, 1, forward_flops(config, 1, context), threads);
+    state.counters["weight_GB/s"] = benchmark::Counter(bytes / 1e9, benchmark::Counter::kIsIterationInvariantRate);
+    state.counters["of_bandwidth"] = benchmark::Counter(bytes / 1e9 / g_read_gbps[threads], benchmark::Counter::kIsIterationInvariantRate);
+  }
+  std::filesystem::remove_all(dir);
+}
+
 void BM_TrainStep(benchmark::State& state) {
   const int threads = static_cast<int>(state.range(0));
   uw::set_num_threads(threads);
@@ -158,12 +210,18 @@ BENCHMARK_CAPTURE(BM_Prefill, small_300, small_config(), 300)->Arg(1)->Arg(2)->U
 BENCHMARK_CAPTURE(BM_Decode, small_ctx300, small_config(), 300)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_Prefill, anole_layer_784, anole_layer_config(), 784)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 BENCHMARK_CAPTURE(BM_Decode, anole_layer_ctx784, anole_layer_config(), 784)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_DecodeStored, anole_layer_ctx784_bf16, anole_layer_config(), 784, uw::DType::BF16)
+    ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_DecodeStored, anole_layer_ctx784_f16, anole_layer_config(), 784, uw::DType::F16)
+    ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_TrainStep)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 int main(int argc, char** argv) {
   for (int t : {1, 2}) {
     g_peak_gflops[t] = measure_gemm_peak(t);
     std::cerr << "GEMM peak (2048^3 float, " << t << " thread(s)): " << g_peak_gflops[t] << " GFLOP/s\n";
+    g_read_gbps[t] = measure_read_bandwidth(t);
+    std::cerr << "read bandwidth (1 GiB, " << t << " thread(s)): " << g_read_gbps[t] << " GB/s\n";
   }
   benchmark::Initialize(&argc, argv);
   benchmark::RunSpecifiedBenchmarks();

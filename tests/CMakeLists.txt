@@ -1,9 +1,13 @@
 include(GoogleTest)
 
-# uniwm_test(<name> SOURCES ... LIBS ... [LOCK name]): one GoogleTest binary, each test case its
-# own CTest test; test cases sharing a LOCK never run at the same time.
+# uniwm_test(<name> SOURCES ... LIBS ... [LOCK name] [TIMEOUT s]): one GoogleTest binary, each
+# test case its own CTest test (killed after TIMEOUT seconds, 120 by default); test cases sharing
+# a LOCK never run at the same time.
 function(uniwm_test name)
-  cmake_parse_arguments(ARG "" "LOCK" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(ARG "" "LOCK;TIMEOUT" "SOURCES;LIBS" ${ARGN})
+  if(NOT ARG_TIMEOUT)
+    set(ARG_TIMEOUT 120)
+  endif()
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE
@@ -16,7 +20,7 @@ function(uniwm_test name)
   if(ARG_LOCK)
     set(lock RESOURCE_LOCK ${ARG_LOCK})
   endif()
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 ${lock})
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${ARG_TIMEOUT} ${lock})
 endfunction()
 
 # Debian's interpreter, which has python3-numpy, python3-torch and python3-skimage (a pyenv
@@ -41,6 +45,7 @@ message(STATUS "gnm-samples: ${UNIWM_SAMPLES_DIR}")
 uniwm_test(worldmodel_tests
   SOURCES
     worldmodel/safetensors_test.cpp
+    worldmodel/weight_matrix_test.cpp
     worldmodel/action_tokenizer_test.cpp
     worldmodel/vocabulary_test.cpp
     worldmodel/patch_vq_tokenizer_test.cpp
@@ -68,8 +73,9 @@ add_dependencies(planner_tests uniwm)
 
 # The distributed system: real node processes on loopback (a domain id per test).
 # Each distributed test runs five node processes: one at a time, so two never share the cores.
+# Several navigations end to end per test: 300 s, for a machine that is busy with more.
 uniwm_test(components_tests SOURCES components/kv_blocks_test.cpp components/node_services_test.cpp components/distributed_test.cpp components/anole_navigation_test.cpp LIBS uniwm_node_services uniwm_dds uniwm_memory uniwm_recording
-  LOCK dds_nodes)
+  LOCK dds_nodes TIMEOUT 300)
 target_compile_definitions(components_tests PRIVATE UNIWM_NODE_DIR="$<TARGET_FILE_DIR:uniwm-backbone>")
 add_dependencies(components_tests uniwm uniwm-backbone uniwm-memory uniwm-tokenizer uniwm-logger uniwm-gateway uniwm-planner)
 # The participant alone (no node processes): QoS profiles, shared-memory port ids.

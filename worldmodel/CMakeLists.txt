@@ -35,7 +35,8 @@ add_library(uniwm_worldmodel STATIC
   transformer.cpp
   vocabulary.cpp
   vqgan_blocks.cpp
-  weight_matrix.cpp)
+  weight_matrix.cpp
+  widening_gemv.cpp)
 target_include_directories(uniwm_worldmodel PUBLIC ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}/generated)
 target_link_libraries(uniwm_worldmodel PUBLIC Eigen3::Eigen ${OpenCV_LIBS} nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX PRIVATE DNNL::dnnl PkgConfig::PCRE2)
 target_include_directories(uniwm_worldmodel SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})

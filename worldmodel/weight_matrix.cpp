@@ -3,6 +3,7 @@
 #include <cstring>
 
 #include "worldmodel/error.h"
+#include "worldmodel/widening_gemv.h"
 
 namespace uniwm::worldmodel {
 
@@ -41,6 +42,7 @@ void WeightMatrix::multiply_transposed(const RowMatrix& x, RowMatrix& y) const {
     y.noalias() = x * f32().transpose();
     return;
   }
+  if (x.rows() <= kWideningGemvMaxRows && x.rows() > 0) return widening_gemv(dtype_, data_, rows_, cols_, x, y);
   y.resize(x.rows(), rows_);
   RowMatrix block;
   for (Eigen::Index r = 0; r < rows_; r += kBlockRows) {

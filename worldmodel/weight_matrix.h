@@ -2,7 +2,8 @@
 // A read-only weight matrix [rows = out features, cols = in features] in the dtype it is stored
 // in: an F32 view (a model's own buffer or a mapped F32 tensor), or BF16/F16 elements inside a
 // memory-mapped checkpoint, widened to F32 a block of rows at a time while computing, so a 7B
-// model's 14 GB of BF16 weights never become 28 GB of floats.
+// model's 14 GB of BF16 weights never become 28 GB of floats; a few rows of x (decoding) go
+// through widening_gemv instead, which widens each element in registers as it streams by.
 #include <cstddef>
 
 #include "worldmodel/dtype.h"

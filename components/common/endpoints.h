@@ -65,19 +65,27 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
     std::lock_guard lock(mutex_);
     on_new_reader_ = std::move(f);
   }
+  // Called (from a DDS thread) with the readers left each time one is unmatched.
+  void on_reader_gone(std::function<void(int left)> f) {
+    std::lock_guard lock(mutex_);
+    on_reader_gone_ = std::move(f);
+  }
   eprosima::fastdds::dds::DataWriter* get() const { return writer_; }
 
  private:
   void on_publication_matched(eprosima::fastdds::dds::DataWriter*,
                               const eprosima::fastdds::dds::PublicationMatchedStatus& s) override {
     std::function<void()> notify;
+    std::function<void(int)> gone;
     {
       std::lock_guard lock(mutex_);
       matched_ = s.current_count;
       if (s.current_count_change > 0) notify = on_new_reader_;
+      if (s.current_count_change < 0) gone = on_reader_gone_;
     }
     cv_.notify_all();
     if (notify) notify();
+    if (gone) gone(s.current_count);
   }
 
   Participant& participant_;
@@ -86,6 +94,7 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
   std::condition_variable cv_;
   int matched_ = 0;
   std::function<void()> on_new_reader_;
+  std::function<void(int)> on_reader_gone_;
 };
 
 template <class PubSubType>

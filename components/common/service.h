@@ -31,6 +31,9 @@ struct CallOptions {
   // How long one write may wait for a full history to drain (readers not yet acknowledging, or a
   // dead one awaiting its lease expiry) before that send counts as failed and is tried again.
   std::chrono::milliseconds write_patience{10000};
+  // A reply saying STATUS_INCOMPLETE (the server missed some blocks) re-issues the request; off,
+  // that reply is returned.
+  bool reissue_incomplete = true;
 };
 
 // Thrown by a handler when a request names K/V (by reference) that the server does not hold,
@@ -76,11 +79,15 @@ class ServiceClient {
     replies_.on_liveliness([this](int alive) {
       const int before = alive_.exchange(alive);
       if (alive < before && alive == 0) {
-        lost_ = true;
-        event("no live server any more (liveliness lost)");
+        server_lost("liveliness lost");
       } else if (alive > before && lost_.exchange(false)) {
         new_server_ = true;
       }
+    });
+    // Under load the participant's lease can expire before the writer's liveliness is seen
+    // lost: its endpoints are then unmatched without a liveliness change.
+    requests_.on_reader_gone([this](int left) {
+      if (left == 0) server_lost("its endpoints are gone");
     });
   }
 
@@ -128,7 +135,7 @@ class ServiceClient {
     auto last_send = clock::now();
     for (;;) {
       auto got = replies_.take(std::chrono::milliseconds(50));
-      if (got && got->sample.request_id() == id && got->sample.status() == uniwm::msg::STATUS_INCOMPLETE &&
+      if (got && got->sample.request_id() == id && got->sample.status() == uniwm::msg::STATUS_INCOMPLETE && o.reissue_incomplete &&
           clock::now() < deadline) {
         send("the server missed some of its K/V blocks");
         last_send = clock::now();
@@ -160,6 +167,9 @@ class ServiceClient {
   }
 
  private:
+  void server_lost(const char* why) {
+    if (!lost_.exchange(true)) event(std::string("no live server any more (") + why + ")");
+  }
   // A new server's request reader may match before its K/V reader does: blocks written in
   // between would never reach it (volatile), so give its K/V reader a moment to match too.
   void await_kv_reader() {

@@ -465,21 +465,30 @@ TEST_F(Distributed, ARequestThatMissedSomeBlocksIsServedAfreshWhenReissuedWithAl
   }, std::chrono::milliseconds(300));
   std::atomic<bool> stop{false};
   std::thread serving([&] { server.run(stop); });
+  struct Joiner {
+    std::atomic<bool>& stop;
+    std::thread& thread;
+    ~Joiner() {
+      stop = true;
+      thread.join();
+    }
+  } joiner{stop, serving};
   MemoryClient client(participant, "uniwm/test");
+  ASSERT_TRUE(client.wait_for_server(std::chrono::seconds(20)));
   uniwm::msg::MemoryRequest rq;
   rq.request_id(client.next_request_id());
   const auto blocks = small_blocks(rq.request_id(), 3);
   rq.kv_blocks(3);
   components::CallOptions o;
-  o.timeout = std::chrono::milliseconds(1500);
+  o.timeout = std::chrono::seconds(20);
+  o.reissue_incomplete = false;  // to see the reply itself
   const auto partial = client.call(rq, {blocks[0], blocks[2]}, o);
+  o.reissue_incomplete = true;
   EXPECT_EQ(partial.reply.status(), uniwm::msg::STATUS_INCOMPLETE) << partial.reply.error();
   EXPECT_NE(partial.reply.error().find("not all 3 arrived"), std::string::npos) << partial.reply.error();
   const auto whole = client.call(rq, blocks, o);
   EXPECT_EQ(whole.reply.status(), uniwm::msg::STATUS_OK) << whole.reply.error();
   EXPECT_EQ(whole.reply.error(), "layers 3");
-  stop = true;
-  serving.join();
 }
 
 // A logger killed and restarted into the same folder keeps what its predecessor recorded (a
