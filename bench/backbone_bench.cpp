@@ -7,6 +7,7 @@
 // bandwidth instead: the machine's read bandwidth is measured first too, and those figures are
 // reported against the bound of streaming the weight and cache bytes at it ("of_bandwidth").
 #include <benchmark/benchmark.h>
+#include <immintrin.h>
 #include <omp.h>
 #include <unistd.h>
 
@@ -25,7 +26,8 @@ namespace {
 double g_peak_gflops[3] = {0, 0, 0};  // by thread count
 double g_read_gbps[3] = {0, 0, 0};     // by thread count
 
-// The best of five sums over a 1 GiB buffer (far past the caches), in GB/s.
+// The best of five reads of a 1 GiB buffer (far past the caches) in GB/s: each thread sums its
+// share with four vector accumulators, so the loads, not the adds, set the pace.
 double measure_read_bandwidth(int threads) {
   const std::size_t n = (std::size_t{1} << 30) / sizeof(float);
   std::vector<float> buffer(n, 1.0f);
@@ -33,8 +35,19 @@ double measure_read_bandwidth(int threads) {
   for (int round = 0; round < 5; ++round) {
     const auto t0 = std::chrono::steady_clock::now();
     float total = 0;
-#pragma omp parallel for num_threads(threads) reduction(+ : total) schedule(static)
-    for (std::size_t i = 0; i < n; ++i) total += buffer[i];
+#pragma omp parallel num_threads(threads) reduction(+ : total)
+    {
+      const std::size_t per = n / static_cast<std::size_t>(omp_get_num_threads()) / 64 * 64;
+      const float* p = buffer.data() + per * static_cast<std::size_t>(omp_get_thread_num());
+      __m512 a = _mm512_setzero_ps(), b = a, c = a, d = a;
+      for (std::size_t i = 0; i < per; i += 64) {
+        a = _mm512_add_ps(a, _mm512_loadu_ps(p + i));
+        b = _mm512_add_ps(b, _mm512_loadu_ps(p + i + 16));
+        c = _mm512_add_ps(c, _mm512_loadu_ps(p + i + 32));
+        d = _mm512_add_ps(d, _mm512_loadu_ps(p + i + 48));
+      }
+      total += _mm512_reduce_add_ps(_mm512_add_ps(_mm512_add_ps(a, b), _mm512_add_ps(c, d)));
+    }
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     benchmark::DoNotOptimize(total);
     best = std::max(best, sizeof(float) * static_cast<double>(n) / s / 1e9);

@@ -15,28 +15,56 @@ namespace uniwm::worldmodel {
 namespace {
 
 #if defined(__AVX512F__)
-// 16 stored elements at p (fewer under `mask`) as floats.
-inline __m512 load_widened(DType dtype, const std::uint16_t* p, __mmask16 mask) {
-  const __m256i raw = _mm256_maskz_loadu_epi16(mask, p);
+inline __m512 widen(DType dtype, __m256i raw) {
   if (dtype == DType::BF16) return _mm512_castsi512_ps(_mm512_slli_epi32(_mm512_cvtepu16_epi32(raw), 16));
   return _mm512_cvtph_ps(raw);
 }
 
+// Rows [begin, end) times the T rows of x, two weight rows at a time so each x load serves both.
 template <int T>
 void rows_times_x(DType dtype, const std::uint16_t* w, Eigen::Index begin, Eigen::Index end, Eigen::Index cols, const float* x,
                   Eigen::Index x_stride, float* y, Eigen::Index y_stride) {
   const Eigen::Index full = cols / 16 * 16;
   const __mmask16 tail = static_cast<__mmask16>((1u << (cols - full)) - 1u);
-  for (Eigen::Index r = begin; r < end; ++r) {
+  Eigen::Index r = begin;
+  for (; r + 1 < end; r += 2) {
+    const std::uint16_t* row0 = w + r * cols;
+    const std::uint16_t* row1 = row0 + cols;
+    __m512 acc0[T], acc1[T];
+    for (int t = 0; t < T; ++t) acc0[t] = acc1[t] = _mm512_setzero_ps();
+    for (Eigen::Index k = 0; k < full; k += 16) {
+      const __m512 w0 = widen(dtype, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(row0 + k)));
+      const __m512 w1 = widen(dtype, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(row1 + k)));
+      for (int t = 0; t < T; ++t) {
+        const __m512 xk = _mm512_loadu_ps(x + t * x_stride + k);
+        acc0[t] = _mm512_fmadd_ps(w0, xk, acc0[t]);
+        acc1[t] = _mm512_fmadd_ps(w1, xk, acc1[t]);
+      }
+    }
+    if (tail) {
+      const __m512 w0 = widen(dtype, _mm256_maskz_loadu_epi16(tail, row0 + full));
+      const __m512 w1 = widen(dtype, _mm256_maskz_loadu_epi16(tail, row1 + full));
+      for (int t = 0; t < T; ++t) {
+        const __m512 xk = _mm512_maskz_loadu_ps(tail, x + t * x_stride + full);
+        acc0[t] = _mm512_fmadd_ps(w0, xk, acc0[t]);
+        acc1[t] = _mm512_fmadd_ps(w1, xk, acc1[t]);
+      }
+    }
+    for (int t = 0; t < T; ++t) {
+      y[t * y_stride + r] = _mm512_reduce_add_ps(acc0[t]);
+      y[t * y_stride + r + 1] = _mm512_reduce_add_ps(acc1[t]);
+    }
+  }
+  for (; r < end; ++r) {  // an odd last row
     const std::uint16_t* row = w + r * cols;
     __m512 acc[T];
     for (int t = 0; t < T; ++t) acc[t] = _mm512_setzero_ps();
     for (Eigen::Index k = 0; k < full; k += 16) {
-      const __m512 wk = load_widened(dtype, row + k, 0xffff);
+      const __m512 wk = widen(dtype, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(row + k)));
       for (int t = 0; t < T; ++t) acc[t] = _mm512_fmadd_ps(wk, _mm512_loadu_ps(x + t * x_stride + k), acc[t]);
     }
     if (tail) {
-      const __m512 wk = load_widened(dtype, row + full, tail);
+      const __m512 wk = widen(dtype, _mm256_maskz_loadu_epi16(tail, row + full));
       for (int t = 0; t < T; ++t) acc[t] = _mm512_fmadd_ps(wk, _mm512_maskz_loadu_ps(tail, x + t * x_stride + full), acc[t]);
     }
     for (int t = 0; t < T; ++t) y[t * y_stride + r] = _mm512_reduce_add_ps(acc[t]);
