@@ -7,6 +7,8 @@
 // bandwidth instead: the machine's read bandwidth is measured first too, and those figures are
 // reported against the bound of streaming the weight and cache bytes at it ("of_bandwidth").
 #include <benchmark/benchmark.h>
+// GCC 12 warns that _mm512_reduce_add_ps reads the undefined half it asks for (a false positive).
+#pragma GCC diagnostic ignored "-Wuninitialized"
 #include <immintrin.h>
 #include <omp.h>
 #include <unistd.h>
@@ -147,19 +149,23 @@ void BM_Prefill(benchmark::State& state, uw::ModelConfig config, int tokens) {
   state.counters["of_peak"] = benchmark::Counter(flops / 1e9 / g_peak_gflops[threads], benchmark::Counter::kIsIterationInvariantRate);
 }
 
-void BM_Decode(benchmark::State& state, uw::ModelConfig config, int context) {
-  const int threads = static_cast<int>(state.range(0));
-  uw::set_num_threads(threads);
-  const uw::Model model = uw::Model::random(config, 1);
+// The timed loop of a decode benchmark: one token after `context` cached, again and again.
+void decode_after_context(benchmark::State& state, const uw::Model& model, int context) {
   const uw::Transformer tf(model);
-  uw::KvCache cache(config, context + 2);
-  tf.forward(prompt(context, config.vocab_size), cache, nullptr, true);
+  uw::KvCache cache(model.config(), context + 2);
+  tf.forward(prompt(context, model.config().vocab_size), cache, nullptr, true);
   const int token = 5;
   for (auto _ : state) {
     cache.truncate(context);
     auto logits = tf.forward(std::span<const int>(&token, 1), cache, nullptr, true);
     benchmark::DoNotOptimize(logits.data());
   }
+}
+
+void BM_Decode(benchmark::State& state, uw::ModelConfig config, int context) {
+  const int threads = static_cast<int>(state.range(0));
+  uw::set_num_threads(threads);
+  decode_after_context(state, uw::Model::random(config, 1), context);
   const double flops = forward_flops(config, 1, context);
   report(state, 1, flops, threads);
   state.counters["of_peak"] = benchmark::Counter(flops / 1e9 / g_peak_gflops[threads], benchmark::Counter::kIsIterationInvariantRate);
@@ -173,16 +179,7 @@ void BM_DecodeStored(benchmark::State& state, uw::ModelConfig config, int contex
   const auto dir = std::filesystem::temp_directory_path() / ("uniwm_bench_" + std::to_string(::getpid()) + "_" + std::string(uw::dtype_name(dtype)));
   uw::Model::random(config, 1).save(dir, dtype, 0);
   {
-    const uw::Model model = uw::Model::load(dir, uw::WeightStorage::Mapped);
-    const uw::Transformer tf(model);
-    uw::KvCache cache(config, context + 2);
-    tf.forward(prompt(context, config.vocab_size), cache, nullptr, true);
-    const int token = 5;
-    for (auto _ : state) {
-      cache.truncate(context);
-      auto logits = tf.forward(std::span<const int>(&token, 1), cache, nullptr, true);
-      benchmark::DoNotOptimize(logits.data());
-    }
+    decode_after_context(state, uw::Model::load(dir, uw::WeightStorage::Mapped), context);
     const double layer_params = 4.0 * config.hidden_size * config.hidden_size + 3.0 * config.hidden_size * config.intermediate_size;
     const double bytes = config.num_hidden_layers * (layer_params * uw::dtype_size(dtype) + 2.0 * context * config.kv_dim() * sizeof(float)) +
                          2.0 * config.vocab_size * config.hidden_size * uw::dtype_size(dtype);

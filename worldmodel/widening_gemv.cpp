@@ -3,6 +3,8 @@
 // and has no weight decompression), and decoding is bound by the weight bytes streamed.
 #include "worldmodel/widening_gemv.h"
 
+// GCC 12 warns that _mm512_reduce_add_ps reads the undefined half it asks for (a false positive).
+#pragma GCC diagnostic ignored "-Wuninitialized"
 #include <immintrin.h>
 
 #include <algorithm>

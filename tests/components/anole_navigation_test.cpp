@@ -70,6 +70,27 @@ class AnoleNavigation : public ::testing::Test {
     return " navigate --model " + base().string() + " --data " + data().string() + " --out " + out.string() +
            " --max-episodes 1 --max-steps 2 --memory intra+cross --closed-loop false --image-episodes 0 --test-fraction 1 --threads 1";
   }
+  // Starts the tokenizer, backbone (with the adapter) and memory nodes of base() on `domain`,
+  // logs and memory log under `work`; returns what points `uniwm navigate --remote` at them.
+  static std::string start_nodes(const fs::path& work, int domain, const std::vector<std::string>& memory_extra,
+                                 std::vector<std::unique_ptr<NodeProcess>>& nodes) {
+    const std::vector<std::string> dds = {"--domain", std::to_string(domain), "--profiles", kProfiles};
+    auto start = [&](const std::string& node, std::vector<std::string> args) {
+      std::vector<std::string> argv = {kNodes + "/uniwm-" + node, "--model", base().string()};
+      argv.insert(argv.end(), args.begin(), args.end());
+      argv.insert(argv.end(), dds.begin(), dds.end());
+      nodes.push_back(std::make_unique<NodeProcess>(argv, work / (node + ".log")));
+      EXPECT_TRUE(nodes.back()->wait_for_output("serving", std::chrono::seconds(30))) << nodes.back()->output();
+    };
+    start("tokenizer", {"--official-frames"});
+    start("backbone", {"--threads", "1", "--adapter", adapter().string()});
+    std::vector<std::string> memory = {"--log", (work / "memory.log").string()};
+    memory.insert(memory.end(), memory_extra.begin(), memory_extra.end());
+    start("memory", memory);
+    std::string args = " --remote --discovery-timeout 20";
+    for (const auto& a : dds) args += " " + a;
+    return args;
+  }
   static TempDir* dir_;
 };
 
@@ -92,23 +113,10 @@ TEST_F(AnoleNavigation, FollowsTheOfficialConventionsAndMergedEqualsUnmerged) {
 
 TEST_F(AnoleNavigation, ThroughTheNodesEqualsInProcess) {
   TempDir work;
-  const int domain = unique_domain(40);
-  const std::vector<std::string> dds = {"--domain", std::to_string(domain), "--profiles", kProfiles};
   std::vector<std::unique_ptr<NodeProcess>> nodes;
-  auto start = [&](const std::string& node, std::vector<std::string> args) {
-    std::vector<std::string> argv = {kNodes + "/uniwm-" + node, "--model", base().string()};
-    argv.insert(argv.end(), args.begin(), args.end());
-    argv.insert(argv.end(), dds.begin(), dds.end());
-    nodes.push_back(std::make_unique<NodeProcess>(argv, work.path() / (node + ".log")));
-    EXPECT_TRUE(nodes.back()->wait_for_output("serving", std::chrono::seconds(30))) << nodes.back()->output();
-  };
-  start("tokenizer", {"--official-frames"});
-  start("backbone", {"--threads", "1", "--adapter", adapter().string()});
-  start("memory", {"--log", (work.path() / "memory.log").string()});
-  std::string cmd = std::string(UNIWM_CLI) + navigate_args(work.path() / "remote") + " --adapter " + adapter().string() +
-                    " --remote --discovery-timeout 20";
-  for (const auto& a : dds) cmd += " " + a;
-  const auto remote = run_command(cmd + " 2>&1");
+  const std::string remote_args = start_nodes(work.path(), unique_domain(40), {}, nodes);
+  const auto remote = run_command(std::string(UNIWM_CLI) + navigate_args(work.path() / "remote") + " --adapter " + adapter().string() +
+                                  remote_args + " 2>&1");
   ASSERT_EQ(remote.exit_code, 0) << remote.out;
   EXPECT_EQ(episodes_of(work.path() / "remote"), episodes_of(reference()));
 }
@@ -121,22 +129,9 @@ TEST_F(AnoleNavigation, PublishedMemoryQuirksChangeTheRunAndTheNodesFollowThem) 
   const auto local = run_command(std::string(UNIWM_CLI) + navigate_args(work.path() / "local") + quirks + " 2>&1");
   ASSERT_EQ(local.exit_code, 0) << local.out;
   EXPECT_NE(episodes_of(work.path() / "local"), episodes_of(reference())) << "the quirks changed nothing";
-  const int domain = unique_domain(41);
-  const std::vector<std::string> dds = {"--domain", std::to_string(domain), "--profiles", kProfiles};
   std::vector<std::unique_ptr<NodeProcess>> nodes;
-  auto start = [&](const std::string& node, std::vector<std::string> args) {
-    std::vector<std::string> argv = {kNodes + "/uniwm-" + node, "--model", base().string()};
-    argv.insert(argv.end(), args.begin(), args.end());
-    argv.insert(argv.end(), dds.begin(), dds.end());
-    nodes.push_back(std::make_unique<NodeProcess>(argv, work.path() / (node + ".log")));
-    EXPECT_TRUE(nodes.back()->wait_for_output("serving", std::chrono::seconds(30))) << nodes.back()->output();
-  };
-  start("tokenizer", {"--official-frames"});
-  start("backbone", {"--threads", "1", "--adapter", adapter().string()});
-  start("memory", {"--log", (work.path() / "memory.log").string(), "--memory-published-quirks", "true"});
-  std::string cmd = std::string(UNIWM_CLI) + navigate_args(work.path() / "remote") + quirks + " --remote --discovery-timeout 20";
-  for (const auto& a : dds) cmd += " " + a;
-  const auto remote = run_command(cmd + " 2>&1");
+  const std::string remote_args = start_nodes(work.path(), unique_domain(41), {"--memory-published-quirks", "true"}, nodes);
+  const auto remote = run_command(std::string(UNIWM_CLI) + navigate_args(work.path() / "remote") + quirks + remote_args + " 2>&1");
   ASSERT_EQ(remote.exit_code, 0) << remote.out;
   EXPECT_EQ(episodes_of(work.path() / "remote"), episodes_of(work.path() / "local"));
   // Quirks without the query replacement they belong to are refused, naming the field.
