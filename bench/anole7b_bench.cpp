@@ -1,9 +1,11 @@
 // An Anole-7B-shaped random folder (32 layers, hidden 4096, vocabulary 65536 + 1554 bin
-// tokens, BF16, Chameleon's VQGAN) written in Anole's layout, loaded mapped, and run: the
+// tokens, BF16, Chameleon's VQGAN; made to open its image at once in the visualisation substep,
+// AnoleLayoutOptions::opens_images) written in Anole's layout, loaded mapped, and run: the
 // prefill of an action prompt's length and one decoded token, or (--step) one whole UniWM
 // step as the rollout runs it on an official model: the memory extraction of the action
 // prompt, the action's generation (up to 128 tokens of free text), the visualisation prompt
-// and its 784 generated image codes. Reports the seconds of each part and the peak resident
+// and its 784 generated image codes, generated as the official code does (interleaved text and
+// image). Reports the seconds of each part and the peak resident
 // memory (getrusage), the figures of docs/PERFORMANCE.md.
 //
 // usage: anole7b_bench DIR [PREFILL_TOKENS=2400] [THREADS=2] [--step]
@@ -46,7 +48,7 @@ int time_uniwm_step(const std::filesystem::path& dir) {
   std::cout << "bundle loaded (mapped) in " << seconds_since(t0) << " s; peak RSS " << peak_rss_gib() << " GiB\n";
   up::LocalBackbone backbone(bundle);
   up::LocalMemoryStore store(bundle.memory);
-  const up::RolloutContext ctx{bundle.vocab, bundle.text, bundle.prompt_template};
+  const up::RolloutContext ctx{bundle.vocab, bundle.text, bundle.prompt_template, bundle.images.get()};
   const int codes = bundle.images->tokens_per_image();
   std::mt19937 rng(7);
   std::uniform_int_distribution<int> code(0, bundle.images->codebook_size() - 1);
@@ -90,7 +92,9 @@ int time_uniwm_step(const std::filesystem::path& dir) {
   part("imagine the next view (prefill of the " + std::to_string(ip.tokens.size()) + "-token visualisation prompt + " +
            std::to_string(codes) + " codes)",
        [&] { image = backbone.generate(ip.tokens, up::Role::Image, bundle.image_decoding.value_or(bundle.decoding), &image_memory); });
-  std::cout << "  the image's tokens: " << image.size() << "\n";
+  const auto view = up::read_view(bundle.vocab, image, codes);
+  std::cout << "  the image substep's tokens: " << image.size() << (view ? ", a view of " + std::to_string(view->size()) + " codes" : ", no view")
+            << "\n";
   store.append(1, intra);
   std::cout << "one UniWM step: " << total << " s; peak RSS " << peak_rss_gib() << " GiB\n";
   return 0;
@@ -116,6 +120,7 @@ int main(int argc, char** argv) {
     options.seed = 1;
     options.image_size = 448;
     options.bin_tokens = true;  // an official UniWM model's folder: the vocabulary grows to 65536 + 1554
+    options.opens_images = true;
     const auto t0 = std::chrono::steady_clock::now();
     uw::write_anole_folder(dir, config, options);
     std::cout << "wrote " << dir << " in " << seconds_since(t0) << " s\n";

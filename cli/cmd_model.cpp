@@ -27,7 +27,7 @@ void add_model_commands(CLI::App& app, Action& run) {
       std::uint64_t seed = 0;
       float std = 0.02f, norm_jitter = 0.0f;
       double shard_mb = 0;
-      bool bin_tokens = false;
+      bool bin_tokens = false, opens_images = false;
     };
     auto o = std::make_shared<Opts>();
     cmd->add_option("--config", o->config, "Hugging Face style config.json")->required()->check(CLI::ExistingFile);
@@ -45,6 +45,9 @@ void add_model_commands(CLI::App& app, Action& run) {
     cmd->add_flag("--bin-tokens", o->bin_tokens,
                   "anole layout: an official UniWM model's folder (the 1554 bin tokens added after the vocabulary, the "
                   "embedding resized), which `uniwm navigate --model` runs");
+    cmd->add_flag("--opens-images", o->opens_images,
+                  "anole layout: the random model opens an image at once in its visualisation substep, as a trained UniWM "
+                  "does (a plain random one writes no <racm3:break>, so the official generation finds no view)");
     cmd->add_option("--shard-mb", o->shard_mb, "write shards of about this many MB with model.safetensors.index.json (0: one file)")
         ->check(CLI::NonNegativeNumber);
     cmd->callback([&run, o] {
@@ -52,12 +55,14 @@ void add_model_commands(CLI::App& app, Action& run) {
         const bool anole = o->layout == "anole";
         const auto dtype = worldmodel::parse_dtype(o->dtype.empty() ? (anole ? "BF16" : "F32") : o->dtype);
         if (!dtype || !worldmodel::is_floating(*dtype)) throw UsageError("--dtype must be F32, F16 or BF16");
+        if (!anole && (o->bin_tokens || o->opens_images)) throw UsageError("--bin-tokens and --opens-images need --layout anole");
         if (anole) {
           worldmodel::AnoleLayoutOptions options;
           options.dtype = *dtype;
           options.seed = o->seed;
           options.image_size = o->image_size;
           options.bin_tokens = o->bin_tokens;
+          options.opens_images = o->opens_images;
           if (o->shard_mb > 0) options.shard_bytes = static_cast<std::size_t>(o->shard_mb * 1e6);
           worldmodel::write_anole_folder(o->out, worldmodel::read_json_file(o->config, "config"), options);
           return;

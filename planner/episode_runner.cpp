@@ -59,10 +59,12 @@ json EpisodeRecord::to_json() const {
     actions.push_back(s.stop ? json("Stop") : json{s.action[0] * step_length, s.action[1] * step_length, s.action[2]});
     imagined.push_back(s.imagined);
   }
-  return {{"dataset", dataset},   {"trajectory", trajectory}, {"variant", variant},     {"episode", episode},
-          {"success", success},   {"ate", ate},               {"ground_truth", pose_list(ground_truth)},
-          {"predicted", pose_list(predicted)}, {"actions", actions}, {"imagined", imagined},
-          {"step_seconds", seconds}, {"stopped", stopped}};
+  json j = {{"dataset", dataset},   {"trajectory", trajectory}, {"variant", variant},     {"episode", episode},
+            {"success", success},   {"ate", ate},               {"ground_truth", pose_list(ground_truth)},
+            {"predicted", pose_list(predicted)}, {"actions", actions}, {"imagined", imagined},
+            {"step_seconds", seconds}, {"stopped", stopped}};
+  if (view_failed) j["view_failed"] = true;  // the official code's GENERATION_FAILED
+  return j;
 }
 
 EpisodeRecord run_episode(const Variant& v, const EpisodeTask& task, Backbone& backbone, MemoryStore& store, CodeCache& codes,
@@ -93,7 +95,7 @@ EpisodeRecord run_episode(const Variant& v, const EpisodeTask& task, Backbone& b
   if (hooks.on_start) hooks.on_start(rec);
   RolloutConfig config = v.config;
   if (hooks.on_step) config.on_step = [&](int t, const RolloutStep& s) { hooks.on_step(rec.episode, t, s); };
-  const RolloutContext ctx{v.bundle->vocab, v.bundle->text, v.bundle->prompt_template};
+  const RolloutContext ctx{v.bundle->vocab, v.bundle->text, v.bundle->prompt_template, &images};
   RolloutResult r = rollout(ctx, backbone, store, in, config);
   if (robot) {
     r.poses.back() = robot->pose();
@@ -102,6 +104,7 @@ EpisodeRecord run_episode(const Variant& v, const EpisodeTask& task, Backbone& b
   rec.predicted = in_metres(r.poses, e.step_length);
   rec.steps = std::move(r.steps);
   rec.stopped = r.stopped;
+  rec.view_failed = r.view_failed;
   score(rec);
   if (hooks.on_end) hooks.on_end(rec);
   return rec;

@@ -29,12 +29,13 @@ struct EpisodeRecord {
   std::vector<dataset::Pose2> ground_truth, predicted;  // metres
   std::vector<RolloutStep> steps;  // actions normalised, imagined codes, timings
   bool success = false, stopped = false;
+  bool view_failed = false;  // open loop, it ended at a step that imagined no view
   double ate = 0, final_distance = 0;
   Rpe rpe;
   int collisions = 0;  // closed loop
 
   // The trajectories.jsonl line: dataset, trajectory, variant, episode, success, ate,
-  // ground_truth, predicted, actions (metres or "Stop"), imagined, step_seconds, stopped.
+  // ground_truth, predicted, actions (metres or "Stop"), imagined, step_seconds, stopped, and view_failed when it is true.
   nlohmann::json to_json() const;
 };
 

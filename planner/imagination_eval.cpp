@@ -17,39 +17,53 @@ json imagination(const ModelBundle& m, const ImageTokenizer& images, Backbone& b
                  int max_episodes, const fs::path& strip_png) {
   std::vector<cv::Mat> strip_real, strip_one, strip_open;
   double s1 = 0, p1 = 0, s5 = 0, p5 = 0, st = 0, pt = 0;
-  int n1 = 0, n5 = 0;
+  int n1 = 0, n5 = 0, failed = 0;
+  // The official GT-action rollout re-reads the start, the goal and each view it feeds back
+  // (_sanitize_generated_image), and gives up a trajectory whose step imagines no view.
+  const bool official = m.prompt_template == PromptTemplate::Official;
+  auto reread = [&](std::vector<int> c, int times) {
+    for (int i = 0; official && i < times; ++i) c = images.reencode(c);
+    return c;
+  };
+  const RolloutContext ctx{m.vocab, m.text, m.prompt_template, &images};
   for (int e = 0; e < std::min<int>(max_episodes, static_cast<int>(eps.size())); ++e) {
     const auto& ep = eps[e];
-    std::vector<int> current = codes.codes(ep.frames[0]);
+    const std::vector<int> start = reread(codes.codes(ep.frames[0]), 1), goal = reread(codes.codes(ep.frames[ep.steps()]), 1);
+    std::vector<int> current = start;
     for (int t = 0; t < ep.steps() && t < 5; ++t) {
       PromptInputs pin = prompt_inputs(codes, ep, 0, ep.steps(), t);
-      const std::vector<int> gt_current = codes.codes(ep.frames[t]);
+      pin.start = start;
+      pin.goal = goal;
+      const std::vector<int> gt_current = reread(codes.codes(ep.frames[t]), 1);
       const auto bins = m.vocab.actions().encode(std::vector<double>(ep.actions[t].data(), ep.actions[t].data() + 3));
       auto imagine = [&](std::span<const int> cur) {
         pin.current = cur;
-        const RolloutContext ctx{m.vocab, m.text, m.prompt_template};
         const auto img = backbone.generate(image_prompt(ctx, m.step_strategy, pin, bins).tokens, Role::Image,
                                            m.image_decoding.value_or(m.decoding), nullptr);
-        std::vector<int> out;
-        for (std::size_t k = 1; k + 1 < img.size(); ++k) out.push_back(m.vocab.image_code(img[k]));
-        return out;
+        return read_view(m.vocab, img, images.tokens_per_image());
       };
       const cv::Mat truth = images.preprocess(read_image(ep.frames[t + 1]));
-      const cv::Mat one = images.decode(imagine(gt_current));
+      const auto one_step = imagine(gt_current);
+      auto fed_back = imagine(current);  // open loop: feed back the imagination
+      if (!one_step || !fed_back) {
+        ++failed;
+        break;
+      }
+      const cv::Mat one = images.decode(*one_step);
       s1 += ssim(one, truth);
       p1 += std::min(psnr(one, truth), 100.0);
       const cv::Mat rec = images.decode(codes.codes(ep.frames[t + 1]));
       st += ssim(rec, truth);
       pt += std::min(psnr(rec, truth), 100.0);
       ++n1;
-      current = imagine(current);  // open loop: feed back the imagination
+      current = reread(*fed_back, 2);
       if (e == 0) {
         strip_real.push_back(truth);
         strip_one.push_back(one);
-        strip_open.push_back(images.decode(current));
+        strip_open.push_back(images.decode(*fed_back));
       }
       if (t == 4) {
-        const cv::Mat five = images.decode(current);
+        const cv::Mat five = images.decode(*fed_back);
         s5 += ssim(five, truth);
         p5 += std::min(psnr(five, truth), 100.0);
         ++n5;
@@ -67,7 +81,8 @@ json imagination(const ModelBundle& m, const ImageTokenizer& images, Backbone& b
     cv::imwrite(strip_png.string(), sheet);
   }
   json j = {{"frames", n1}, {"ssim_1", n1 ? s1 / n1 : 0}, {"psnr_1", n1 ? p1 / n1 : 0},
-            {"tokenizer_ssim", n1 ? st / n1 : 0}, {"tokenizer_psnr", n1 ? pt / n1 : 0}, {"episodes_at_5", n5}};
+            {"tokenizer_ssim", n1 ? st / n1 : 0}, {"tokenizer_psnr", n1 ? pt / n1 : 0}, {"episodes_at_5", n5},
+            {"episodes_without_view", failed}};
   if (n5) j["ssim_5"] = s5 / n5, j["psnr_5"] = p5 / n5;
   return j;
 }

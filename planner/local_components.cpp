@@ -20,15 +20,26 @@ std::vector<LayerKv> LocalBackbone::extract(std::span<const int> prompt, Segment
   return transformer_.span_kv(cache, layers, span.offset, span.offset + span.size, published_quirks);
 }
 
+int LocalBackbone::max_new_tokens(Role role) const {
+  if (role == Role::Action) return official_ ? official::kActionMaxNewTokens : vocab_.actions().dims();
+  return official_ ? image_tokens_ + official::kViewExtraTokens : image_tokens_ + 2;
+}
+
 std::vector<int> LocalBackbone::generate(std::span<const int> prompt, Role role, const DecodingSettings& decoding,
                                          const AttentionMemory* memory) {
-  const int action_tokens = official_ ? official::kActionMaxNewTokens : vocab_.actions().dims();
-  const int extra = role == Role::Action ? action_tokens + 1 : image_tokens_ + 3;
-  KvCache cache(transformer_.config(), static_cast<int>(prompt.size()) + extra);
+  const int max_new = max_new_tokens(role);
+  // generate() also runs the last token, so that the cache could continue the sequence.
+  KvCache cache(transformer_.config(), static_cast<int>(prompt.size()) + max_new + 1);
   Sampler sampler(decoding.sampling);
-  if (role == Role::Action && official_)
-    return worldmodel::generate(transformer_, cache, prompt, FreeConstraint(action_tokens, {vocab_.end_of_turn(), vocab_.eos()}), sampler,
-                                memory);
+  if (official_) {
+    // Both substeps as the official code runs them: interleaved text and image generation; the
+    // action ends at <reserved08706> or </s> (train.py's stopping criteria), the view at </s>
+    // or after its image.
+    const bool view = role == Role::Image;
+    const std::vector<int> stops = view ? std::vector<int>{vocab_.eos()} : std::vector<int>{vocab_.end_of_turn(), vocab_.eos()};
+    return worldmodel::generate(transformer_, cache, prompt, InterleavedConstraint(vocab_, image_tokens_, max_new, stops, view), sampler,
+                                memory, max_new);
+  }
   if (role == Role::Action)
     return worldmodel::generate(transformer_, cache, prompt, ActionConstraint(vocab_, decoding.stop_threshold, decoding.bins), sampler, memory);
   return worldmodel::generate(transformer_, cache, prompt, ImageConstraint(vocab_, image_tokens_), sampler, memory);

@@ -28,6 +28,8 @@ class LocalBackbone final : public Backbone {
                                            bool published_quirks) override;
   std::vector<int> generate(std::span<const int> prompt, Role role, const worldmodel::DecodingSettings& decoding,
                             const worldmodel::AttentionMemory* memory) override;
+  // The most tokens a role's output may have.
+  int max_new_tokens(Role role) const;
 
  private:
   worldmodel::Transformer transformer_;

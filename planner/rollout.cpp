@@ -1,5 +1,6 @@
 #include "planner/rollout.h"
 
+#include <algorithm>
 #include <array>
 #include <cctype>
 #include <chrono>
@@ -73,18 +74,40 @@ std::optional<std::vector<ActionBin>> read_action(const RolloutContext& ctx, std
   return ctx.vocab.actions().encode(*values);
 }
 
+std::optional<std::vector<int>> read_view(const Vocabulary& vocab, std::span<const int> output, int image_tokens) {
+  const auto boi = std::find(output.begin(), output.end(), vocab.begin_image());
+  if (boi == output.end()) return std::nullopt;
+  const auto first = boi + 1;
+  if (output.end() - first < image_tokens + 1 || first[image_tokens] != vocab.end_image())
+    throw Error("rollout: the image substep's output holds no image of " + std::to_string(image_tokens) + " codes closed by " +
+                vocab.describe(vocab.end_image()));
+  std::vector<int> codes;
+  for (auto it = first; it != first + image_tokens; ++it) codes.push_back(vocab.image_code(*it));
+  return codes;
+}
+
 RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore& store, const RolloutInputs& in,
                       const RolloutConfig& config) {
+  // The official code re-reads each view before it becomes the current one: the start once, an
+  // imagined view twice (sanitised once as generated, once when the prompt encodes it again).
+  const bool official = ctx.prompt_template == PromptTemplate::Official;
+  if (official && !ctx.images)
+    throw Error("rollout: the official template re-reads every view through the image tokenizer, and none was given");
+  auto reread = [&](std::vector<int> codes, int times) {
+    for (int i = 0; official && i < times; ++i) codes = ctx.images->reencode(codes);
+    return codes;
+  };
   RolloutResult r;
   r.poses.push_back(in.start_pose);
-  std::vector<int> current = in.start;
+  const std::vector<int> start_view = reread(in.start, 1);
+  std::vector<int> current = start_view;
   store.reset(in.episode);
   for (int t = 0; t < config.max_steps; ++t) {
     const auto t0 = std::chrono::steady_clock::now();
     PromptInputs pin;
     pin.start = in.start;
     pin.goal = in.goal;
-    pin.current = config.imagine ? std::span<const int>(current) : std::span<const int>(in.start);
+    pin.current = config.imagine ? std::span<const int>(current) : std::span<const int>(start_view);
     pin.start_pose = {in.start_pose.x, in.start_pose.y, in.start_pose.yaw};
     pin.dataset = in.dataset;
     const Prompt ap = action_prompt(ctx.vocab, ctx.text, ctx.prompt_template, pin);
@@ -112,13 +135,16 @@ RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore
     const AttentionMemory* mem = use_memory ? &fused : nullptr;
     const std::vector<int> act = backbone.generate(ap.tokens, Role::Action, config.decoding, mem);
     RolloutStep step;
+    auto record = [&] {
+      step.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      if (config.on_step) config.on_step(t, step);
+      r.steps.push_back(std::move(step));
+    };
     const auto move = read_action(ctx, act);
     if (!move) {
       step.stop = true;
       step.pose = r.poses.back();
-      step.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      if (config.on_step) config.on_step(t, step);
-      r.steps.push_back(step);
+      record();
       r.stopped = true;
       break;
     }
@@ -130,8 +156,10 @@ RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore
                     ? dataset::Pose2{r.poses.back().x + step.action.x(), r.poses.back().y + step.action.y(), r.poses.back().yaw + step.action.z()}
                     : dataset::apply_action(r.poses.back(), step.action);
     r.poses.push_back(step.pose);
-    // Imagine the next observation with the same fused memory.
-    if (config.imagine) {
+    // Imagine the next observation with the same fused memory (the official code imagines no
+    // view after its last step's action).
+    const bool last = t + 1 == config.max_steps;
+    if (config.imagine && !(official && last)) {
       pin.current = current;
       const Prompt ip = image_prompt(ctx, config.step_strategy, pin, bins);
       // The memory's query span is the current observation in this prompt (it moves with the text).
@@ -145,14 +173,20 @@ RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore
       }
       const std::vector<int> img =
           backbone.generate(ip.tokens, Role::Image, config.image_decoding.value_or(config.decoding), image_mem);
-      for (std::size_t k = 1; k + 1 < img.size(); ++k) step.imagined.push_back(ctx.vocab.image_code(img[k]));
+      if (auto view = read_view(ctx.vocab, img, static_cast<int>(in.start.size()))) step.imagined = std::move(*view);
+      else step.view_failed = true;
+    }
+    // Open loop, a step that imagined nothing leaves nothing to go on from: the official code
+    // ends the trajectory there, before it stores the step's memory.
+    if (step.view_failed && !in.execute) {
+      record();
+      r.view_failed = true;
+      break;
     }
     if (use_memory && config.memory == MemoryMode::IntraCross) store.append(in.episode, intra);
-    if (in.execute) current = in.execute(step.action);
-    else if (config.imagine) current = step.imagined;
-    step.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    if (config.on_step) config.on_step(t, step);
-    r.steps.push_back(std::move(step));
+    if (in.execute) current = reread(in.execute(step.action), 1);
+    else if (config.imagine && !step.imagined.empty()) current = reread(step.imagined, 2);
+    record();
   }
   return r;
 }

@@ -12,6 +12,7 @@
 #include "planner/interfaces.h"
 #include "planner/step_strategy.h"
 #include "worldmodel/bpe_tokenizer.h"
+#include "worldmodel/image_tokenizer.h"
 #include "worldmodel/prompt.h"
 
 namespace uniwm::planner {
@@ -53,6 +54,7 @@ struct RolloutStep {
   Eigen::Vector3d action = Eigen::Vector3d::Zero();
   dataset::Pose2 pose;           // after the action
   std::vector<int> imagined;     // next observation's codes (when imagining)
+  bool view_failed = false;      // the image substep opened no image (the official GENERATION_FAILED)
   double seconds = 0;
 };
 
@@ -60,12 +62,16 @@ struct RolloutResult {
   std::vector<RolloutStep> steps;
   std::vector<dataset::Pose2> poses;  // start pose, then one per executed action
   bool stopped = false;
+  bool view_failed = false;  // open loop: it ended because a step imagined no view
 };
 
 struct RolloutContext {
   const worldmodel::Vocabulary& vocab;
   const worldmodel::BpeTokenizer& text;
   worldmodel::PromptTemplate prompt_template;
+  // The official template needs it: its code re-reads every view through the tokenizer before
+  // the view becomes the current one (ImageTokenizer::reencode).
+  const worldmodel::ImageTokenizer* images = nullptr;
 };
 
 // The tokens the image substep continues from, for a move given as bins: the visualization
@@ -77,6 +83,11 @@ worldmodel::Prompt image_prompt(const RolloutContext& ctx, StepStrategy strategy
 // (this project's templates), or the official model's text read as its navigation code reads
 // it ("Stop", or the bins in "Move by dx: <..>, dy: <..>, dyaw: <..>"; a zero move stops).
 std::optional<std::vector<worldmodel::ActionBin>> read_action(const RolloutContext& ctx, std::span<const int> action_tokens);
+
+// The codes of the image in an image substep's output: after its <boi>, closed by <eoi>; nullopt
+// when the output opened no image (the official generation may write text only). Throws for an
+// image cut short or of another length than `image_tokens`.
+std::optional<std::vector<int>> read_view(const worldmodel::Vocabulary& vocab, std::span<const int> output, int image_tokens);
 
 RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore& memory, const RolloutInputs& in,
                       const RolloutConfig& config);

@@ -40,6 +40,29 @@ class ShapeRecorder final : public TensorSource {
   mutable std::vector<std::pair<std::string, std::vector<std::int64_t>>> shapes;
 };
 
+// Random weights with ImageOpeningShift applied to the embedding and lm_head.
+class ImageOpeningTensors final : public TensorSource {
+ public:
+  ImageOpeningTensors(const TensorSource& inner, int layers, int boi) : inner_(inner), layers_(layers), boi_(boi) {}
+  std::vector<float> read_f32(const std::string& name, const std::vector<std::int64_t>& shape) const override {
+    std::vector<float> v = inner_.read_f32(name, shape);
+    if (shape.size() != 2) return v;
+    const auto hidden = static_cast<std::size_t>(shape[1]);
+    const double unit = 1.0 / std::sqrt(static_cast<double>(hidden));
+    if (name == "model.embed_tokens.weight") {
+      const auto shift = static_cast<float>(ImageOpeningShift::embedding_shift(layers_) * unit);
+      for (float& x : v) x += shift;
+    } else if (name == "lm_head.weight") {
+      std::fill_n(v.begin() + static_cast<std::ptrdiff_t>(boi_ * hidden), hidden, static_cast<float>(ImageOpeningShift::kBoiWeight * unit));
+    }
+    return v;
+  }
+
+ private:
+  const TensorSource& inner_;
+  int layers_, boi_;
+};
+
 std::string image_token_name(int code) {
   std::string digits = std::to_string(code), name = "IMGIMG";
   for (char d : digits) name.push_back(static_cast<char>('A' + (d - '0')));
@@ -154,7 +177,10 @@ void write_anole_folder(const fs::path& dir, const json& input, const AnoleLayou
   }
   std::sort(tensors.begin(), tensors.end(), [](const TensorToWrite& a, const TensorToWrite& b) { return a.name < b.name; });
   // Generated and written a shard at a time; Anole always has the index.
-  write_checkpoint(dir, tensors, RandomTensors(options.seed), options.dtype, options.shard_bytes, /*always_index=*/true);
+  const RandomTensors random(options.seed);
+  const ImageOpeningTensors opening(random, lm.num_hidden_layers, map[ChameleonVocabularyMap::kBeginImage].get<int>());
+  const TensorSource& weights = options.opens_images ? static_cast<const TensorSource&>(opening) : random;
+  write_checkpoint(dir, tensors, weights, options.dtype, options.shard_bytes, /*always_index=*/true);
 }
 
 }  // namespace uniwm::worldmodel

@@ -143,6 +143,55 @@ bool ImageConstraint::done(std::span<const int> generated) const {
   return static_cast<int>(generated.size()) >= n_ + 2;
 }
 
+InterleavedConstraint::InterleavedConstraint(const Vocabulary& vocab, int image_tokens, int max_new, std::vector<int> stop_ids,
+                                             bool end_after_image)
+    : vocab_(vocab), n_(image_tokens), max_new_(max_new), stop_(std::move(stop_ids)), end_after_image_(end_after_image) {
+  if (image_tokens <= 0 || max_new <= 0) throw Error("interleaved generation: image tokens and max_new must be positive");
+}
+
+int InterleavedConstraint::image_begin(std::span<const int> generated) const {
+  const auto it = std::find(generated.begin(), generated.end(), vocab_.begin_image());
+  return it == generated.end() ? -1 : static_cast<int>(it - generated.begin());
+}
+
+namespace {
+
+// Every id in [0, size) outside the `refused` segments.
+AllowedIds all_but(int size, std::vector<Segment> refused) {
+  std::sort(refused.begin(), refused.end(), [](const Segment& a, const Segment& b) { return a.offset < b.offset; });
+  AllowedIds a;
+  int from = 0;
+  for (const Segment& r : refused) {
+    if (r.offset > from) a.add(Segment{from, r.offset - from});
+    from = std::max(from, r.offset + r.size);
+  }
+  if (size > from) a.add(Segment{from, size - from});
+  return a;
+}
+
+}  // namespace
+
+AllowedIds InterleavedConstraint::allowed(std::span<const int> generated) const {
+  const int g = static_cast<int>(generated.size());
+  const int boi = image_begin(generated);
+  if (boi >= 0 && g <= boi + n_) return AllowedIds().add(vocab_.image());  // the image's window
+  if (boi >= 0 && g == boi + n_ + 1) return AllowedIds().add(vocab_.end_image());
+  // Text: no image codes, no <eoi>, and <boi> only while a whole image still fits.
+  std::vector<Segment> refused = {vocab_.image(), Segment{vocab_.end_image(), 1}};
+  if (g >= max_new_ - n_ - 1) refused.push_back(Segment{vocab_.begin_image(), 1});
+  return all_but(vocab_.size(), refused);
+}
+
+bool InterleavedConstraint::done(std::span<const int> generated) const {
+  const int g = static_cast<int>(generated.size());
+  if (g == 0) return false;
+  if (g >= max_new_) return true;
+  const int boi = image_begin(generated);
+  if (boi >= 0 && g <= boi + n_ + 1) return false;             // the image is open
+  if (boi >= 0 && g == boi + n_ + 2) return end_after_image_;  // its <eoi> came last
+  return std::find(stop_.begin(), stop_.end(), generated.back()) != stop_.end();
+}
+
 bool FreeConstraint::done(std::span<const int> generated) const {
   if (static_cast<int>(generated.size()) >= max_new_) return true;
   return !generated.empty() && std::find(stop_.begin(), stop_.end(), generated.back()) != stop_.end();

@@ -123,6 +123,28 @@ class ImageConstraint final : public DecodingConstraint {
   int n_;
 };
 
+// Hugging Face Chameleon's "interleaved-text-image" generation, which the official UniWM code
+// runs for both substeps. Text is free but holds no image codes and no <eoi>; <boi> opens an
+// image of exactly `image_tokens` codes that <eoi> closes, and is refused once fewer than
+// image_tokens + 1 of the max_new positions are left; generation ends at a stop id outside an
+// image, or after max_new tokens. end_after_image: the output ends at the image's <eoi> (the
+// official code samples on to max_new, but never reads what follows its first image).
+class InterleavedConstraint final : public DecodingConstraint {
+ public:
+  InterleavedConstraint(const Vocabulary& vocab, int image_tokens, int max_new, std::vector<int> stop_ids, bool end_after_image);
+  AllowedIds allowed(std::span<const int> generated) const override;
+  bool done(std::span<const int> generated) const override;
+  // Where the image opened in `generated` (its <boi>), or -1.
+  int image_begin(std::span<const int> generated) const;
+
+ private:
+  const Vocabulary& vocab_;
+  int n_;
+  int max_new_;
+  std::vector<int> stop_;
+  bool end_after_image_;
+};
+
 // Free generation until a stop id or a length limit.
 class FreeConstraint final : public DecodingConstraint {
  public:

@@ -27,6 +27,10 @@ class ImageTokenizer {
   virtual std::vector<int> encode(const cv::Mat& image) const = 0;
   // ids: exactly tokens_per_image() codes in [0, codebook_size()). Returns an 8-bit BGR image.
   virtual cv::Mat decode(std::span<const int> ids) const = 0;
+  // The codes of this tokenizer's own decoding of `ids`, read back as a decoded view: what the
+  // official code's _sanitize_generated_image does to every view before it enters a prompt.
+  // encode(decode(ids)), unless camera frames go through a step (a frame) that decoded views skip.
+  virtual std::vector<int> reencode(std::span<const int> ids) const { return encode(decode(ids)); }
   // The image as the tokenizer sees it before quantisation (crop + resize): what a
   // reconstruction is compared with.
   virtual cv::Mat preprocess(const cv::Mat& image) const = 0;

@@ -1,6 +1,8 @@
 #include "worldmodel/model_config.h"
 
+#include <atomic>
 #include <fstream>
+#include <iostream>
 #include <nlohmann/json.hpp>
 
 #include "worldmodel/json_file.h"
@@ -29,6 +31,15 @@ void ModelConfig::validate(const std::string& where) const {
     throw Error(where + ": num_attention_heads is not a multiple of num_key_value_heads");
   if (!(rope_theta > 0)) throw Error(where + ": field 'rope_theta' must be positive");
   if (!(rms_norm_eps > 0)) throw Error(where + ": field 'rms_norm_eps' must be positive");
+}
+
+void ModelConfig::check_positions(int positions, const std::string& what) const {
+  if (positions <= max_position_embeddings) return;
+  const std::string message = what + " of " + std::to_string(positions) + " positions exceeds max_position_embeddings " +
+                              std::to_string(max_position_embeddings);
+  if (!positions_past_maximum) throw Error(message);
+  static std::atomic<bool> warned{false};
+  if (!warned.exchange(true)) std::cerr << "warning: " << message << "; computing past it, as Hugging Face does\n";
 }
 
 json ModelConfig::to_json() const {
@@ -81,6 +92,7 @@ ModelConfig ModelConfig::from_json(const json& j, const std::string& where) {
     if (!j["swin_norm"].is_boolean()) throw Error(where + ": field 'swin_norm' is not a boolean");
     c.swin_norm = j["swin_norm"].get<bool>();
   }
+  c.positions_past_maximum = j.contains("vq_config");
   if (j.contains("tie_word_embeddings") && j["tie_word_embeddings"].is_boolean() && j["tie_word_embeddings"].get<bool>())
     throw Error(where + ": field 'tie_word_embeddings' = true is not supported (Chameleon unties lm_head)");
   c.validate(where);

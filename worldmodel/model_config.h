@@ -18,11 +18,19 @@ struct ModelConfig {
   double rope_theta = 10000.0;
   double rms_norm_eps = 1e-5;
   bool swin_norm = false;
+  // Hugging Face computes RoPE for any position and its generate() only warns past
+  // max_position_embeddings; a Chameleon folder (config.json with vq_config) follows it, so an
+  // official prompt plus its 804 new tokens may pass Anole's 4096. Models trained here keep the
+  // limit they were trained within as a hard one.
+  bool positions_past_maximum = false;
 
   int head_dim() const { return hidden_size / num_attention_heads; }
   int kv_dim() const { return num_key_value_heads * head_dim(); }
 
   void validate(const std::string& where) const;
+  // Refuses `positions` past max_position_embeddings (the error starts with `what`), or warns
+  // once per process where positions_past_maximum allows them.
+  void check_positions(int positions, const std::string& what) const;
   nlohmann::json to_json() const;
   static ModelConfig from_json(const nlohmann::json& j, const std::string& where);
   static ModelConfig load(const std::filesystem::path& path);

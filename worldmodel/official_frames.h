@@ -19,6 +19,8 @@ class FramedImageTokenizer final : public ImageTokenizer {
   const Codebook& codebook() const override { return inner_->codebook(); }
   std::vector<int> encode(const cv::Mat& image) const override;
   cv::Mat decode(std::span<const int> ids) const override { return inner_->decode(ids); }
+  // A decoded view is 448 px already: the official code re-reads it without the 256-px frame.
+  std::vector<int> reencode(std::span<const int> ids) const override { return inner_->encode(inner_->decode(ids)); }
   cv::Mat preprocess(const cv::Mat& image) const override;
 
  private:

@@ -43,6 +43,11 @@ inline constexpr const char* kStopText = "Stop";
 // criteria), at most this many tokens (its max_new_tokens is the longest target + 100; an
 // action text is about 20).
 inline constexpr int kActionMaxNewTokens = 128;
+// The visualisation substep may write this many tokens beside its image (max_new_tokens is
+// image_token_num + 20), sampled at temperature 0.7, top-p 0.9; a <boi> must come among the
+// first 19 of them, or there is no image (the official code logs GENERATION_FAILED and ends
+// the trajectory).
+inline constexpr int kViewExtraTokens = 20;
 // extract_bin_values for dx, dy and dyaw of an action text (a missing dimension is 0);
 // nullopt for "Stop".
 std::optional<std::array<double, 3>> parse_action_text(const std::string& text);

@@ -34,9 +34,9 @@ RowMatrix Transformer::forward(std::span<const int> tokens, KvCache& cache, cons
   const int T = static_cast<int>(tokens.size());
   const int first = cache.length();
   if (T == 0) throw Error("forward: no tokens");
-  if (first + T > cache.capacity() || first + T > c.max_position_embeddings)
-    throw Error("forward: sequence of " + std::to_string(first + T) + " tokens exceeds the context (cache " +
-                std::to_string(cache.capacity()) + ", max_position_embeddings " + std::to_string(c.max_position_embeddings) + ")");
+  if (first + T > cache.capacity())
+    throw Error("forward: sequence of " + std::to_string(first + T) + " tokens exceeds the cache of " + std::to_string(cache.capacity()));
+  c.check_positions(first + T, "forward: a sequence");
   RowMatrix x = embed(tokens, first, "forward");
   std::vector<int> positions(T);
   for (int t = 0; t < T; ++t) positions[t] = first + t;
@@ -71,9 +71,7 @@ RowMatrix Transformer::forward_sequence(std::span<const int> tokens, const LoraW
   const ModelConfig& c = config();
   const int T = static_cast<int>(tokens.size());
   if (T == 0) throw Error("training: empty sequence");
-  if (T > c.max_position_embeddings)
-    throw Error("training: sequence of " + std::to_string(T) + " tokens exceeds max_position_embeddings " +
-                std::to_string(c.max_position_embeddings));
+  c.check_positions(T, "training: a sequence");
   RowMatrix x = embed(tokens, 0, "training");
   std::vector<int> positions(T);
   for (int t = 0; t < T; ++t) positions[t] = t;

@@ -49,10 +49,9 @@ BackboneServer::Answer BackboneService::handle(const uniwm::msg::BackboneRequest
     if (prompt[i] < 0 || prompt[i] >= cfg.vocab_size)
       throw Error("backbone request: prompt token " + std::to_string(prompt[i]) + " at position " + std::to_string(i) +
                   " is outside the vocabulary of " + std::to_string(cfg.vocab_size));
-  const int room = rq.op() == uniwm::msg::BACKBONE_GENERATE_IMAGE ? bundle_.images->tokens_per_image() + 3 : bundle_.vocab.actions().dims() + 1;
-  if (static_cast<int>(prompt.size()) + room > cfg.max_position_embeddings)
-    throw Error("backbone request: prompt of " + std::to_string(prompt.size()) + " tokens leaves no room within max_position_embeddings " +
-                std::to_string(cfg.max_position_embeddings));
+  const int room = backbone_.max_new_tokens(rq.op() == uniwm::msg::BACKBONE_GENERATE_IMAGE ? planner::Role::Image : planner::Role::Action) + 1;
+  cfg.check_positions(static_cast<int>(prompt.size()) + room,
+                      "backbone request: a prompt of " + std::to_string(prompt.size()) + " tokens and its answer");
   BackboneServer::Answer a;
   if (rq.op() == uniwm::msg::BACKBONE_EXTRACT) {
     if (rq.span_offset() < 0 || rq.span_size() <= 0 || rq.span_offset() + rq.span_size() > static_cast<int>(prompt.size()))

@@ -217,18 +217,29 @@ std::uint32_t RemoteMemoryStore::entries(std::uint64_t episode) {
 RemoteImageTokenizer::RemoteImageTokenizer(Participant& p, std::shared_ptr<const ImageTokenizer> local, CallOptions o)
     : local_(std::move(local)), client_(p, kTokenizerService), options_(o) {}
 
-std::vector<int> RemoteImageTokenizer::encode(const cv::Mat& image) const {
-  check_bgr_image(image, "image to encode");
-  uniwm::msg::TokenizerRequest rq;
+std::vector<int> RemoteImageTokenizer::image_codes(uniwm::msg::TokenizerRequest& rq) const {
   rq.request_id(client_.next_request_id());
-  rq.op(uniwm::msg::TOKENIZER_ENCODE_IMAGE);
-  rq.image(to_image_msg(image));
   auto r = client_.call(rq, {}, options_);
   check(r.reply, "tokenizer");
   if (static_cast<int>(r.reply.ids().size()) != tokens_per_image())
     throw Error("tokenizer (" + r.reply.server() + ") returned " + std::to_string(r.reply.ids().size()) + " codes, the model expects " +
                 std::to_string(tokens_per_image()));
   return {r.reply.ids().begin(), r.reply.ids().end()};
+}
+
+std::vector<int> RemoteImageTokenizer::encode(const cv::Mat& image) const {
+  check_bgr_image(image, "image to encode");
+  uniwm::msg::TokenizerRequest rq;
+  rq.op(uniwm::msg::TOKENIZER_ENCODE_IMAGE);
+  rq.image(to_image_msg(image));
+  return image_codes(rq);
+}
+
+std::vector<int> RemoteImageTokenizer::reencode(std::span<const int> ids) const {
+  uniwm::msg::TokenizerRequest rq;
+  rq.op(uniwm::msg::TOKENIZER_REENCODE_IMAGE);
+  rq.ids(std::vector<int32_t>(ids.begin(), ids.end()));
+  return image_codes(rq);
 }
 
 cv::Mat RemoteImageTokenizer::decode(std::span<const int> ids) const {

@@ -100,9 +100,12 @@ class RemoteImageTokenizer final : public worldmodel::ImageTokenizer {
   const worldmodel::Codebook& codebook() const override { return local_->codebook(); }
   std::vector<int> encode(const cv::Mat& image) const override;
   cv::Mat decode(std::span<const int> ids) const override;
+  std::vector<int> reencode(std::span<const int> ids) const override;
   cv::Mat preprocess(const cv::Mat& image) const override { return local_->preprocess(image); }
 
  private:
+  // Sends an image op (its request id set here) and checks that an image's codes came back.
+  std::vector<int> image_codes(uniwm::msg::TokenizerRequest& rq) const;
   std::shared_ptr<const worldmodel::ImageTokenizer> local_;
   mutable TokenizerClient client_;
   CallOptions options_;

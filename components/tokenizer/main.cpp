@@ -2,6 +2,7 @@
 // tokenizers.
 #include "components/common/node_runtime.h"
 #include "components/tokenizer/tokenizer_service.h"
+#include "worldmodel/transformer.h"
 
 using namespace uniwm;
 using namespace uniwm::components;
@@ -13,13 +14,19 @@ int main(int argc, char** argv) {
   std::string model = "models/default";
   int image_size = 0;
   bool official_frames = false;
+  int threads = 0;
   app.add_option("--model", model, "model folder (image_tokenizer.safetensors, tokenizer.json), or a Hugging Face Chameleon/Anole folder")
       ->check(CLI::ExistingDirectory);
   app.add_option("--image-size", image_size, "Anole folder: the VQGAN processor's size (default: its preprocessor_config.json)");
   app.add_flag("--official-frames", official_frames,
                "Anole folder: tokenize as an official UniWM model does (frames to 256 x 256, VQGAN at 448 px), as `uniwm navigate` does");
+  // oneDNN picks its convolutions' decomposition by thread count, so a decoded view can differ
+  // by one intensity level in a few pixels between thread counts (and a re-read view by a code).
+  app.add_option("--threads", threads, "compute threads (default: OpenMP's); give the planner's --threads for bit-identical views")
+      ->check(CLI::Range(0, 256));
   add_participant_options(app, po);
   return run_node("uniwm-tokenizer", app, argc, argv, [&] {
+    if (threads > 0) worldmodel::set_num_threads(threads);
     TokenizerService service(model, image_size, official_frames);
     Participant p(po);
     TokenizerServer server(p, kTokenizerService, [&](const auto& rq, auto&&) { return service.handle(rq); });

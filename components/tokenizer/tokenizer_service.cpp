@@ -25,6 +25,17 @@ std::unique_ptr<worldmodel::ImageTokenizer> open_images(const std::filesystem::p
 TokenizerService::TokenizerService(const std::filesystem::path& dir, int image_size, bool official_frames)
     : images_(open_images(dir, image_size, official_frames)), text_(worldmodel::BpeTokenizer::load(dir / "tokenizer.json")) {}
 
+std::vector<int> TokenizerService::image_codes(const uniwm::msg::TokenizerRequest& rq) const {
+  const auto& ids = rq.ids();
+  if (static_cast<int>(ids.size()) != images_->tokens_per_image())
+    throw Error("tokenizer request: field 'ids' has " + std::to_string(ids.size()) + " codes, an image has " +
+                std::to_string(images_->tokens_per_image()));
+  for (int id : ids)
+    if (id < 0 || id >= images_->codebook_size())
+      throw Error("tokenizer request: code " + std::to_string(id) + " outside the codebook of " + std::to_string(images_->codebook_size()));
+  return {ids.begin(), ids.end()};
+}
+
 TokenizerServer::Answer TokenizerService::handle(const uniwm::msg::TokenizerRequest& rq) {
   TokenizerServer::Answer a;
   switch (rq.op()) {
@@ -33,15 +44,10 @@ TokenizerServer::Answer TokenizerService::handle(const uniwm::msg::TokenizerRequ
       a.reply.ids(std::vector<int32_t>(ids.begin(), ids.end()));
       break;
     }
-    case uniwm::msg::TOKENIZER_DECODE_IMAGE: {
-      const auto& ids = rq.ids();
-      if (static_cast<int>(ids.size()) != images_->tokens_per_image())
-        throw Error("tokenizer request: field 'ids' has " + std::to_string(ids.size()) + " codes, an image has " +
-                    std::to_string(images_->tokens_per_image()));
-      for (int id : ids)
-        if (id < 0 || id >= images_->codebook_size())
-          throw Error("tokenizer request: code " + std::to_string(id) + " outside the codebook of " + std::to_string(images_->codebook_size()));
-      a.reply.image(to_image_msg(images_->decode(std::vector<int>(ids.begin(), ids.end()))));
+    case uniwm::msg::TOKENIZER_DECODE_IMAGE: a.reply.image(to_image_msg(images_->decode(image_codes(rq)))); break;
+    case uniwm::msg::TOKENIZER_REENCODE_IMAGE: {
+      const auto ids = images_->reencode(image_codes(rq));
+      a.reply.ids(std::vector<int32_t>(ids.begin(), ids.end()));
       break;
     }
     case uniwm::msg::TOKENIZER_ENCODE_TEXT: {

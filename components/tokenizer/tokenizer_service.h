@@ -22,6 +22,8 @@ class TokenizerService {
   TokenizerServer::Answer handle(const uniwm::msg::TokenizerRequest& rq);
 
  private:
+  // The request's ids as one image's codes; throws naming the field for a wrong count or code.
+  std::vector<int> image_codes(const uniwm::msg::TokenizerRequest& rq) const;
   std::unique_ptr<worldmodel::ImageTokenizer> images_;
   worldmodel::BpeTokenizer text_;
 };

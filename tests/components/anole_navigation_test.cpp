@@ -1,7 +1,7 @@
 // An official UniWM model end to end: a tiny random Hugging Face Anole folder (sharded BF16,
 // vocabulary_map, Chameleon tokenizer.json, VQGAN at 448 px) with a PEFT LoRA adapter written
 // by an independent Python writer (resized embedding for the 1554 bin tokens, lm_head saved
-// whole), navigated by `uniwm navigate` in process (unmerged and merged) and through the nodes
+// whole, both made to open an image at once in the visualisation substep), navigated by `uniwm navigate` in process (unmerged and merged) and through the nodes
 // (uniwm-tokenizer --official-frames, uniwm-backbone --adapter, uniwm-memory): the same
 // trajectories, actions and imagined codes.
 #include <gtest/gtest.h>
@@ -52,7 +52,7 @@ class AnoleNavigation : public ::testing::Test {
     const std::string cli = UNIWM_CLI;
     for (const std::string& cmd :
          {std::string(UNIWM_PYTHON) + " " + UNIWM_SOURCE_DIR + "/tests/worldmodel/peft_reference.py make " + base().string() + " " +
-              adapter().string() + " 7 --rank 4 --extra-vocab 1554 --dtype BF16",
+              adapter().string() + " 7 --rank 4 --extra-vocab 1554 --dtype BF16 --opens-images",
           // The reference: in process, the adapter unmerged over the mapped BF16 weights.
           cli + navigate_args(reference()) + " --adapter " + adapter().string()}) {
       const auto r = run_command(cmd + " 2>&1");
@@ -82,7 +82,7 @@ class AnoleNavigation : public ::testing::Test {
       nodes.push_back(std::make_unique<NodeProcess>(argv, work / (node + ".log")));
       EXPECT_TRUE(nodes.back()->wait_for_output("serving", std::chrono::seconds(30))) << nodes.back()->output();
     };
-    start("tokenizer", {"--official-frames"});
+    start("tokenizer", {"--official-frames", "--threads", "1"});  // the planner's thread count: bit-identical views
     start("backbone", {"--threads", "1", "--adapter", adapter().string()});
     std::vector<std::string> memory = {"--log", (work / "memory.log").string()};
     memory.insert(memory.end(), memory_extra.begin(), memory_extra.end());
@@ -100,9 +100,15 @@ TEST_F(AnoleNavigation, FollowsTheOfficialConventionsAndMergedEqualsUnmerged) {
   const auto eps = episodes_of(reference());
   ASSERT_EQ(eps.size(), 1u);
   ASSERT_FALSE(eps[0]["actions"].empty());
-  // The official conventions: 784 codes per imagined view, actions read from the model's text.
-  ASSERT_FALSE(eps[0]["imagined"].empty());
-  for (const auto& codes : eps[0]["imagined"]) EXPECT_EQ(codes.size(), 784u);
+  // The official conventions: 784 codes per imagined view (the adapter makes the random model
+  // open its image at once, as a trained one does), none after the last step's action, actions
+  // read from the model's text.
+  const auto& imagined = eps[0]["imagined"];
+  ASSERT_EQ(imagined.size(), eps[0]["actions"].size());
+  ASSERT_GE(imagined.size(), 1u);
+  for (std::size_t i = 0; i + 1 < imagined.size(); ++i) EXPECT_EQ(imagined[i].size(), 784u) << i;
+  if (eps[0]["stopped"] == false) EXPECT_TRUE(imagined.back().empty());
+  EXPECT_FALSE(eps[0].contains("view_failed"));
   for (const auto& a : eps[0]["actions"]) EXPECT_EQ(a.size(), 3u);
   TempDir work;
   const auto merged = run_command(std::string(UNIWM_CLI) + navigate_args(work.path() / "merged") + " --adapter " + adapter().string() +

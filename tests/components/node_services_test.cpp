@@ -220,13 +220,22 @@ TEST(TokenizerService, ServesAnAnoleFoldersVqganAndText) {
   EXPECT_EQ(std::vector<int>(encoded.begin(), encoded.end()), expected);
   rq.op(uniwm::msg::TOKENIZER_DECODE_IMAGE);
   rq.ids(encoded);
-  EXPECT_EQ(components::from_image_msg(service.handle(rq).reply.image()).size(), cv::Size(32, 32));
+  const cv::Mat decoded = components::from_image_msg(service.handle(rq).reply.image());
+  EXPECT_EQ(decoded.size(), cv::Size(32, 32));
+  // A view re-read: the codes of its decoding.
+  rq.op(uniwm::msg::TOKENIZER_REENCODE_IMAGE);
+  const auto reread = service.handle(rq).reply.ids();
+  EXPECT_EQ(std::vector<int>(reread.begin(), reread.end()), worldmodel::ChameleonVqgan::load(dir / "anole", 32)->encode(decoded));
   rq.op(uniwm::msg::TOKENIZER_ENCODE_TEXT);
   rq.text("<racm3:break>Move by dx");
   EXPECT_EQ(service.handle(rq).reply.ids().front(), 101);
   rq.op(uniwm::msg::TOKENIZER_DECODE_IMAGE);
   rq.ids(std::vector<int32_t>(63, 0));
-  EXPECT_THROW_WITH(service.handle(rq), Error, "has 63 codes, an image has 256");
+  EXPECT_THROW_WITH(service.handle(rq), Error, "field 'ids' has 63 codes, an image has 256");
+  rq.op(uniwm::msg::TOKENIZER_REENCODE_IMAGE);
+  EXPECT_THROW_WITH(service.handle(rq), Error, "field 'ids' has 63 codes, an image has 256");
+  rq.ids(std::vector<int32_t>(256, 96));
+  EXPECT_THROW_WITH(service.handle(rq), Error, "code 96 outside the codebook of 96");
 }
 
 }  // namespace

@@ -9,6 +9,7 @@
 
 #include "../test_util.h"
 #include "planner/action_prompt.h"
+#include "planner/local_components.h"
 #include "planner/rollout.h"
 #include "worldmodel/anole_layout.h"
 #include "worldmodel/chameleon_vocabulary_map.h"
@@ -133,6 +134,103 @@ TEST_F(OfficialStyle, ActionTextIsReadAsTheOfficialNavigationCodeReadsIt) {
   ASSERT_TRUE(partial);
   EXPECT_EQ(*partial, (std::vector<ActionBin>{{0, false, 0}, {1, false, 0}, {2, true, 12}}));
   EXPECT_THROW_WITH(read_action(ctx, std::vector<int>{}), Error, "no action tokens");
+}
+
+// Test doubles for the rollout's parts: a tokenizer whose re-read view is each code plus one
+// (so the number of re-reads shows in the prompt), and a backbone that answers a fixed move and
+// a fixed view (or no view) and keeps the action prompts it was sent.
+class ShiftingTokenizer final : public ImageTokenizer {
+ public:
+  std::string kind() const override { return "shifting"; }
+  int image_size() const override { return 32; }
+  int tokens_per_image() const override { return 16; }
+  int codebook_size() const override { return 96; }
+  const Codebook& codebook() const override { throw Error("unused"); }
+  std::vector<int> encode(const cv::Mat&) const override { throw Error("unused"); }
+  cv::Mat decode(std::span<const int>) const override { throw Error("unused"); }
+  cv::Mat preprocess(const cv::Mat&) const override { throw Error("unused"); }
+  std::vector<int> reencode(std::span<const int> ids) const override {
+    std::vector<int> out;
+    for (int c : ids) out.push_back((c + 1) % 96);
+    return out;
+  }
+};
+
+class ScriptedBackbone final : public Backbone {
+ public:
+  ScriptedBackbone(const Vocabulary& v, const BpeTokenizer& tok, int fail_at_view) : v_(v), tok_(tok), fail_at_view_(fail_at_view) {}
+  std::vector<LayerKv> extract(std::span<const int>, Segment, std::span<const int>, bool) override { return {}; }
+  std::vector<int> generate(std::span<const int> prompt, Role role, const DecodingSettings&, const AttentionMemory*) override {
+    if (role == Role::Action) {
+      action_prompts.emplace_back(prompt.begin(), prompt.end());
+      return tok_.encode("Move by dx: <dx_pos_bin_05>, dy: <dy_pos_bin_00>, dyaw: <dyaw_pos_bin_00><reserved08706>");
+    }
+    if (++views == fail_at_view_) return {tok_.encode("no").front(), v_.eos()};
+    std::vector<int> out = {tok_.encode("a").front(), v_.begin_image()};
+    for (int c = 0; c < 16; ++c) out.push_back(v_.image_token((c * 7 + views) % 96));
+    out.push_back(v_.end_image());
+    return out;
+  }
+  std::vector<std::vector<int>> action_prompts;
+  int views = 0;
+
+ private:
+  const Vocabulary& v_;
+  const BpeTokenizer& tok_;
+  int fail_at_view_;
+};
+
+// The official loop: the start view re-read once before the first prompt, each imagined view
+// twice (sanitised, then encoded again by the next prompt), no view after the last action, and a
+// step that opens no image ends the trajectory (GENERATION_FAILED) before anything more runs.
+TEST_F(OfficialStyle, RolloutRereadsEveryViewAndEndsWhereNoViewWasGenerated) {
+  const auto tok = BpeTokenizer::load(dir_ / "m" / "tokenizer.json");
+  const auto map = ChameleonVocabularyMap::load(dir_ / "m", 96);
+  const Vocabulary v = Vocabulary::anole(map, tok, 2754, "m");
+  const ShiftingTokenizer images;
+  const RolloutContext ctx{v, tok, PromptTemplate::Official, &images};
+  RolloutInputs in;
+  for (int c = 0; c < 16; ++c) in.start.push_back(c), in.goal.push_back(95 - c);
+  in.start_pose = {0.5, 0.25, 0.1};
+  in.dataset = "recon";
+  RolloutConfig config;
+  config.max_steps = 3;
+  config.memory = MemoryMode::None;
+  LocalMemoryStore store(config.memory_config);
+  auto expected_prompt = [&](const std::vector<int>& current) {
+    return action_prompt(v, tok, PromptTemplate::Official, PromptInputs{in.start, in.goal, current, {0.5, 0.25, 0.1}, "recon"}).tokens;
+  };
+  auto shifted = [](std::vector<int> c, int by) {
+    for (int& x : c) x = (x + by) % 96;
+    return c;
+  };
+
+  ScriptedBackbone backbone(v, tok, 0);
+  const RolloutResult r = rollout(ctx, backbone, store, in, config);
+  ASSERT_EQ(r.steps.size(), 3u);
+  EXPECT_FALSE(r.stopped || r.view_failed);
+  EXPECT_EQ(backbone.views, 2) << "no view after the last step's action";
+  EXPECT_TRUE(r.steps[2].imagined.empty());
+  ASSERT_EQ(backbone.action_prompts.size(), 3u);
+  EXPECT_EQ(backbone.action_prompts[0], expected_prompt(shifted(in.start, 1)));
+  ASSERT_EQ(r.steps[0].imagined.size(), 16u);
+  EXPECT_EQ(r.steps[0].imagined[1], 8) << "the codes after <boi>, the text before it skipped";
+  EXPECT_EQ(backbone.action_prompts[1], expected_prompt(shifted(r.steps[0].imagined, 2)));
+  EXPECT_EQ(backbone.action_prompts[2], expected_prompt(shifted(r.steps[1].imagined, 2)));
+  EXPECT_NEAR(r.poses.back().x, 0.5 + 3 * 0.05, 1e-9);
+
+  ScriptedBackbone failing(v, tok, 2);
+  const RolloutResult f = rollout(ctx, failing, store, in, config);
+  ASSERT_EQ(f.steps.size(), 2u);
+  EXPECT_TRUE(f.view_failed);
+  EXPECT_TRUE(f.steps[1].view_failed && f.steps[1].imagined.empty());
+  EXPECT_EQ(failing.action_prompts.size(), 2u) << "nothing runs after the failed view";
+  EXPECT_EQ(f.poses.size(), 3u) << "the failed step's move is kept, as the official code keeps it";
+
+  EXPECT_THROW_WITH(rollout(RolloutContext{v, tok, PromptTemplate::Official}, backbone, store, in, config), Error, "image tokenizer");
+  std::vector<int> cut = {v.begin_image(), v.image_token(3)};
+  EXPECT_THROW_WITH(read_view(v, cut, 16), Error, "no image of 16 codes");
+  EXPECT_FALSE(read_view(v, std::vector<int>{v.eos()}, 16));
 }
 
 }  // namespace

@@ -4,11 +4,15 @@ folder, with random non-zero factors (independent of the C++ code under test), a
 to weights for the reference forward.
 
 usage: peft_reference.py make MODEL_DIR OUT_DIR SEED [--rank R] [--alpha A] [--targets q_proj,v_proj]
-                             [--extra-vocab N] [--dtype F32|BF16]
+                             [--extra-vocab N] [--dtype F32|BF16] [--opens-images]
   adapter_config.json (peft_type LORA, r, lora_alpha, target_modules, modules_to_save [lm_head])
   adapter_model.safetensors: base_model.model.model.layers.{i}.self_attn.{t}.lora_A.weight [r, in],
   .lora_B.weight [out, r], base_model.model.lm_head.weight, and with --extra-vocab the resized
   base_model.model.model.embed_tokens.weight (the vocabulary grows by N rows in both).
+  --opens-images: the adapted model opens an image at once in its visualisation substep, as a
+  trained one does: the embedding (then always saved) shifted by s = 8 sqrt(2 layers + 1) along
+  u = ones / sqrt(hidden), and lm_head's row of <racm3:break> set to 20 u (the rule of the C++
+  writer's AnoleLayoutOptions::opens_images, restated here).
 """
 import json
 import os
@@ -39,7 +43,8 @@ def apply(W, adapter_dir):
     return W
 
 
-def make(model_dir, out_dir, seed, rank=4, alpha=8.0, targets=("q_proj", "v_proj"), extra_vocab=0, dtype="F32"):
+def make(model_dir, out_dir, seed, rank=4, alpha=8.0, targets=("q_proj", "v_proj"), extra_vocab=0, dtype="F32",
+         opens_images=False):
     cfg = json.load(open(os.path.join(model_dir, "config.json")))
     H, L = cfg["hidden_size"], cfg["num_hidden_layers"]
     kv = cfg.get("num_key_value_heads", cfg["num_attention_heads"]) * (H // cfg["num_attention_heads"])
@@ -56,9 +61,15 @@ def make(model_dir, out_dir, seed, rank=4, alpha=8.0, targets=("q_proj", "v_proj
             out = kv if t in ("k_proj", "v_proj") else H
             put(f"model.layers.{l}.self_attn.{t}.lora_A.weight", rng.standard_normal((rank, H)) * 0.2)
             put(f"model.layers.{l}.self_attn.{t}.lora_B.weight", rng.standard_normal((out, rank)) * 0.2)
-    put("lm_head.weight", rng.standard_normal((V, H)) * 0.3)
-    if extra_vocab:
-        put("model.embed_tokens.weight", rng.standard_normal((V, H)))
+    lm_head = rng.standard_normal((V, H)) * 0.3
+    embed = rng.standard_normal((V, H)) if extra_vocab or opens_images else None
+    if opens_images:
+        u = np.ones(H) / np.sqrt(H)
+        embed = embed + 8.0 * np.sqrt(2 * L + 1) * u
+        lm_head[cfg["vocabulary_map"]["<racm3:break>"]] = 20.0 * u
+    put("lm_head.weight", lm_head)
+    if embed is not None:
+        put("model.embed_tokens.weight", embed)
     os.makedirs(out_dir, exist_ok=True)
     write(os.path.join(out_dir, "adapter_model.safetensors"), tensors, {"format": "pt"})
     with open(os.path.join(out_dir, "adapter_config.json"), "w") as f:
@@ -79,7 +90,7 @@ def main():
 
     make(args[1], args[2], int(args[3]), rank=int(opt("--rank", 4)), alpha=float(opt("--alpha", 8.0)),
          targets=tuple(opt("--targets", "q_proj,v_proj").split(",")), extra_vocab=int(opt("--extra-vocab", 0)),
-         dtype=opt("--dtype", "F32"))
+         dtype=opt("--dtype", "F32"), opens_images="--opens-images" in args)
 
 
 if __name__ == "__main__":

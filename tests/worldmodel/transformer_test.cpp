@@ -289,6 +289,35 @@ TEST(Transformer, SameThreadCountSameBits) {
   set_num_threads(1);
 }
 
+// Models trained here refuse positions past max_position_embeddings; a Chameleon folder's
+// config (it has vq_config) computes past them as Hugging Face does, the same in both forwards.
+TEST(Transformer, PositionsPastTheMaximumAreRefusedUnlessTheConfigIsAChameleonFolders) {
+  std::vector<int> long_tokens(70);
+  for (std::size_t i = 0; i < long_tokens.size(); ++i) long_tokens[i] = static_cast<int>((i * 37 + 5) % 97);
+  const Model own = Model::random(tiny(), 5);
+  KvCache cache(own.config(), 80);
+  EXPECT_THROW_WITH(Transformer(own).forward(long_tokens, cache), Error, "70 positions exceeds max_position_embeddings 64");
+  EXPECT_EQ(cache.length(), 0);
+  EXPECT_THROW_WITH(Transformer(own).forward_sequence(long_tokens), Error, "training: a sequence of 70 positions");
+
+  nlohmann::json j = tiny().to_json();
+  EXPECT_FALSE(ModelConfig::from_json(j, "own").positions_past_maximum);
+  j["vq_config"] = nlohmann::json::object();
+  const ModelConfig chameleon = ModelConfig::from_json(j, "chameleon");
+  ASSERT_TRUE(chameleon.positions_past_maximum);
+  const Model folder = Model::random(chameleon, 5);
+  const Transformer tf(folder);
+  KvCache long_cache(folder.config(), 80);
+  const RowMatrix inferred = tf.forward(long_tokens, long_cache);
+  const RowMatrix trained = tf.forward_sequence(long_tokens);
+  EXPECT_TRUE(inferred.cwiseEqual(trained).all());
+  EXPECT_TRUE(inferred.allFinite());
+  // Causal: the first 64 positions are those of the 64-token forward.
+  KvCache short_cache(folder.config(), 64);
+  const RowMatrix within = tf.forward(std::span<const int>(long_tokens).first(64), short_cache);
+  EXPECT_TRUE(inferred.topRows(64).cwiseEqual(within).all());
+}
+
 TEST(Transformer, BadInputNamesTheTensorOrPosition) {
   test::TempDir dir;
   const Model m = Model::random(tiny(), 11);
@@ -296,7 +325,7 @@ TEST(Transformer, BadInputNamesTheTensorOrPosition) {
   KvCache cache(m.config(), 8);
   EXPECT_THROW_WITH(tf.forward(std::vector<int>{1, 97}, cache), Error, "token id 97 at position 1");
   EXPECT_THROW_WITH(tf.forward(std::vector<int>{1, -3}, cache), Error, "token id -3");
-  EXPECT_THROW_WITH(tf.forward(std::vector<int>(9, 1), cache), Error, "exceeds the context");
+  EXPECT_THROW_WITH(tf.forward(std::vector<int>(9, 1), cache), Error, "exceeds the cache of 8");
   EXPECT_EQ(cache.length(), 0);
 
   m.save(dir / "good");
