@@ -54,8 +54,8 @@ struct RolloutStep {
   Eigen::Vector3d action = Eigen::Vector3d::Zero();
   dataset::Pose2 pose;           // after the action
   std::vector<int> imagined;     // next observation's codes (when imagining)
-  bool view_failed = false;      // the image substep opened no image (the official GENERATION_FAILED)
   double seconds = 0;
+  bool view_failed = false;      // the image substep opened no image (the official GENERATION_FAILED)
 };
 
 struct RolloutResult {
