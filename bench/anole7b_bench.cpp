@@ -8,7 +8,8 @@
 // image). Reports the seconds of each part and the peak resident
 // memory (getrusage), the figures of docs/PERFORMANCE.md.
 //
-// usage: anole7b_bench DIR [PREFILL_TOKENS=2400] [THREADS=2] [--step]
+// usage: anole7b_bench DIR [PREFILL_TOKENS=2400] [THREADS=2] [--step] [--matmul f32|bf16]
+// (--matmul: what the mapped BF16 matrices compute prompts in; f32, the reference, by default)
 // DIR is written when it has no config.json (about 14.6 GB; reused by later runs).
 #include <sys/resource.h>
 
@@ -41,10 +42,12 @@ double peak_rss_gib() {
 // One UniWM step's backbone calls, as planner::rollout makes them with memory intra+cross on
 // an official model. A random model writes no parseable action, so the image substep is given
 // a fixed move; the action's generation still runs (its free text, up to 128 tokens).
-int time_uniwm_step(const std::filesystem::path& dir) {
+int time_uniwm_step(const std::filesystem::path& dir, uw::MatmulPrecision matmul) {
   namespace up = uniwm::planner;
   auto t0 = std::chrono::steady_clock::now();
-  const up::ModelBundle bundle = up::ModelBundle::load(dir);
+  up::ModelLoadOptions options;
+  options.matmul = matmul;
+  const up::ModelBundle bundle = up::ModelBundle::load(dir, options);
   std::cout << "bundle loaded (mapped) in " << seconds_since(t0) << " s; peak RSS " << peak_rss_gib() << " GiB\n";
   up::LocalBackbone backbone(bundle);
   up::LocalMemoryStore store(bundle.memory);
@@ -104,13 +107,24 @@ int time_uniwm_step(const std::filesystem::path& dir) {
 
 int main(int argc, char** argv) {
   if (argc < 2) {
-    std::cerr << "usage: anole7b_bench DIR [PREFILL_TOKENS] [THREADS] [--step]\n";
+    std::cerr << "usage: anole7b_bench DIR [PREFILL_TOKENS] [THREADS] [--step] [--matmul f32|bf16]\n";
     return 2;
   }
   const std::filesystem::path dir = argv[1];
   const int prefill = argc > 2 ? std::stoi(argv[2]) : 2400;
   const int threads = argc > 3 ? std::stoi(argv[3]) : 2;
-  const bool step = argc > 4 && std::string(argv[4]) == "--step";
+  bool step = false;
+  uw::MatmulPrecision matmul = uw::MatmulPrecision::F32;
+  for (int i = 4; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--step") step = true;
+    else if (a == "--matmul" && i + 1 < argc) matmul = uw::parse_matmul_precision(argv[++i], "--matmul");
+    else {
+      std::cerr << "anole7b_bench: unknown argument " << a << "\n";
+      return 2;
+    }
+  }
+  std::cout << "matmul precision " << uw::to_string(matmul) << ", " << threads << " thread(s)\n";
   uw::set_num_threads(threads);
   if (!std::filesystem::exists(dir / "config.json")) {
     const nlohmann::json config = {{"vocab_size", 65536}, {"hidden_size", 4096}, {"intermediate_size", 11008},
@@ -125,9 +139,10 @@ int main(int argc, char** argv) {
     uw::write_anole_folder(dir, config, options);
     std::cout << "wrote " << dir << " in " << seconds_since(t0) << " s\n";
   }
-  if (step) return time_uniwm_step(dir);
+  if (step) return time_uniwm_step(dir, matmul);
   auto t0 = std::chrono::steady_clock::now();
-  const uw::Model model = uw::Model::load(dir, uw::WeightStorage::Mapped);
+  uw::Model model = uw::Model::load(dir, uw::WeightStorage::Mapped);
+  model.set_matmul_precision(matmul);
   std::cout << "loaded mapped in " << seconds_since(t0) << " s; peak RSS " << peak_rss_gib() << " GiB\n";
   const uw::Transformer tf(model);
   uw::KvCache cache(model.config(), prefill + 1);

@@ -6,6 +6,10 @@
 // from weights stored as BF16/F16 (mapped, as a Hugging Face folder loads) is bound by memory
 // bandwidth instead: the machine's read bandwidth is measured first too, and those figures are
 // reported against the bound of streaming the weight and cache bytes at it ("of_bandwidth").
+// Prefill over mapped BF16 weights runs in F32 (widened blocks, Eigen) or BF16 (oneDNN's BF16
+// matmul); the best library kernel, oneDNN's BF16 product at 2048^3, is measured too
+// ("bf16_peak_GFLOP/s", "of_bf16_peak"); bench/prefill_torch_peer.py is PyTorch's BF16 on the
+// same layer.
 #include <benchmark/benchmark.h>
 // GCC 12 warns that _mm512_reduce_add_ps reads the undefined half it asks for (a false positive).
 #pragma GCC diagnostic ignored "-Wuninitialized"
@@ -18,7 +22,9 @@
 #include <iostream>
 
 #include "worldmodel/backprop.h"
+#include "worldmodel/bf16_matmul.h"
 #include "worldmodel/optimizer.h"
+#include "worldmodel/quantize_folder.h"
 #include "worldmodel/transformer.h"
 
 namespace uw = uniwm::worldmodel;
@@ -27,6 +33,7 @@ namespace {
 
 double g_peak_gflops[3] = {0, 0, 0};  // by thread count
 double g_read_gbps[3] = {0, 0, 0};     // by thread count
+double g_bf16_peak_gflops[3] = {0, 0, 0};
 
 // The best of five reads of a 1 GiB buffer (far past the caches) in GB/s: each thread sums its
 // share with four vector accumulators, so the loads, not the adds, set the pace.
@@ -70,6 +77,24 @@ double measure_gemm_peak(int threads) {
     best = std::max(best, 2.0 * n * n * n / s / 1e9);
   }
   benchmark::DoNotOptimize(c.data());
+  return best;
+}
+
+// oneDNN's BF16 matmul at 2048^3 (x rounded to BF16 included), best of five.
+double measure_bf16_peak(int threads) {
+  uw::set_num_threads(threads);
+  const int n = 2048;
+  const uw::RowMatrix w = uw::RowMatrix::Random(n, n), x = uw::RowMatrix::Random(n, n);
+  const auto wb = uw::convert_from_f32(uw::DType::BF16, std::span<const float>(w.data(), w.size()));
+  uw::RowMatrix y;
+  uw::bf16_matmul(wb.data(), n, n, x, y);
+  double best = 0;
+  for (int rep = 0; rep < 5; ++rep) {
+    const auto t0 = std::chrono::steady_clock::now();
+    uw::bf16_matmul(wb.data(), n, n, x, y);
+    best = std::max(best, 2.0 * n * n * n / std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / 1e9);
+  }
+  std::cerr << "oneDNN BF16 matmul: " << uw::bf16_matmul_implementation(n, n, n) << "\n";
   return best;
 }
 
@@ -171,13 +196,22 @@ void BM_Decode(benchmark::State& state, uw::ModelConfig config, int context) {
   state.counters["of_peak"] = benchmark::Counter(flops / 1e9 / g_peak_gflops[threads], benchmark::Counter::kIsIterationInvariantRate);
 }
 
+// A random model's folder with its matrices stored in `dtype` (I8: `uniwm model quantize`'s int8).
+void write_stored(const uw::ModelConfig& config, uw::DType dtype, const std::filesystem::path& dir) {
+  if (dtype != uw::DType::I8) return uw::Model::random(config, 1).save(dir, dtype, 0);
+  const auto f32 = dir.string() + "_f32";
+  uw::Model::random(config, 1).save(f32, uw::DType::F32, 0);
+  uw::quantize_folder(f32, dir, uw::DType::I8);
+  std::filesystem::remove_all(f32);
+}
+
 // Decoding one token over weights stored in `dtype` and memory-mapped, as a Hugging Face folder
 // loads: the bytes it must stream are the weights' and the cache's.
 void BM_DecodeStored(benchmark::State& state, uw::ModelConfig config, int context, uw::DType dtype) {
   const int threads = static_cast<int>(state.range(0));
   uw::set_num_threads(threads);
   const auto dir = std::filesystem::temp_directory_path() / ("uniwm_bench_" + std::to_string(::getpid()) + "_" + std::string(uw::dtype_name(dtype)));
-  uw::Model::random(config, 1).save(dir, dtype, 0);
+  write_stored(config, dtype, dir);
   {
     decode_after_context(state, uw::Model::load(dir, uw::WeightStorage::Mapped), context);
     const double layer_params = 4.0 * config.hidden_size * config.hidden_size + 3.0 * config.hidden_size * config.intermediate_size;
@@ -186,6 +220,33 @@ void BM_DecodeStored(benchmark::State& state, uw::ModelConfig config, int contex
     report(state, 1, forward_flops(config, 1, context), threads);
     state.counters["weight_GB/s"] = benchmark::Counter(bytes / 1e9, benchmark::Counter::kIsIterationInvariantRate);
     state.counters["of_bandwidth"] = benchmark::Counter(bytes / 1e9 / g_read_gbps[threads], benchmark::Counter::kIsIterationInvariantRate);
+  }
+  std::filesystem::remove_all(dir);
+}
+
+// Prefill over weights stored in `dtype` and memory-mapped, computing in `precision`.
+void BM_PrefillStored(benchmark::State& state, uw::ModelConfig config, int tokens, uw::DType dtype, uw::MatmulPrecision precision) {
+  const int threads = static_cast<int>(state.range(0));
+  uw::set_num_threads(threads);
+  const auto dir = std::filesystem::temp_directory_path() / ("uniwm_bench_prefill_" + std::to_string(::getpid()));
+  write_stored(config, dtype, dir);
+  {
+    uw::Model model = uw::Model::load(dir, uw::WeightStorage::Mapped);
+    model.set_matmul_precision(precision);
+    const uw::Transformer tf(model);
+    uw::KvCache cache(config, tokens + 1);
+    const auto p = prompt(tokens, config.vocab_size);
+    for (auto _ : state) {
+      cache.clear();
+      auto logits = tf.forward(p, cache, nullptr, true);
+      benchmark::DoNotOptimize(logits.data());
+    }
+    const double flops = forward_flops(config, tokens, 0);
+    report(state, tokens, flops, threads);
+    state.counters["of_peak"] = benchmark::Counter(flops / 1e9 / g_peak_gflops[threads], benchmark::Counter::kIsIterationInvariantRate);
+    state.counters["bf16_peak_GFLOP/s"] = g_bf16_peak_gflops[threads];
+    state.counters["of_bf16_peak"] =
+        benchmark::Counter(flops / 1e9 / g_bf16_peak_gflops[threads], benchmark::Counter::kIsIterationInvariantRate);
   }
   std::filesystem::remove_all(dir);
 }
@@ -219,11 +280,22 @@ BENCHMARK(BM_GemmPeak)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTi
 BENCHMARK_CAPTURE(BM_Prefill, small_300, small_config(), 300)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_Decode, small_ctx300, small_config(), 300)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_Prefill, anole_layer_784, anole_layer_config(), 784)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
+BENCHMARK_CAPTURE(BM_PrefillStored, anole_layer_784_bf16_weights_f32_matmul, anole_layer_config(), 784, uw::DType::BF16,
+                  uw::MatmulPrecision::F32)
+    ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
+BENCHMARK_CAPTURE(BM_PrefillStored, anole_layer_784_bf16_weights_bf16_matmul, anole_layer_config(), 784, uw::DType::BF16,
+                  uw::MatmulPrecision::BF16)
+    ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 BENCHMARK_CAPTURE(BM_Decode, anole_layer_ctx784, anole_layer_config(), 784)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_DecodeStored, anole_layer_ctx784_bf16, anole_layer_config(), 784, uw::DType::BF16)
     ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_DecodeStored, anole_layer_ctx784_f16, anole_layer_config(), 784, uw::DType::F16)
     ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_DecodeStored, anole_layer_ctx784_int8, anole_layer_config(), 784, uw::DType::I8)
+    ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_PrefillStored, anole_layer_784_int8_weights_bf16_matmul, anole_layer_config(), 784, uw::DType::I8,
+                  uw::MatmulPrecision::BF16)
+    ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 BENCHMARK(BM_TrainStep)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 int main(int argc, char** argv) {
@@ -231,6 +303,8 @@ int main(int argc, char** argv) {
     g_peak_gflops[t] = measure_gemm_peak(t);
     std::cerr << "GEMM peak (2048^3 float, " << t << " thread(s)): " << g_peak_gflops[t] << " GFLOP/s\n";
     g_read_gbps[t] = measure_read_bandwidth(t);
+    g_bf16_peak_gflops[t] = measure_bf16_peak(t);
+    std::cerr << "BF16 matmul peak (oneDNN, 2048^3, " << t << " thread(s)): " << g_bf16_peak_gflops[t] << " GFLOP/s\n";
     std::cerr << "read bandwidth (1 GiB, " << t << " thread(s)): " << g_read_gbps[t] << " GB/s\n";
   }
   benchmark::Initialize(&argc, argv);

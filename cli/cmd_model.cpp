@@ -12,12 +12,13 @@
 #include "worldmodel/error.h"
 #include "worldmodel/json_file.h"
 #include "worldmodel/peft_adapter.h"
+#include "worldmodel/quantize_folder.h"
 #include "worldmodel/transformer.h"
 
 namespace uniwm::cli {
 
 void add_model_commands(CLI::App& app, Action& run) {
-  auto* group = app.add_subcommand("model", "Model folders: init");
+  auto* group = app.add_subcommand("model", "Model folders: init, quantize");
   group->require_subcommand(1);
   {
     auto* cmd = group->add_subcommand("init", "Write a model folder with random weights: this project's layout, or a Hugging Face Anole folder");
@@ -72,16 +73,40 @@ void add_model_commands(CLI::App& app, Action& run) {
     });
   }
   {
+    auto* cmd = group->add_subcommand("quantize",
+                                       "Write a model folder again with BF16 weights, or int8 weight-only (linear layers, embedding, lm_head: "
+                                       "I8 with an F32 scale per row); it loads as it is, without quantising again");
+    struct Opts {
+      std::string in, out, dtype;
+      double shard_mb = 0;
+    };
+    auto o = std::make_shared<Opts>();
+    cmd->add_option("--in", o->in, "model folder: this project's or a Hugging Face Anole folder")->required()->check(CLI::ExistingDirectory);
+    cmd->add_option("--out", o->out, "output folder")->required();
+    cmd->add_option("--dtype", o->dtype, "int8 or bf16")->required()->check(CLI::IsMember({"int8", "bf16"}));
+    cmd->add_option("--shard-mb", o->shard_mb, "shards of about this many MB (0: as the input)")->check(CLI::NonNegativeNumber);
+    cmd->callback([&run, o] {
+      run = [o] {
+        worldmodel::quantize_folder(o->in, o->out, o->dtype == "int8" ? worldmodel::DType::I8 : worldmodel::DType::BF16,
+                                    static_cast<std::size_t>(o->shard_mb * 1e6));
+      };
+    });
+  }
+  {
     auto* cmd = app.add_subcommand("forward", "Write float32 logits [T, vocab] (row-major) for a token sequence");
     struct Opts {
       std::string model, adapter, tokens, out;
       bool incremental = false, merge = false;
+      worldmodel::MatmulPrecision matmul = worldmodel::MatmulPrecision::F32;
       int threads = 1;
     };
     auto o = std::make_shared<Opts>();
     cmd->add_option("--model", o->model, "model folder")->required();
     cmd->add_option("--adapter", o->adapter, "PEFT LoRA adapter folder (adapter_config.json, adapter_model.safetensors)");
     cmd->add_flag("--merge", o->merge, "merge the adapter into F32 weights (default: the weights stay mapped, the adapter runs unmerged)");
+    cmd->add_option("--matmul", o->matmul, "what mapped BF16 matrices compute in: f32 (the reference) or bf16 (oneDNN)")
+        ->transform(CLI::CheckedTransformer(std::map<std::string, worldmodel::MatmulPrecision>{
+                     {"f32", worldmodel::MatmulPrecision::F32}, {"bf16", worldmodel::MatmulPrecision::BF16}}));
     cmd->add_option("--tokens", o->tokens, "comma-separated token ids")->required();
     cmd->add_option("--out", o->out, "output .f32 file")->required();
     cmd->add_flag("--incremental", o->incremental, "one token at a time through the KV cache");
@@ -100,6 +125,7 @@ void add_model_commands(CLI::App& app, Action& run) {
           adapter.emplace(worldmodel::PeftAdapter::load(o->adapter, model.config()));
           adapter->apply_to(model, o->merge);
         }
+        model.set_matmul_precision(o->matmul);
         const worldmodel::Transformer tf = adapter && !o->merge ? worldmodel::Transformer(model, adapter->lora()) : worldmodel::Transformer(model);
         worldmodel::KvCache cache(model.config(), static_cast<int>(ids.size()));
         worldmodel::RowMatrix logits(static_cast<Eigen::Index>(ids.size()), model.config().vocab_size);

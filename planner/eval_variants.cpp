@@ -50,7 +50,11 @@ EvalModels EvalModels::load(const EvalConfig& c) {
     throw UsageError("eval: --stop-threshold " + std::to_string(*c.decoding.stop_threshold) + " is not inside (0, 1)");
   if (c.decoding.top_p && !(*c.decoding.top_p > 0.0f && *c.decoding.top_p <= 1.0f))
     throw UsageError("eval: --top-p " + std::to_string(*c.decoding.top_p) + " is not inside (0, 1]");
-  EvalModels m{ModelBundle::load(c.model, {c.adapter, c.merge_adapter})};
+  ModelLoadOptions load;
+  load.adapter = c.adapter;
+  load.merge = c.merge_adapter;
+  load.matmul = c.matmul;
+  EvalModels m{ModelBundle::load(c.model, load)};
   if (!c.baseline.empty()) m.baseline.emplace(ModelBundle::load(c.baseline));
   if (c.pair_planner.empty() != c.pair_world.empty()) throw UsageError("eval: the separate pair needs both a planner and a world model");
   if (!c.pair_planner.empty()) {

@@ -87,6 +87,12 @@ ModelBundle load_anole(const fs::path& dir, const ModelLoadOptions& options) {
 }  // namespace
 
 ModelBundle ModelBundle::load(const fs::path& dir, const ModelLoadOptions& options) {
+  ModelBundle b = load_folder(dir, options);
+  b.model->set_matmul_precision(options.matmul);  // after the adapter, whose saved matrices count too
+  return b;
+}
+
+ModelBundle ModelBundle::load_folder(const fs::path& dir, const ModelLoadOptions& options) {
   if (!fs::is_directory(dir)) throw Error(dir.string() + ": no such model folder");
   if (worldmodel::is_chameleon_folder(dir)) return load_anole(dir, options);
   for (const char* f : {"config.json", "uniwm_vocabulary.json", "tokenizer.json", "image_tokenizer.safetensors", "uniwm.json"})

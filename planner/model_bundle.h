@@ -27,6 +27,9 @@ struct ModelLoadOptions {
   // lm_head to the tokenizer (new rows seeded, see grow_vocabulary in model_bundle.cpp).
   bool grow_vocabulary = false;
   std::uint64_t seed = 0;
+  // What the mapped BF16 matrices compute in (prefill and training's forward): F32, the
+  // reference, or oneDNN's BF16 matmul.
+  worldmodel::MatmulPrecision matmul = worldmodel::MatmulPrecision::F32;
 };
 
 // A Hugging Face Chameleon/Anole folder (config.json with vocabulary_map, tokenizer.json,
@@ -55,6 +58,9 @@ struct ModelBundle {
 
   static ModelBundle load(const std::filesystem::path& dir, const ModelLoadOptions& options = {});
   void save(const std::filesystem::path& dir) const;
+
+ private:
+  static ModelBundle load_folder(const std::filesystem::path& dir, const ModelLoadOptions& options);
 };
 
 }  // namespace uniwm::planner

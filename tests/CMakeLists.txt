@@ -58,6 +58,7 @@ uniwm_test(worldmodel_tests
     worldmodel/generation_test.cpp
     worldmodel/backprop_test.cpp
     worldmodel/optimizer_test.cpp
+    worldmodel/quantize_test.cpp
   LIBS uniwm_worldmodel)
 
 uniwm_test(idl_tests SOURCES idl/idl_test.cpp LIBS uniwm_idl)

@@ -3,6 +3,7 @@ add_library(uniwm_worldmodel STATIC
   anole_layout.cpp
   atomic_write.cpp
   backprop.cpp block.cpp
+  bf16_matmul.cpp
   buffer_pool.cpp
   bpe_tokenizer.cpp
   chameleon_image_processor.cpp
@@ -14,6 +15,7 @@ add_library(uniwm_worldmodel STATIC
   generation.cpp
   image_io.cpp
   image_tokenizer.cpp
+  int8_quantization.cpp
   json_file.cpp
   kv_cache.cpp
   layers.cpp
@@ -24,12 +26,14 @@ add_library(uniwm_worldmodel STATIC
   model_config.cpp
   official_prompt.cpp
   official_frames.cpp
+  onednn_engine.cpp
   optimizer.cpp
   parameters.cpp
   peft_adapter.cpp
   patch_vq_tokenizer.cpp
   pillow_resample.cpp
   prompt.cpp
+  quantize_folder.cpp
   safetensors.cpp
   tensor_source.cpp
   transformer.cpp

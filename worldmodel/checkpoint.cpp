@@ -4,6 +4,7 @@
 #include <nlohmann/json.hpp>
 
 #include "worldmodel/error.h"
+#include "worldmodel/int8_quantization.h"
 #include "worldmodel/json_file.h"
 
 namespace uniwm::worldmodel {
@@ -39,7 +40,7 @@ void write_checkpoint(const fs::path& dir, const std::vector<TensorToWrite>& ten
   std::vector<std::vector<const TensorToWrite*>> shards(1);
   std::size_t bytes = 0;
   for (const auto& t : tensors) {
-    std::size_t size = dtype_size(dtype);
+    std::size_t size = dtype_size(t.dtype.value_or(dtype));
     for (auto d : t.shape) size *= static_cast<std::size_t>(d);
     if (shard_bytes > 0 && bytes > 0 && bytes + size > shard_bytes) {
       shards.emplace_back();
@@ -55,9 +56,10 @@ void write_checkpoint(const fs::path& dir, const std::vector<TensorToWrite>& ten
     w.set_metadata("format", "pt");
     for (const auto* t : part) {
       const auto v = values.read_f32(t->name, t->shape);
-      w.add_f32(t->name, t->shape, v, dtype);
+      const DType stored = t->dtype.value_or(dtype);
+      w.add_f32(t->name, t->shape, v, stored);
       weight_map[t->name] = file;
-      total += v.size() * dtype_size(dtype);
+      total += v.size() * dtype_size(stored);
     }
     w.write(dir / file);
   };
@@ -116,9 +118,35 @@ void Checkpoint::expect_shape(const std::string& name, const std::vector<std::in
   file_of(name).expect_shape(name, shape);
 }
 
+std::vector<float> Checkpoint::int8_row_scales(const std::string& weight_name, std::int64_t rows) const {
+  const std::string name = int8_scale_name(weight_name);
+  const SafetensorsFile& weights = file_of(weight_name);
+  if (!contains(name))
+    throw Error(weights.path().string() + ": int8 tensor '" + weight_name + "' has no scales '" + name + "' (uniwm model quantize writes both)");
+  const SafetensorsFile& file = file_of(name);
+  const TensorInfo& t = file.tensor(name);
+  if (t.shape != std::vector<std::int64_t>{rows})
+    throw Error(file.path().string() + ": scales '" + name + "' do not match the " + std::to_string(rows) + " rows of '" + weight_name + "'");
+  if (!is_floating(t.dtype)) throw Error(file.path().string() + ": scales '" + name + "' have dtype " + std::string(dtype_name(t.dtype)));
+  std::vector<float> scales = file.read_f32(name);
+  for (std::size_t r = 0; r < scales.size(); ++r)
+    if (!(std::isfinite(scales[r]) && scales[r] > 0.0f))
+      throw Error(file.path().string() + ": scales '" + name + "' hold " + std::to_string(scales[r]) + " at row " + std::to_string(r) +
+                  ", not a positive finite scale");
+  return scales;
+}
+
 std::vector<float> Checkpoint::read_f32(const std::string& name, const std::vector<std::int64_t>& shape) const {
   const SafetensorsFile& file = file_of(name);
   file.expect_shape(name, shape);
+  if (file.tensor(name).dtype == DType::I8 && shape.size() == 2) {
+    const std::vector<float> scales = int8_row_scales(name, shape[0]);
+    const TensorInfo& t = file.tensor(name);
+    std::vector<float> values(t.data.size());
+    convert_to_f32(DType::I8, t.data, values);
+    for (std::size_t i = 0; i < values.size(); ++i) values[i] *= scales[i / static_cast<std::size_t>(shape[1])];
+    return values;
+  }
   if (!is_floating(file.tensor(name).dtype))
     throw Error(file.path().string() + ": tensor '" + name + "' has dtype " +
                 std::string(dtype_name(file.tensor(name).dtype)) + ", a floating type is needed");

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -18,6 +19,7 @@ namespace uniwm::worldmodel {
 struct TensorToWrite {
   std::string name;
   std::vector<std::int64_t> shape;
+  std::optional<DType> dtype;  // stored as this instead of the checkpoint's dtype (a quantised matrix, its scales)
 };
 
 // Writes tensors as Hugging Face does: one model.safetensors, or (when they exceed
@@ -39,9 +41,12 @@ class Checkpoint final : public TensorSource {
   // The file that holds a tensor; throws naming the folder and the tensor when it is absent.
   const SafetensorsFile& file_of(const std::string& name) const;
   const TensorInfo& tensor(const std::string& name) const { return file_of(name).tensor(name); }
-  // A tensor of the given shape as F32 (BF16/F16 widened), checked finite; errors name the
-  // file and the tensor.
+  // A tensor of the given shape as F32 (BF16/F16 widened, an int8 matrix times its row scales),
+  // checked finite; errors name the file and the tensor.
   std::vector<float> read_f32(const std::string& name, const std::vector<std::int64_t>& shape) const override;
+  // The row scales of an int8 matrix of `rows` rows (int8_quantization.h), checked: present,
+  // [rows], floating, finite and positive; errors name the file and both tensors.
+  std::vector<float> int8_row_scales(const std::string& weight_name, std::int64_t rows) const;
   // Throws naming the file and tensor unless the tensor has this shape.
   void expect_shape(const std::string& name, const std::vector<std::int64_t>& shape) const;
 

@@ -5,6 +5,7 @@
 #include <omp.h>
 
 #include "worldmodel/error.h"
+#include "worldmodel/onednn_engine.h"
 
 namespace uniwm::worldmodel {
 
@@ -14,11 +15,6 @@ using tag = dnnl::memory::format_tag;
 using dt = dnnl::memory::data_type;
 
 std::atomic<std::uint64_t> g_flops{0};
-
-const dnnl::engine& cpu_engine() {
-  static const dnnl::engine engine(dnnl::engine::kind::cpu, 0);
-  return engine;
-}
 
 }  // namespace
 
@@ -90,15 +86,15 @@ std::unique_ptr<Conv2d::Plan> Conv2d::make_plan(int height, int width, bool accu
     ops.append_sum(1.0f);
     attr.set_post_ops(ops);
   }
-  const dnnl::convolution_forward::primitive_desc pd(desc, attr, cpu_engine());
+  const dnnl::convolution_forward::primitive_desc pd(desc, attr, onednn_engine());
   plan->primitive = dnnl::convolution_forward(pd);
-  const dnnl::memory plain({{g.out_channels, g.in_channels, g.kernel, g.kernel}, dt::f32, tag::oihw}, cpu_engine(),
+  const dnnl::memory plain({{g.out_channels, g.in_channels, g.kernel, g.kernel}, dt::f32, tag::oihw}, onednn_engine(),
                            const_cast<float*>(weight_.data()));
-  plan->weights = dnnl::memory(pd.weights_desc(), cpu_engine());
-  dnnl::stream stream(cpu_engine());
+  plan->weights = dnnl::memory(pd.weights_desc(), onednn_engine());
+  dnnl::stream stream(onednn_engine());
   dnnl::reorder(plain, plan->weights).execute(stream, const_cast<dnnl::memory&>(plain), plan->weights);
   stream.wait();
-  plan->bias = dnnl::memory(bias_md, cpu_engine(), const_cast<float*>(bias_.data()));
+  plan->bias = dnnl::memory(bias_md, onednn_engine(), const_cast<float*>(bias_.data()));
   return plan;
 }
 
@@ -110,9 +106,9 @@ void Conv2d::run(const FeatureMap& in, FeatureMap& out, bool accumulate) const {
   if (accumulate && (out.height != plan.out_height || out.width != plan.out_width || out.channels != geometry_.out_channels))
     throw Error(name_ + ": the residual's shape differs from the convolution's output");
   if (!accumulate) out = FeatureMap(plan.out_height, plan.out_width, geometry_.out_channels);
-  dnnl::memory src(plan.src, cpu_engine(), const_cast<float*>(in.data.data()));
-  dnnl::memory dst(plan.dst, cpu_engine(), out.data.data());
-  dnnl::stream stream(cpu_engine());
+  dnnl::memory src(plan.src, onednn_engine(), const_cast<float*>(in.data.data()));
+  dnnl::memory dst(plan.dst, onednn_engine(), out.data.data());
+  dnnl::stream stream(onednn_engine());
   plan.primitive.execute(stream, {{DNNL_ARG_SRC, src},
                                   {DNNL_ARG_WEIGHTS, plan.weights},
                                   {DNNL_ARG_BIAS, plan.bias},

@@ -1,6 +1,8 @@
 #include "worldmodel/dtype.h"
 
 #include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
 #include <cstring>
 
 #include "worldmodel/error.h"
@@ -15,6 +17,7 @@ std::size_t dtype_size(DType dtype) {
     case DType::I32: return 4;
     case DType::I64: return 8;
     case DType::U8: return 1;
+    case DType::I8: return 1;
   }
   return 0;
 }
@@ -27,12 +30,13 @@ std::string_view dtype_name(DType dtype) {
     case DType::I32: return "I32";
     case DType::I64: return "I64";
     case DType::U8: return "U8";
+    case DType::I8: return "I8";
   }
   return "?";
 }
 
 std::optional<DType> parse_dtype(std::string_view name) {
-  for (DType d : {DType::F32, DType::F16, DType::BF16, DType::I32, DType::I64, DType::U8}) {
+  for (DType d : {DType::F32, DType::F16, DType::BF16, DType::I32, DType::I64, DType::U8, DType::I8}) {
     if (dtype_name(d) == name) return d;
   }
   return std::nullopt;
@@ -66,6 +70,9 @@ void convert_to_f32(DType dtype, std::span<const std::byte> raw, std::span<float
         std::memcpy(&out[i], &wide, 4);
       }
       return;
+    case DType::I8:
+      for (std::size_t i = 0; i < n; ++i) out[i] = static_cast<float>(static_cast<std::int8_t>(raw[i]));
+      return;
     default:
       throw Error("convert_to_f32: dtype " + std::string(dtype_name(dtype)) + " is not floating point");
   }
@@ -88,6 +95,10 @@ std::vector<std::byte> convert_from_f32(DType dtype, std::span<const float> valu
         const auto bits = Eigen::numext::bit_cast<std::uint16_t>(Eigen::bfloat16(values[i]));
         std::memcpy(raw.data() + 2 * i, &bits, 2);
       }
+      break;
+    case DType::I8:
+      for (std::size_t i = 0; i < values.size(); ++i)
+        raw[i] = static_cast<std::byte>(static_cast<std::int8_t>(std::clamp(std::nearbyint(values[i]), -128.0f, 127.0f)));
       break;
     default:
       throw Error("convert_from_f32: dtype " + std::string(dtype_name(dtype)) + " is not floating point");

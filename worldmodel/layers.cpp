@@ -6,6 +6,11 @@
 
 namespace uniwm::worldmodel {
 
+namespace {
+// Fewer rows (a decoded token) stay on one thread: a parallel region would cost more than it saves.
+constexpr Eigen::Index kParallelRows = 8;
+}  // namespace
+
 void linear_forward(const RowMatrix& x, const WeightMatrix& w, RowMatrix& y) { w.multiply_transposed(x, y); }
 
 void linear_backward(const RowMatrix& dy, const RowMatrix& x, const WeightMatrix& w, RowMatrix* dx, MatrixMap* dw) {
@@ -18,6 +23,8 @@ void rmsnorm_forward(const RowMatrix& x, std::span<const float> w, float eps, Ro
   y.resize(T, H);
   rstd.resize(T);
   Eigen::Map<const Eigen::RowVectorXf> wv(w.data(), H);
+  // The row-wise parts run a row per thread: the same arithmetic per row for any thread count.
+#pragma omp parallel for schedule(static) if (T >= kParallelRows)
   for (Eigen::Index t = 0; t < T; ++t) {
     const double ms = x.row(t).cast<double>().squaredNorm() / static_cast<double>(H);
     rstd[t] = static_cast<float>(1.0 / std::sqrt(ms + eps));
@@ -46,6 +53,7 @@ void headnorm_forward(const RowMatrix& x, int heads, std::span<const float> w, s
   y.resize(T, x.cols());
   n.resize(T, x.cols());
   rstd.resize(T, heads);
+#pragma omp parallel for schedule(static) if (T >= kParallelRows)
   for (Eigen::Index t = 0; t < T; ++t) {
     for (int h = 0; h < heads; ++h) {
       const auto xs = x.row(t).segment(h * d, d);
@@ -89,11 +97,13 @@ void headnorm_backward(const RowMatrix& dy, const RowMatrix& n, const RowMatrix&
 void rope_apply(RowMatrix& x, int heads, std::span<const int> positions, double theta, bool inverse) {
   const int d = static_cast<int>(x.cols()) / heads;
   const int half = d / 2;
-  std::vector<float> cosv(half), sinv(half);
+  std::vector<double> inv_freq(half);
+  for (int i = 0; i < half; ++i) inv_freq[i] = 1.0 / std::pow(theta, (2.0 * i) / d);
+#pragma omp parallel for schedule(static) if (x.rows() >= kParallelRows)
   for (Eigen::Index t = 0; t < x.rows(); ++t) {
+    std::vector<float> cosv(half), sinv(half);
     for (int i = 0; i < half; ++i) {
-      const double inv_freq = 1.0 / std::pow(theta, (2.0 * i) / d);
-      const double angle = positions[t] * inv_freq;
+      const double angle = positions[t] * inv_freq[i];
       cosv[i] = static_cast<float>(std::cos(angle));
       sinv[i] = static_cast<float>(inverse ? -std::sin(angle) : std::sin(angle));
     }
@@ -118,7 +128,9 @@ void swiglu_forward(const RowMatrix& g, const RowMatrix& u, RowMatrix& a) {
   const float* gp = g.data();
   const float* up = u.data();
   float* ap = a.data();
-  for (Eigen::Index i = 0; i < g.size(); ++i) ap[i] = gp[i] * sigmoid(gp[i]) * up[i];
+  const Eigen::Index n = g.size();
+#pragma omp parallel for schedule(static) if (g.rows() >= kParallelRows)
+  for (Eigen::Index i = 0; i < n; ++i) ap[i] = gp[i] * sigmoid(gp[i]) * up[i];
 }
 
 void swiglu_backward(const RowMatrix& da, const RowMatrix& g, const RowMatrix& u, RowMatrix& dg, RowMatrix& du) {

@@ -126,6 +126,12 @@ Model Model::load(const fs::path& dir, WeightStorage storage) {
     }
     checkpoint->expect_shape(t.name, t.shape);
     const TensorInfo& info = checkpoint->tensor(t.name);
+    if (info.dtype == DType::I8) {  // weight-only int8: the scales are small, so they are copied (aligned)
+      auto scales = std::make_shared<const std::vector<float>>(checkpoint->int8_row_scales(t.name, t.shape[0]));
+      m.mapped_.emplace(t.name, WeightMatrix(DType::I8, info.data.data(), t.shape[0], t.shape[1], scales->data()));
+      m.owners_.push_back(std::move(scales));
+      continue;
+    }
     if (!is_floating(info.dtype))
       throw Error(checkpoint->file_of(t.name).path().string() + ": tensor '" + t.name + "' has dtype " +
                   std::string(dtype_name(info.dtype)) + ", a floating type is needed");
@@ -134,6 +140,10 @@ Model Model::load(const fs::path& dir, WeightStorage storage) {
   }
   m.checkpoint_ = std::move(checkpoint);
   return m;
+}
+
+void Model::set_matmul_precision(MatmulPrecision precision) {
+  for (auto& [name, m] : mapped_) m.set_precision(precision);
 }
 
 ParameterSet& Model::weights() {

@@ -51,6 +51,9 @@ class Model {
   // with the new vocabulary size); a mapped one reads the views where they lie.
   void replace_matrices(const std::map<std::string, WeightMatrix>& views, std::shared_ptr<const void> owner,
                         const std::string& where);
+  // The precision of every mapped matrix's products from now on (see MatmulPrecision); owned
+  // weights are F32 and stay so.
+  void set_matmul_precision(MatmulPrecision precision);
   // What the forward reads: a matrix in its stored dtype, a vector as F32.
   WeightMatrix matrix(const std::string& name) const;
   std::span<const float> tensor(const std::string& name) const;

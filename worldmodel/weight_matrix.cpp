@@ -2,18 +2,28 @@
 
 #include <cstring>
 
+#include "worldmodel/bf16_matmul.h"
 #include "worldmodel/error.h"
 #include "worldmodel/widening_gemv.h"
 
 namespace uniwm::worldmodel {
 
+MatmulPrecision parse_matmul_precision(const std::string& name, const std::string& where) {
+  if (name == "f32") return MatmulPrecision::F32;
+  if (name == "bf16") return MatmulPrecision::BF16;
+  throw Error(where + ": matmul precision '" + name + "' is neither 'f32' nor 'bf16'");
+}
+
+std::string to_string(MatmulPrecision precision) { return precision == MatmulPrecision::BF16 ? "bf16" : "f32"; }
+
 WeightMatrix::WeightMatrix(ConstMatrixMap f32)
     : dtype_(DType::F32), data_(reinterpret_cast<const std::byte*>(f32.data())), rows_(f32.rows()), cols_(f32.cols()) {}
 
-WeightMatrix::WeightMatrix(DType dtype, const std::byte* data, Eigen::Index rows, Eigen::Index cols)
-    : dtype_(dtype), data_(data), rows_(rows), cols_(cols) {
-  if (dtype != DType::F32 && dtype != DType::BF16 && dtype != DType::F16)
-    throw Error("weight matrix: dtype " + std::string(dtype_name(dtype)) + " is not F32, BF16 or F16");
+WeightMatrix::WeightMatrix(DType dtype, const std::byte* data, Eigen::Index rows, Eigen::Index cols, const float* row_scales)
+    : dtype_(dtype), data_(data), scales_(row_scales), rows_(rows), cols_(cols) {
+  if (dtype != DType::F32 && dtype != DType::BF16 && dtype != DType::F16 && dtype != DType::I8)
+    throw Error("weight matrix: dtype " + std::string(dtype_name(dtype)) + " is not F32, BF16, F16 or I8");
+  if ((dtype == DType::I8) != (row_scales != nullptr)) throw Error("weight matrix: int8 elements need row scales, and only they");
 }
 
 ConstMatrixMap WeightMatrix::f32() const {
@@ -29,6 +39,24 @@ void WeightMatrix::row_to(Eigen::Index row, float* out) const {
     return;
   }
   convert_to_f32(dtype_, {src, bytes}, {out, static_cast<std::size_t>(cols_)});
+  if (scales_) {
+    const float s = scales_[row];
+    for (Eigen::Index k = 0; k < cols_; ++k) out[k] *= s;
+  }
+}
+
+void WeightMatrix::rows_as_bf16(Eigen::Index begin, Eigen::Index count, std::vector<std::byte>& block) const {
+  block.resize(static_cast<std::size_t>(count * cols_) * 2);
+#pragma omp parallel
+  {
+    std::vector<float> row(static_cast<std::size_t>(cols_));
+#pragma omp for schedule(static)
+    for (Eigen::Index r = 0; r < count; ++r) {
+      row_to(begin + r, row.data());
+      const auto bf16 = convert_from_f32(DType::BF16, row);
+      std::memcpy(block.data() + static_cast<std::size_t>(r * cols_) * 2, bf16.data(), bf16.size());
+    }
+  }
 }
 
 void WeightMatrix::widen_rows(Eigen::Index begin, Eigen::Index count, RowMatrix& block) const {
@@ -42,8 +70,20 @@ void WeightMatrix::multiply_transposed(const RowMatrix& x, RowMatrix& y) const {
     y.noalias() = x * f32().transpose();
     return;
   }
-  if (x.rows() <= kWideningGemvMaxRows && x.rows() > 0) return widening_gemv(dtype_, data_, rows_, cols_, x, y);
+  if (x.rows() <= kWideningGemvMaxRows && x.rows() > 0) return widening_gemv(dtype_, data_, scales_, rows_, cols_, x, y);
+  if (precision_ == MatmulPrecision::BF16 && dtype_ == DType::BF16) return bf16_matmul(data_, rows_, cols_, x, y);
   y.resize(x.rows(), rows_);
+  if (precision_ == MatmulPrecision::BF16 && dtype_ == DType::I8) {
+    std::vector<std::byte> block;
+    RowMatrix part;
+    for (Eigen::Index r = 0; r < rows_; r += kBlockRows) {
+      const Eigen::Index n = std::min(kBlockRows, rows_ - r);
+      rows_as_bf16(r, n, block);
+      bf16_matmul(block.data(), n, cols_, x, part);
+      y.middleCols(r, n) = part;
+    }
+    return;
+  }
   RowMatrix block;
   for (Eigen::Index r = 0; r < rows_; r += kBlockRows) {
     const Eigen::Index n = std::min(kBlockRows, rows_ - r);

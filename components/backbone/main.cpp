@@ -18,6 +18,9 @@ int main(int argc, char** argv) {
   app.add_option("--model", model, "model folder: this project's, or a Hugging Face Anole folder")->check(CLI::ExistingDirectory);
   app.add_option("--adapter", adapter, "PEFT LoRA adapter folder for --model, run unmerged")->check(CLI::ExistingDirectory);
   app.add_flag("--merge", load.merge, "merge --adapter into the weights");
+  app.add_option("--matmul", load.matmul, "what mapped BF16 matrices compute prompts in: f32 (the reference) or bf16 (oneDNN)")
+      ->transform(CLI::CheckedTransformer(std::map<std::string, worldmodel::MatmulPrecision>{
+                     {"f32", worldmodel::MatmulPrecision::F32}, {"bf16", worldmodel::MatmulPrecision::BF16}}));
   app.add_option("--kv-cache-mb", cache_mb, "MiB of extracted K/V kept so that requests can refer to it")->capture_default_str();
   app.add_option("--threads", threads, "compute threads")->check(CLI::Range(1, 256));
   add_participant_options(app, po);

@@ -318,6 +318,38 @@ TEST(Transformer, PositionsPastTheMaximumAreRefusedUnlessTheConfigIsAChameleonFo
   EXPECT_TRUE(inferred.topRows(64).cwiseEqual(within).all());
 }
 
+// A BF16 folder computing its prompts in BF16 (oneDNN) stays near the F32 reference path over
+// the same mapped weights: small logit differences, the same top token almost everywhere.
+TEST(Transformer, Bf16MatmulsStayNearTheF32ReferenceOverTheSameWeights) {
+  test::TempDir dir;
+  ModelConfig c = tiny();
+  c.hidden_size = 64;
+  c.intermediate_size = 160;
+  Model::random(c, 8, 0.3f, 0.2f).save(dir / "m", DType::BF16);
+  Model m = Model::load(dir / "m", WeightStorage::Mapped);
+  std::vector<int> tokens(60);
+  for (std::size_t i = 0; i < tokens.size(); ++i) tokens[i] = static_cast<int>((i * 29 + 3) % 97);
+  auto logits = [&](MatmulPrecision p) {
+    m.set_matmul_precision(p);
+    KvCache cache(m.config(), 64);
+    return Transformer(m).forward(tokens, cache);
+  };
+  const RowMatrix f32 = logits(MatmulPrecision::F32), bf16 = logits(MatmulPrecision::BF16);
+  ASSERT_EQ(f32.rows(), 60);
+  const double spread = std::sqrt((f32.array() - f32.mean()).square().mean());
+  const double worst = (f32 - bf16).cwiseAbs().maxCoeff();
+  EXPECT_GT(worst, 0.0) << "the BF16 path was not taken";
+  EXPECT_LT(worst, 0.05 * spread) << "max |logit difference| " << worst << " against a spread of " << spread;
+  int agree = 0;
+  for (Eigen::Index t = 0; t < f32.rows(); ++t) {
+    Eigen::Index a, b;
+    f32.row(t).maxCoeff(&a);
+    bf16.row(t).maxCoeff(&b);
+    agree += a == b;
+  }
+  EXPECT_GE(agree, 57) << "top-1 agreement " << agree << " of 60";
+}
+
 TEST(Transformer, BadInputNamesTheTensorOrPosition) {
   test::TempDir dir;
   const Model m = Model::random(tiny(), 11);

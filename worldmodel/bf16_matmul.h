@@ -1,0 +1,19 @@
+#pragma once
+// y = x W^T with W stored as BF16 [rows, cols], row-major (as mapped from a checkpoint), through
+// oneDNN's BF16 matmul: x rounded to BF16 (to nearest even), products accumulated and written in
+// F32. On a CPU with AVX-512 BF16 it runs about three times Eigen's F32 GEMM on the same threads
+// (docs/PERFORMANCE.md); elsewhere oneDNN falls back to a slower implementation, never a wrong one.
+#include <cstddef>
+#include <string>
+
+#include "worldmodel/parameters.h"
+
+namespace uniwm::worldmodel {
+
+// y [T, rows] = bf16(x [T, cols]) W^T.
+void bf16_matmul(const std::byte* w, Eigen::Index rows, Eigen::Index cols, const RowMatrix& x, RowMatrix& y);
+
+// The oneDNN implementation that bf16_matmul runs for this shape ("brg:avx512_core_bf16", ...).
+std::string bf16_matmul_implementation(Eigen::Index t, Eigen::Index rows, Eigen::Index cols);
+
+}  // namespace uniwm::worldmodel
