@@ -174,7 +174,12 @@ void causal_attention(const RowMatrix& q, const RowMatrix& k, const RowMatrix& v
 #pragma omp parallel for schedule(static)
   for (int h = 0; h < heads; ++h) {
     const int g = h / group;
-    RowMatrix s = (q.middleCols(h * d, d) * k.block(0, g * d, n, d).transpose()) * scale;
+    // Each thread keeps its score matrix between heads and calls (a long prompt's are tens of
+    // MB); training keeps every head's, so it gets its own.
+    thread_local RowMatrix reused;
+    RowMatrix owned;
+    RowMatrix& s = probs ? owned : reused;
+    s.noalias() = (q.middleCols(h * d, d) * k.block(0, g * d, n, d).transpose()) * scale;
     RowMatrix sm;
     if (mk) sm = (q.middleCols(h * d, d) * mk->middleCols(g * d, d).transpose()) * scale;
     for (int i = 0; i < T; ++i) {

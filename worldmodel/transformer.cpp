@@ -1,12 +1,23 @@
 #include "worldmodel/transformer.h"
 
+#include <malloc.h>
 #include <omp.h>
-
 
 #include "worldmodel/error.h"
 #include "worldmodel/layers.h"
 
 namespace uniwm::worldmodel {
+
+namespace {
+// A forward allocates activations of megabytes per layer; glibc would map and unmap each one
+// (and fault its pages in again), which cost a 784-token 7B-layer prefill a third of its time.
+// Buffers up to glibc's largest threshold (32 MiB) are kept on the heap and reused instead.
+const bool g_allocator_tuned = [] {
+  mallopt(M_MMAP_THRESHOLD, 32 << 20);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
+  return true;
+}();
+}  // namespace
 
 void set_num_threads(int threads) {
   if (threads < 1) throw Error("thread count must be at least 1");
