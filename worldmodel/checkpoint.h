@@ -19,7 +19,7 @@ namespace uniwm::worldmodel {
 struct TensorToWrite {
   std::string name;
   std::vector<std::int64_t> shape;
-  std::optional<DType> dtype;  // stored as this instead of the checkpoint's dtype (a quantised matrix, its scales)
+  std::optional<DType> dtype = std::nullopt;  // stored as this instead of the checkpoint's dtype (a quantised matrix, its scales)
 };
 
 // Writes tensors as Hugging Face does: one model.safetensors, or (when they exceed

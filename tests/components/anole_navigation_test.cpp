@@ -107,7 +107,9 @@ TEST_F(AnoleNavigation, FollowsTheOfficialConventionsAndMergedEqualsUnmerged) {
   ASSERT_EQ(imagined.size(), eps[0]["actions"].size());
   ASSERT_GE(imagined.size(), 1u);
   for (std::size_t i = 0; i + 1 < imagined.size(); ++i) EXPECT_EQ(imagined[i].size(), 784u) << i;
-  if (eps[0]["stopped"] == false) EXPECT_TRUE(imagined.back().empty());
+  if (eps[0]["stopped"] == false) {
+    EXPECT_TRUE(imagined.back().empty());
+  }
   EXPECT_FALSE(eps[0].contains("view_failed"));
   for (const auto& a : eps[0]["actions"]) EXPECT_EQ(a.size(), 3u);
   TempDir work;

@@ -89,7 +89,9 @@ TEST(WeightMatrix, Bf16PrecisionMatchesTheProductOfTheRoundedInputs) {
           ASSERT_NEAR(y(t, r), want, 1e-6 * scale + 1e-6) << rows << "x" << cols << " T " << T << " at (" << t << ", " << r << ")";
           worst_rounding_effect = std::max(worst_rounding_effect, std::abs(double(y(t, r)) - reference(t, r)));
         }
-      if (T > 4) EXPECT_GT(worst_rounding_effect, 0.0) << "the BF16 path was not taken";
+      if (T > 4) {
+        EXPECT_GT(worst_rounding_effect, 0.0) << "the BF16 path was not taken";
+      }
     }
   }
   const Stored h(DType::F16, 40, 30, 3);
