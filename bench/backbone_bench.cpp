@@ -157,21 +157,27 @@ void BM_GemmPeak(benchmark::State& state) {
   report(state, 0, 2.0 * n * n * n, threads);
 }
 
-void BM_Prefill(benchmark::State& state, uw::ModelConfig config, int tokens) {
-  const int threads = static_cast<int>(state.range(0));
-  uw::set_num_threads(threads);
-  const uw::Model model = uw::Model::random(config, 1);
+// The timed loop of a prefill benchmark: `tokens` from an empty cache, again and again; reports
+// the rates and the fraction of the F32 peak, and returns the FLOPs of one prefill.
+double prefill_loop(benchmark::State& state, const uw::Model& model, int tokens, int threads) {
   const uw::Transformer tf(model);
-  uw::KvCache cache(config, tokens + 1);
-  const auto p = prompt(tokens, config.vocab_size);
+  uw::KvCache cache(model.config(), tokens + 1);
+  const auto p = prompt(tokens, model.config().vocab_size);
   for (auto _ : state) {
     cache.clear();
     auto logits = tf.forward(p, cache, nullptr, true);
     benchmark::DoNotOptimize(logits.data());
   }
-  const double flops = forward_flops(config, tokens, 0);
+  const double flops = forward_flops(model.config(), tokens, 0);
   report(state, tokens, flops, threads);
   state.counters["of_peak"] = benchmark::Counter(flops / 1e9 / g_peak_gflops[threads], benchmark::Counter::kIsIterationInvariantRate);
+  return flops;
+}
+
+void BM_Prefill(benchmark::State& state, uw::ModelConfig config, int tokens) {
+  const int threads = static_cast<int>(state.range(0));
+  uw::set_num_threads(threads);
+  prefill_loop(state, uw::Model::random(config, 1), tokens, threads);
 }
 
 // The timed loop of a decode benchmark: one token after `context` cached, again and again.
@@ -233,17 +239,7 @@ void BM_PrefillStored(benchmark::State& state, uw::ModelConfig config, int token
   {
     uw::Model model = uw::Model::load(dir, uw::WeightStorage::Mapped);
     model.set_matmul_precision(precision);
-    const uw::Transformer tf(model);
-    uw::KvCache cache(config, tokens + 1);
-    const auto p = prompt(tokens, config.vocab_size);
-    for (auto _ : state) {
-      cache.clear();
-      auto logits = tf.forward(p, cache, nullptr, true);
-      benchmark::DoNotOptimize(logits.data());
-    }
-    const double flops = forward_flops(config, tokens, 0);
-    report(state, tokens, flops, threads);
-    state.counters["of_peak"] = benchmark::Counter(flops / 1e9 / g_peak_gflops[threads], benchmark::Counter::kIsIterationInvariantRate);
+    const double flops = prefill_loop(state, model, tokens, threads);
     state.counters["bf16_peak_GFLOP/s"] = g_bf16_peak_gflops[threads];
     state.counters["of_bf16_peak"] =
         benchmark::Counter(flops / 1e9 / g_bf16_peak_gflops[threads], benchmark::Counter::kIsIterationInvariantRate);
