@@ -61,6 +61,12 @@ uniwm_test(worldmodel_tests
     worldmodel/quantize_test.cpp
   LIBS uniwm_worldmodel)
 
+# The BF16 fallback, on a CPU capped below AVX-512 BF16 by oneDNN's own switch.
+add_test(NAME WeightMatrix.Bf16FallbackOnACpuCappedBelowAvx512Bf16
+         COMMAND worldmodel_tests --gtest_filter=WeightMatrix.WithoutBf16InstructionsBf16PrecisionFallsBackToF32)
+set_tests_properties(WeightMatrix.Bf16FallbackOnACpuCappedBelowAvx512Bf16 PROPERTIES ENVIRONMENT "ONEDNN_MAX_CPU_ISA=AVX512_CORE" TIMEOUT 60
+                     FAIL_REGULAR_EXPRESSION "SKIPPED|No tests ran")
+
 uniwm_test(idl_tests SOURCES idl/idl_test.cpp LIBS uniwm_idl)
 uniwm_test(cli_tests SOURCES cli/cli_test.cpp LIBS uniwm_worldmodel)
 add_dependencies(cli_tests uniwm)

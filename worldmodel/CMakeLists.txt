@@ -11,6 +11,7 @@ add_library(uniwm_worldmodel STATIC
   chameleon_vqgan.cpp
   checkpoint.cpp
   conv2d.cpp
+  cpu_features.cpp
   dtype.cpp
   generation.cpp
   image_io.cpp

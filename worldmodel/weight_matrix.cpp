@@ -1,8 +1,11 @@
 #include "worldmodel/weight_matrix.h"
 
+#include <atomic>
 #include <cstring>
+#include <iostream>
 
 #include "worldmodel/bf16_matmul.h"
+#include "worldmodel/cpu_features.h"
 #include "worldmodel/error.h"
 #include "worldmodel/widening_gemv.h"
 
@@ -15,6 +18,14 @@ MatmulPrecision parse_matmul_precision(const std::string& name, const std::strin
 }
 
 std::string to_string(MatmulPrecision precision) { return precision == MatmulPrecision::BF16 ? "bf16" : "f32"; }
+
+MatmulPrecision runnable_precision(MatmulPrecision requested) {
+  if (requested != MatmulPrecision::BF16 || cpu_runs_bf16()) return requested;
+  static std::atomic<bool> warned{false};
+  if (!warned.exchange(true))
+    std::cerr << "warning: matmul precision bf16 asked for, but this CPU (or ONEDNN_MAX_CPU_ISA) has no AVX-512 BF16; computing in f32\n";
+  return MatmulPrecision::F32;
+}
 
 WeightMatrix::WeightMatrix(ConstMatrixMap f32)
     : dtype_(DType::F32), data_(reinterpret_cast<const std::byte*>(f32.data())), rows_(f32.rows()), cols_(f32.cols()) {}

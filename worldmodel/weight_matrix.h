@@ -17,11 +17,15 @@ namespace uniwm::worldmodel {
 // What a BF16-stored matrix computes in when many rows of x meet it (a prefill, training's
 // forward): F32 (widened weights and Eigen's GEMM, the reference) or BF16 (oneDNN's BF16
 // matmul, x rounded to BF16, F32 accumulation). Decoding streams the weights either way
-// (widening_gemv, F32 x). Int8 matrices give BF16 blocks of dequantised rows to that matmul; F32
-// and F16 matrices always compute in F32.
+// (widening_gemv, F32 x): it runs at the memory bandwidth, so BF16 or int8 dot products would
+// only lose accuracy (docs/PERFORMANCE.md). Int8 matrices give BF16 blocks of dequantised rows
+// to that matmul; F32 and F16 matrices always compute in F32.
 enum class MatmulPrecision { F32, BF16 };
 MatmulPrecision parse_matmul_precision(const std::string& name, const std::string& where);  // "f32" | "bf16"
 std::string to_string(MatmulPrecision precision);
+// The precision a request gets on this CPU: BF16 needs AVX-512 BF16 (cpu_runs_bf16); without it
+// the products stay F32, with one warning on stderr, rather than running oneDNN's slow emulation.
+MatmulPrecision runnable_precision(MatmulPrecision requested);
 
 class WeightMatrix {
  public:
@@ -34,7 +38,7 @@ class WeightMatrix {
   Eigen::Index cols() const { return cols_; }
   DType dtype() const { return dtype_; }
   MatmulPrecision precision() const { return precision_; }
-  void set_precision(MatmulPrecision precision) { precision_ = precision; }
+  void set_precision(MatmulPrecision precision) { precision_ = runnable_precision(precision); }
   bool is_f32() const { return dtype_ == DType::F32; }
   ConstMatrixMap f32() const;  // throws unless F32
 

@@ -51,6 +51,13 @@ void rows_times_x(const typename E::Element* w, const float* scales, Eigen::Inde
     __m512 acc0[T], acc1[T];
     for (int t = 0; t < T; ++t) acc0[t] = acc1[t] = _mm512_setzero_ps();
     for (Eigen::Index k = 0; k < full; k += 16) {
+      // The next pair's bytes, fetched ahead: a row is only a page or two, on which the
+      // hardware's prefetchers would restart (see low_precision_gemv.cpp).
+      if (k % (64 / sizeof(typename E::Element)) == 0) {
+        const char* next = reinterpret_cast<const char*>(row0 + 2 * cols) + 2 * k * sizeof(typename E::Element);
+        _mm_prefetch(next, _MM_HINT_T0);
+        _mm_prefetch(next + 64, _MM_HINT_T0);
+      }
       const __m512 w0 = E::load(row0 + k), w1 = E::load(row1 + k);
       for (int t = 0; t < T; ++t) {
         const __m512 xk = _mm512_loadu_ps(x + t * x_stride + k);

@@ -6,9 +6,11 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Core>
+#include <cstdlib>
 #include <random>
 
 #include "../test_util.h"
+#include "worldmodel/cpu_features.h"
 #include "worldmodel/error.h"
 #include "worldmodel/int8_quantization.h"
 
@@ -62,6 +64,7 @@ TEST(WeightMatrix, StoredBf16AndF16ProductsMatchADirectProductOnOddShapes) {
 // stored weights to F32 accuracy. A few rows still stream (the decode kernel, F32 x), and F16
 // storage ignores the setting.
 TEST(WeightMatrix, Bf16PrecisionMatchesTheProductOfTheRoundedInputs) {
+  if (!cpu_runs_bf16()) GTEST_SKIP() << "no AVX-512 BF16 here (or ONEDNN_MAX_CPU_ISA caps it): bf16 falls back to f32";
   std::mt19937 rng(9);
   std::normal_distribution<float> n(0.0f, 1.0f);
   for (auto [rows, cols] : {std::pair{37, 29}, std::pair{130, 16}, std::pair{65, 100}, std::pair{513, 67}}) {
@@ -156,6 +159,32 @@ TEST(WeightMatrix, AnXOfTheWrongWidthIsAnErrorNamingBothWidths) {
   const WeightMatrix w(DType::BF16, s.bytes.data(), 8, 20);
   RowMatrix x(1, 21), y;
   EXPECT_THROW_WITH(w.multiply_transposed(x, y), Error, "21 columns, the weights 20");
+}
+
+// ctest runs this case a second time with ONEDNN_MAX_CPU_ISA=AVX512_CORE (WeightMatrix.Bf16FallbackOnACpuCappedBelowAvx512Bf16):
+// BF16 is then unavailable, so asking for it warns once and computes exactly the F32 products.
+TEST(WeightMatrix, WithoutBf16InstructionsBf16PrecisionFallsBackToF32) {
+  const char* cap = std::getenv("ONEDNN_MAX_CPU_ISA");
+  if (!cap || std::string(cap) != "AVX512_CORE") GTEST_SKIP() << "runs under ONEDNN_MAX_CPU_ISA=AVX512_CORE (ctest's WeightMatrix.Bf16FallbackOnACpuCappedBelowAvx512Bf16)";
+  EXPECT_FALSE(cpu_runs_bf16());
+  testing::internal::CaptureStderr();
+  EXPECT_EQ(runnable_precision(MatmulPrecision::BF16), MatmulPrecision::F32);
+  EXPECT_EQ(runnable_precision(MatmulPrecision::F32), MatmulPrecision::F32);
+  const Stored s(DType::BF16, 40, 70, 3);
+  WeightMatrix asked(DType::BF16, s.bytes.data(), 40, 70);
+  asked.set_precision(MatmulPrecision::BF16);
+  const std::string err = testing::internal::GetCapturedStderr();
+  EXPECT_NE(err.find("no AVX-512 BF16; computing in f32"), std::string::npos) << err;
+  EXPECT_EQ(err.find("warning", err.find("warning") + 1), std::string::npos) << "warned twice: " << err;
+  EXPECT_EQ(asked.precision(), MatmulPrecision::F32);
+  const WeightMatrix plain(DType::BF16, s.bytes.data(), 40, 70);
+  for (int T : {1, 9}) {
+    const RowMatrix x = RowMatrix::Random(T, 70);
+    RowMatrix a, b;
+    asked.multiply_transposed(x, a);
+    plain.multiply_transposed(x, b);
+    EXPECT_TRUE(a.cwiseEqual(b).all()) << "T " << T;
+  }
 }
 
 }  // namespace
