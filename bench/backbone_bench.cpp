@@ -247,11 +247,14 @@ void BM_PrefillStored(benchmark::State& state, uw::ModelConfig config, int token
   std::filesystem::remove_all(dir);
 }
 
-void BM_TrainStep(benchmark::State& state) {
+// One full-training step (forward, backward, AdamW) of the small model over 300 tokens, its
+// products in `precision` (BF16: mixed precision, F32 master weights and optimizer state).
+void BM_TrainStep(benchmark::State& state, uw::MatmulPrecision precision) {
   const int threads = static_cast<int>(state.range(0));
   uw::set_num_threads(threads);
   const auto config = small_config();
   uw::Model model = uw::Model::random(config, 1);
+  model.set_matmul_precision(precision);
   const int T = 300;
   const auto seq = prompt(T, config.vocab_size);
   uw::LossSpec spec;
@@ -292,7 +295,8 @@ BENCHMARK_CAPTURE(BM_DecodeStored, anole_layer_ctx784_int8, anole_layer_config()
 BENCHMARK_CAPTURE(BM_PrefillStored, anole_layer_784_int8_weights_bf16_matmul, anole_layer_config(), 784, uw::DType::I8,
                   uw::MatmulPrecision::BF16)
     ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
-BENCHMARK(BM_TrainStep)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_TrainStep, f32, uw::MatmulPrecision::F32)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_TrainStep, bf16, uw::MatmulPrecision::BF16)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 int main(int argc, char** argv) {
   for (int t : {1, 2}) {

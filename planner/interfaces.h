@@ -26,6 +26,12 @@ class Backbone {
   // whole in every call: an implementation keeps no decoding settings of its own.
   virtual std::vector<int> generate(std::span<const int> prompt, Role role, const worldmodel::DecodingSettings& decoding,
                                     const worldmodel::AttentionMemory* memory) = 0;
+  // The calls that follow belong to `handle` (an episode; 0: none): a backbone may keep their
+  // prompts' K/V and run only what a later prompt adds to the prefix it shares with the last
+  // one, with the same outputs as running it whole (worldmodel::PrefixCache). One that does not
+  // know the handle (a restarted or replaced one) recomputes; release() says the episode ended.
+  virtual void use_prefix_handle(std::uint64_t handle) { (void)handle; }
+  virtual void release_prefix_handle(std::uint64_t handle) { (void)handle; }
 };
 
 class MemoryStore {

@@ -4,6 +4,7 @@
 
 #include "planner/interfaces.h"
 #include "planner/model_bundle.h"
+#include "worldmodel/prefix_cache.h"
 #include "worldmodel/prompt.h"
 #include "worldmodel/transformer.h"
 
@@ -28,14 +29,23 @@ class LocalBackbone final : public Backbone {
                                            bool published_quirks) override;
   std::vector<int> generate(std::span<const int> prompt, Role role, const worldmodel::DecodingSettings& decoding,
                             const worldmodel::AttentionMemory* memory) override;
+  void use_prefix_handle(std::uint64_t handle) override { handle_ = handle; }
+  void release_prefix_handle(std::uint64_t handle) override { prefixes_.release(handle); }
   // The most tokens a role's output may have.
   int max_new_tokens(Role role) const;
+  // Prompt positions the last call took from the prefix cache instead of computing them.
+  int last_reused_tokens() const { return prefixes_.last_reused(); }
 
  private:
   worldmodel::Transformer transformer_;
   const worldmodel::Vocabulary& vocab_;
   int image_tokens_;
   bool official_ = false;
+  // Runs what follows the reused prefix (already in `cache`) and decodes the role's output.
+  std::vector<int> generate_after(std::span<const int> rest, worldmodel::KvCache& cache, Role role, const worldmodel::DecodingSettings& decoding,
+                                  const worldmodel::AttentionMemory* memory, int max_new);
+  std::uint64_t handle_ = worldmodel::kNoPrefixHandle;
+  worldmodel::PrefixCache prefixes_;
 };
 
 // The separate planner + world-model pair behind one Backbone: actions from one model, imagined
@@ -48,6 +58,14 @@ class PairBackbone final : public Backbone {
                                            bool published_quirks) override;
   std::vector<int> generate(std::span<const int> prompt, Role role, const worldmodel::DecodingSettings& decoding,
                             const worldmodel::AttentionMemory* memory) override;
+  void use_prefix_handle(std::uint64_t handle) override {
+    planner_.use_prefix_handle(handle);
+    world_.use_prefix_handle(handle);
+  }
+  void release_prefix_handle(std::uint64_t handle) override {
+    planner_.release_prefix_handle(handle);
+    world_.release_prefix_handle(handle);
+  }
 
  private:
   Backbone& planner_;

@@ -8,6 +8,7 @@
 #include "planner/action_prompt.h"
 #include "worldmodel/error.h"
 #include "worldmodel/official_prompt.h"
+#include "worldmodel/prefix_cache.h"
 
 namespace uniwm::planner {
 
@@ -86,8 +87,30 @@ std::optional<std::vector<int>> read_view(const Vocabulary& vocab, std::span<con
   return codes;
 }
 
+namespace {
+// The episode's prefix handle, given to the backbone for the rollout and released however it ends.
+class PrefixScope {
+ public:
+  PrefixScope(Backbone& backbone, std::uint64_t handle) : backbone_(backbone), handle_(handle) { backbone_.use_prefix_handle(handle_); }
+  ~PrefixScope() {
+    try {
+      backbone_.release_prefix_handle(handle_);
+      backbone_.use_prefix_handle(worldmodel::kNoPrefixHandle);
+    } catch (...) {  // a backbone that went away keeps nothing to release
+    }
+  }
+  PrefixScope(const PrefixScope&) = delete;
+  PrefixScope& operator=(const PrefixScope&) = delete;
+
+ private:
+  Backbone& backbone_;
+  std::uint64_t handle_;
+};
+}  // namespace
+
 RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore& store, const RolloutInputs& in,
                       const RolloutConfig& config) {
+  const PrefixScope prefixes(backbone, config.reuse_prefixes ? in.episode + 1 : worldmodel::kNoPrefixHandle);
   // The official code re-reads each view before it becomes the current one: the start once, an
   // imagined view twice (sanitised once as generated, once when the prompt encodes it again).
   const bool official = ctx.prompt_template == PromptTemplate::Official;

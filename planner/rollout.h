@@ -36,6 +36,9 @@ struct RolloutConfig {
   // both: it continues the action prompt right after the predicted move (the model must have
   // been trained that way: ModelBundle::step_strategy).
   StepStrategy step_strategy = StepStrategy::Interleave;
+  // The episode's prompts share their instruction, start and goal: the backbone may reuse their
+  // K/V across steps and substeps (Backbone::use_prefix_handle); the outputs are the same either way.
+  bool reuse_prefixes = true;
   std::function<void(int step, const struct RolloutStep&)> on_step;  // observer, after each step
 };
 

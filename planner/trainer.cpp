@@ -27,7 +27,7 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
   if (!j.is_object()) throw Error(where + ": training config is not a JSON object");
   reject_unknown_keys(j, {"data", "test_fraction", "split_seed", "image_tokenizer", "tokenizer", "model", "prompt_template", "text_vocab",
                           "steps", "batch", "optimizer", "loss", "augment", "distance", "planner_only", "roles", "step_strategy", "lora",
-                          "init_from", "seed", "threads", "out", "checkpoint_every", "memory"},
+                          "init_from", "seed", "threads", "compute", "out", "checkpoint_every", "memory"},
                       where);
   TrainConfig c;
   try {
@@ -89,6 +89,7 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
     c.init_from = j.value("init_from", c.init_from);
     c.seed = j.value("seed", c.seed);
     c.threads = j.value("threads", c.threads);
+    if (j.contains("compute")) c.compute = parse_matmul_precision(j["compute"].get<std::string>(), where + ": field 'compute'");
     c.checkpoint_every = j.value("checkpoint_every", c.checkpoint_every);
     if (j.contains("memory")) c.memory = memory::MemoryConfig::from_json(j["memory"], where);
   } catch (const json::exception& e) {
@@ -119,7 +120,7 @@ json TrainConfig::to_json() const {
                            {"warmup_steps", optimizer.warmup_steps}, {"min_lr_ratio", optimizer.min_lr_ratio}}},
             {"loss", {{"plan", loss.plan}, {"world", loss.world}, {"label_smoothing", loss.label_smoothing}, {"stop_decision", loss.stop_decision}, {"stop_vs_move", loss.stop_vs_move}, {"turn_sign", loss.turn_sign}, {"turn_threshold", loss.turn_threshold}}},
             {"augment", augment.to_json()}, {"distance", distance}, {"planner_only", planner_only}, {"roles", roles}, {"step_strategy", to_string(step_strategy)}, {"init_from", init_from}, {"seed", seed},
-            {"threads", threads}, {"out", out}, {"checkpoint_every", checkpoint_every}, {"memory", memory.to_json()}};
+            {"threads", threads}, {"compute", worldmodel::to_string(compute)}, {"out", out}, {"checkpoint_every", checkpoint_every}, {"memory", memory.to_json()}};
   j["lora"] = lora ? json{{"rank", lora->rank}, {"alpha", lora->alpha}, {"adapt_o_proj", lora->adapt_o_proj}} : json(nullptr);
   return j;
 }
@@ -310,6 +311,7 @@ TrainProgress train(const TrainConfig& c, const std::function<void(const TrainPr
   p.steps = c.steps;
   const auto t0 = std::chrono::steady_clock::now();
   long tokens = 0;
+  bundle.model->set_matmul_precision(c.compute);
   const Transformer transformer(*bundle.model);  // weights resolved once; updated in place by the optimizer
   for (int step = st.start_step; step < c.steps; ++step) {
     zero(grads);

@@ -15,6 +15,7 @@
 #include "worldmodel/lora.h"
 #include "worldmodel/optimizer.h"
 #include "worldmodel/patch_vq_tokenizer.h"
+#include "worldmodel/weight_matrix.h"
 
 namespace uniwm::planner {
 
@@ -45,6 +46,9 @@ struct TrainConfig {
   std::string init_from;                 // a model folder to start from (LoRA or fine-tuning)
   std::uint64_t seed = 0;
   int threads = 2;
+  // What the products compute in: f32 (the reference) or bf16 (mixed precision: BF16 products
+  // with F32 accumulation; master weights, gradients and the optimizer's state stay F32).
+  worldmodel::MatmulPrecision compute = worldmodel::MatmulPrecision::F32;
   std::string out;
   int checkpoint_every = 200;
   memory::MemoryConfig memory;

@@ -29,6 +29,7 @@ add_library(uniwm_worldmodel STATIC
   official_frames.cpp
   onednn_engine.cpp
   optimizer.cpp
+  prefix_cache.cpp
   parameters.cpp
   peft_adapter.cpp
   patch_vq_tokenizer.cpp
@@ -45,3 +46,7 @@ add_library(uniwm_worldmodel STATIC
 target_include_directories(uniwm_worldmodel PUBLIC ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}/generated)
 target_link_libraries(uniwm_worldmodel PUBLIC Eigen3::Eigen ${OpenCV_LIBS} nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX PRIVATE DNNL::dnnl PkgConfig::PCRE2)
 target_include_directories(uniwm_worldmodel SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+
+# AdamW's update takes the square root of a non-negative value: without errno to set, GCC
+# vectorises the loop (IEEE square roots and divisions, so the same bits as the scalar code).
+set_source_files_properties(optimizer.cpp PROPERTIES COMPILE_OPTIONS -fno-math-errno)

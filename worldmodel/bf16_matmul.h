@@ -13,6 +13,12 @@ namespace uniwm::worldmodel {
 // y [T, rows] = bf16(x [T, cols]) W^T.
 void bf16_matmul(const std::byte* w, Eigen::Index rows, Eigen::Index cols, const RowMatrix& x, RowMatrix& y);
 
+// c [m, n] (+= when accumulating) = bf16(A) bf16(B) with F32 accumulation, A [m, k] and B [k, n]
+// given row-major either as they are or as their transposes (a_transposed: `a` holds A^T
+// [k, m]). Mixed-precision training's products: F32 master weights and gradients, BF16 compute.
+void bf16_product(const float* a, bool a_transposed, const float* b, bool b_transposed, Eigen::Index m, Eigen::Index k, Eigen::Index n,
+                  float* c, bool accumulate);
+
 // The oneDNN implementation that bf16_matmul runs for this shape ("brg:avx512_core_bf16", ...).
 std::string bf16_matmul_implementation(Eigen::Index t, Eigen::Index rows, Eigen::Index cols);
 

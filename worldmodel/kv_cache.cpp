@@ -31,6 +31,14 @@ void KvCache::truncate(int position) {
   length_ = position;
 }
 
+void KvCache::ensure_capacity(int capacity) {
+  if (capacity <= capacity_) return;
+  for (auto* layers : {&k_, &v_, &raw_k_})
+    for (RowMatrix& m : *layers)
+      if (m.rows() > 0) m.conservativeResize(capacity, kv_dim_);
+  capacity_ = capacity;
+}
+
 void KvCache::set_length(int length) {
   if (length < 0 || length > capacity_) throw Error("KV cache: length beyond capacity");
   length_ = length;

@@ -16,6 +16,8 @@ class KvCache {
   int length() const { return length_; }
   int capacity() const { return capacity_; }
   void truncate(int position);  // keeps positions [0, position)
+  // Room for `capacity` positions, the ones held kept (a reused prefix grows into a longer prompt).
+  void ensure_capacity(int capacity);
   void clear() { length_ = 0; }
 
   // Keys without q/k norm (after RoPE), kept only for the layers where the published code's

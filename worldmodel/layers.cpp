@@ -15,7 +15,7 @@ void linear_forward(const RowMatrix& x, const WeightMatrix& w, RowMatrix& y) { w
 
 void linear_backward(const RowMatrix& dy, const RowMatrix& x, const WeightMatrix& w, RowMatrix* dx, MatrixMap* dw) {
   if (dx) w.add_product(dy, *dx);
-  if (dw) dw->noalias() += dy.transpose() * x;
+  if (dw) w.add_weight_gradient(dy, x, *dw);
 }
 
 void rmsnorm_forward(const RowMatrix& x, std::span<const float> w, float eps, RowMatrix& y, Vector& rstd) {

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include "worldmodel/error.h"
 
@@ -27,8 +28,10 @@ void check_target(const RowMatrix& logits, const LossTarget& t, Segment ids, con
 double softmax_ce(const RowMatrix& logits, int row, Segment ids, int target, float smoothing, double g, RowMatrix* dlogits) {
   const auto z = logits.row(row).segment(ids.offset, ids.size);
   const double mx = z.maxCoeff();
+  thread_local std::vector<double> e;  // exp(z - max), reused for the gradient's probabilities
+  e.resize(static_cast<std::size_t>(ids.size));
   double sum = 0.0;
-  for (int j = 0; j < ids.size; ++j) sum += std::exp(z[j] - mx);
+  for (int j = 0; j < ids.size; ++j) sum += (e[j] = std::exp(z[j] - mx));
   const double lse = mx + std::log(sum);
   const double uniform = smoothing / ids.size;
   double loss = -(1.0 - smoothing) * (z[target - ids.offset] - lse);
@@ -39,12 +42,38 @@ double softmax_ce(const RowMatrix& logits, int row, Segment ids, int target, flo
   }
   if (dlogits) {
     for (int j = 0; j < ids.size; ++j) {
-      const double p = std::exp(z[j] - lse);
+      const double p = e[j] / sum;
       const double y = (j == target - ids.offset ? 1.0 - smoothing : 0.0) + uniform;
       (*dlogits)(row, ids.offset + j) += static_cast<float>(g * (p - y));
     }
   }
   return loss;
+}
+
+// The weighted cross-entropy sum of one term's targets (checked first: nothing throws inside
+// the parallel loop). Targets on distinct rows run in parallel, each writing only its own row of
+// dlogits; the per-target values are summed in order, so the result is the same for any thread
+// count.
+double term_cross_entropy(const RowMatrix& logits, const std::vector<LossTarget>& targets, Segment ids, float smoothing, double scale,
+                          const char* term, RowMatrix* dlogits) {
+  const double ws = weight_sum(targets);
+  for (const auto& t : targets) check_target(logits, t, ids, term);
+  if (ws <= 0) return 0.0;
+  std::vector<int> rows;
+  rows.reserve(targets.size());
+  for (const auto& t : targets) rows.push_back(t.position);
+  std::sort(rows.begin(), rows.end());
+  const bool distinct = std::adjacent_find(rows.begin(), rows.end()) == rows.end();
+  std::vector<double> each(targets.size(), 0.0);
+  const auto n = static_cast<std::ptrdiff_t>(targets.size());
+#pragma omp parallel for schedule(static) if (distinct && n >= 16)
+  for (std::ptrdiff_t i = 0; i < n; ++i) {
+    const LossTarget& t = targets[static_cast<std::size_t>(i)];
+    each[static_cast<std::size_t>(i)] = t.weight * softmax_ce(logits, t.position, ids, t.target, smoothing, scale * t.weight / ws, dlogits);
+  }
+  double v = 0.0;
+  for (double e : each) v += e;
+  return v / ws;
 }
 
 }  // namespace
@@ -53,26 +82,14 @@ LossValues compute_losses(const RowMatrix& logits, const LossSpec& spec, RowMatr
   LossValues out;
   const Segment all{0, static_cast<int>(logits.cols())};
   for (const auto& term : spec.cross_entropy) {
-    const double ws = weight_sum(term.targets);
-    double v = 0.0;
-    for (const auto& t : term.targets) {
-      check_target(logits, t, all, "cross-entropy");
-      if (ws > 0) v += t.weight * softmax_ce(logits, t.position, all, t.target, term.label_smoothing, term.scale * t.weight / ws, dlogits);
-    }
-    v = ws > 0 ? v / ws : 0.0;
+    const double v = term_cross_entropy(logits, term.targets, all, term.label_smoothing, term.scale, "cross-entropy", dlogits);
     out.cross_entropy.push_back(v);
     out.total += term.scale * v;
   }
   for (const auto& term : spec.restricted) {
     if (term.ids.size <= 0 || term.ids.offset < 0 || term.ids.offset + term.ids.size > logits.cols())
       throw Error("restricted cross-entropy: id subset outside the vocabulary");
-    const double ws = weight_sum(term.targets);
-    double v = 0.0;
-    for (const auto& t : term.targets) {
-      check_target(logits, t, term.ids, "restricted cross-entropy");
-      if (ws > 0) v += t.weight * softmax_ce(logits, t.position, term.ids, t.target, term.label_smoothing, term.scale * t.weight / ws, dlogits);
-    }
-    v = ws > 0 ? v / ws : 0.0;
+    const double v = term_cross_entropy(logits, term.targets, term.ids, term.label_smoothing, term.scale, "restricted cross-entropy", dlogits);
     out.restricted.push_back(v);
     out.total += term.scale * v;
   }

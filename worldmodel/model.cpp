@@ -143,7 +143,8 @@ Model Model::load(const fs::path& dir, WeightStorage storage) {
 }
 
 void Model::set_matmul_precision(MatmulPrecision precision) {
-  for (auto& [name, m] : mapped_) m.set_precision(precision);
+  precision_ = runnable_precision(precision);
+  for (auto& [name, m] : mapped_) m.set_precision(precision_);
 }
 
 ParameterSet& Model::weights() {
@@ -205,7 +206,9 @@ void Model::replace_matrices(const std::map<std::string, WeightMatrix>& views, s
 WeightMatrix Model::matrix(const std::string& name) const {
   auto it = mapped_.find(name);
   if (it != mapped_.end()) return it->second;
-  return weights_.matrix(name);
+  WeightMatrix owned(weights_.matrix(name));
+  owned.set_precision(precision_);
+  return owned;
 }
 
 std::span<const float> Model::tensor(const std::string& name) const { return weights_.tensor(name); }

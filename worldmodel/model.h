@@ -51,9 +51,10 @@ class Model {
   // with the new vocabulary size); a mapped one reads the views where they lie.
   void replace_matrices(const std::map<std::string, WeightMatrix>& views, std::shared_ptr<const void> owner,
                         const std::string& where);
-  // The precision of every mapped matrix's products from now on (see MatmulPrecision); owned
-  // weights are F32 and stay so.
+  // The precision of every matrix's products from now on (see MatmulPrecision): mapped ones,
+  // and owned F32 ones (mixed-precision training: the weights stay F32, the products run in BF16).
   void set_matmul_precision(MatmulPrecision precision);
+  MatmulPrecision matmul_precision() const { return precision_; }
   // What the forward reads: a matrix in its stored dtype, a vector as F32.
   WeightMatrix matrix(const std::string& name) const;
   std::span<const float> tensor(const std::string& name) const;
@@ -68,6 +69,7 @@ class Model {
   std::shared_ptr<const Checkpoint> checkpoint_;
   std::map<std::string, WeightMatrix> mapped_;
   std::vector<std::shared_ptr<const void>> owners_;  // files that replaced matrices live in
+  MatmulPrecision precision_ = MatmulPrecision::F32;
 };
 
 // True for the tensors a mapped model keeps in the checkpoint (the large matrices).

@@ -1,6 +1,8 @@
 #include "worldmodel/optimizer.h"
 
+#include <algorithm>
 #include <cmath>
+#include <vector>
 #include <numbers>
 #include <string>
 
@@ -22,18 +24,37 @@ float AdamW::lr_at(int step) const {
   return static_cast<float>(config_.lr * (config_.min_lr_ratio + (1.0 - config_.min_lr_ratio) * cosine));
 }
 
+namespace {
+// The element-wise passes run in parallel over fixed chunks, so every element and every partial
+// sum is the same for any thread count.
+constexpr std::size_t kChunk = 16384;
+}  // namespace
+
 double global_norm(const ParameterSet& grads) {
+  const auto g = grads.values();
+  const std::size_t chunks = (g.size() + kChunk - 1) / kChunk;
+  std::vector<double> partial(chunks, 0.0);
+#pragma omp parallel for schedule(static)
+  for (std::size_t c = 0; c < chunks; ++c) {
+    double s = 0.0;
+    for (std::size_t i = c * kChunk; i < std::min(g.size(), (c + 1) * kChunk); ++i) s += static_cast<double>(g[i]) * g[i];
+    partial[c] = s;
+  }
   double s = 0.0;
-  for (float g : grads.values()) s += static_cast<double>(g) * g;
+  for (double p : partial) s += p;
   return std::sqrt(s);
 }
 
 void scale_in_place(ParameterSet& grads, float factor) {
-  for (float& g : grads.values()) g *= factor;
+  auto g = grads.values();
+#pragma omp parallel for schedule(static) if (g.size() >= kChunk)
+  for (std::size_t i = 0; i < g.size(); ++i) g[i] *= factor;
 }
 
 void zero(ParameterSet& grads) {
-  for (float& g : grads.values()) g = 0.0f;
+  auto g = grads.values();
+#pragma omp parallel for schedule(static) if (g.size() >= kChunk)
+  for (std::size_t i = 0; i < g.size(); ++i) g[i] = 0.0f;
 }
 
 double AdamW::step(ParameterSet& params, const ParameterSet& grads) {
@@ -52,16 +73,20 @@ double AdamW::step(ParameterSet& params, const ParameterSet& grads) {
   const float c2 = 1.0f - std::pow(b2, static_cast<float>(step_));
   for (const auto& info : params.tensors()) {
     const bool decay = info.shape.size() >= 2;  // matrices decay; norms and biases do not
-    auto p = params.tensor(info.name);
-    auto g = grads.tensor(info.name);
-    auto m = m_.tensor(info.name);
-    auto v = v_.tensor(info.name);
-    for (std::size_t i = 0; i < p.size(); ++i) {
+    // Four distinct buffers, and the settings in locals: the loop vectorises.
+    float* __restrict p = params.tensor(info.name).data();
+    const float* __restrict g = grads.tensor(info.name).data();
+    float* __restrict m = m_.tensor(info.name).data();
+    float* __restrict v = v_.tensor(info.name).data();
+    const std::size_t n = params.tensor(info.name).size();
+    const float decay_rate = decay ? config_.weight_decay : 0.0f, eps = config_.eps;
+#pragma omp parallel for simd schedule(static) if (n >= kChunk)
+    for (std::size_t i = 0; i < n; ++i) {
       const float gi = g[i] * clip;
       m[i] = b1 * m[i] + (1.0f - b1) * gi;
       v[i] = b2 * v[i] + (1.0f - b2) * gi * gi;
-      const float update = (m[i] / c1) / (std::sqrt(v[i] / c2) + config_.eps);
-      p[i] -= lr * (update + (decay ? config_.weight_decay * p[i] : 0.0f));
+      const float update = (m[i] / c1) / (std::sqrt(v[i] / c2) + eps);
+      p[i] -= lr * (update + decay_rate * p[i]);
     }
   }
   return norm;

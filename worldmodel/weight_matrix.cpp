@@ -76,8 +76,18 @@ void WeightMatrix::widen_rows(Eigen::Index begin, Eigen::Index count, RowMatrix&
   for (Eigen::Index r = 0; r < count; ++r) row_to(begin + r, block.row(r).data());
 }
 
+namespace {
+// Whether a product over `rows` rows of x runs in BF16: few rows (decoding) stay F32.
+bool in_bf16(MatmulPrecision precision, Eigen::Index rows) { return precision == MatmulPrecision::BF16 && rows > kWideningGemvMaxRows; }
+}  // namespace
+
 void WeightMatrix::multiply_transposed(const RowMatrix& x, RowMatrix& y) const {
   if (is_f32()) {
+    if (in_bf16(precision_, x.rows())) {
+      if (x.cols() != cols_) throw Error("weight matrix: x has " + std::to_string(x.cols()) + " columns, the weights " + std::to_string(cols_));
+      y.resize(x.rows(), rows_);
+      return bf16_product(x.data(), false, f32().data(), true, x.rows(), cols_, rows_, y.data(), false);
+    }
     y.noalias() = x * f32().transpose();
     return;
   }
@@ -105,6 +115,7 @@ void WeightMatrix::multiply_transposed(const RowMatrix& x, RowMatrix& y) const {
 
 void WeightMatrix::add_product(const RowMatrix& dy, RowMatrix& dx) const {
   if (is_f32()) {
+    if (in_bf16(precision_, dy.rows())) return bf16_product(dy.data(), false, f32().data(), false, dy.rows(), rows_, cols_, dx.data(), true);
     dx.noalias() += dy * f32();
     return;
   }
@@ -114,6 +125,11 @@ void WeightMatrix::add_product(const RowMatrix& dy, RowMatrix& dx) const {
     widen_rows(r, n, block);
     dx.noalias() += dy.middleCols(r, n) * block;
   }
+}
+
+void WeightMatrix::add_weight_gradient(const RowMatrix& dy, const RowMatrix& x, MatrixMap& dw) const {
+  if (in_bf16(precision_, dy.rows())) return bf16_product(dy.data(), true, x.data(), false, rows_, dy.rows(), cols_, dw.data(), true);
+  dw.noalias() += dy.transpose() * x;
 }
 
 }  // namespace uniwm::worldmodel

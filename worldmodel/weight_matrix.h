@@ -19,7 +19,8 @@ namespace uniwm::worldmodel {
 // matmul, x rounded to BF16, F32 accumulation). Decoding streams the weights either way
 // (widening_gemv, F32 x): it runs at the memory bandwidth, so BF16 or int8 dot products would
 // only lose accuracy (docs/PERFORMANCE.md). Int8 matrices give BF16 blocks of dequantised rows
-// to that matmul; F32 and F16 matrices always compute in F32.
+// to that matmul; F32 matrices (a model's own, trained in mixed precision) give their values
+// rounded to BF16, in the forward and in both backward products; F16 matrices compute in F32.
 enum class MatmulPrecision { F32, BF16 };
 MatmulPrecision parse_matmul_precision(const std::string& name, const std::string& where);  // "f32" | "bf16"
 std::string to_string(MatmulPrecision precision);
@@ -48,6 +49,9 @@ class WeightMatrix {
   void multiply_transposed(const RowMatrix& x, RowMatrix& y) const;
   // dx += dy W (dy [T, rows], dx [T, cols]).
   void add_product(const RowMatrix& dy, RowMatrix& dx) const;
+  // dw += dy^T x (dy [T, rows], x [T, cols], dw [rows, cols]): the weight gradient, in this
+  // matrix's precision.
+  void add_weight_gradient(const RowMatrix& dy, const RowMatrix& x, MatrixMap& dw) const;
 
   // Rows widened per block by the mapped paths (bounds the scratch at block x cols floats).
   static constexpr Eigen::Index kBlockRows = 512;

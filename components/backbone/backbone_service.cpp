@@ -1,6 +1,7 @@
 #include "components/backbone/backbone_service.h"
 
 #include <algorithm>
+#include <functional>
 
 #include "components/common/conversions.h"
 #include "worldmodel/error.h"
@@ -53,6 +54,8 @@ BackboneServer::Answer BackboneService::handle(const uniwm::msg::BackboneRequest
   cfg.check_positions(static_cast<int>(prompt.size()) + room,
                       "backbone request: a prompt of " + std::to_string(prompt.size()) + " tokens and its answer");
   BackboneServer::Answer a;
+  // The prefix cache's key: the client's handle, made distinct per client (0 stays none).
+  backbone_.use_prefix_handle(rq.prefix_handle() == 0 ? 0 : (std::hash<std::string>{}(rq.client()) * 0x9E3779B97F4A7C15ull) ^ rq.prefix_handle());
   if (rq.op() == uniwm::msg::BACKBONE_EXTRACT) {
     if (rq.span_offset() < 0 || rq.span_size() <= 0 || rq.span_offset() + rq.span_size() > static_cast<int>(prompt.size()))
       throw Error("backbone request: span [" + std::to_string(rq.span_offset()) + ", +" + std::to_string(rq.span_size()) +
@@ -65,6 +68,7 @@ BackboneServer::Answer BackboneService::handle(const uniwm::msg::BackboneRequest
     const auto kv = backbone_.extract(std::vector<int>(prompt.begin(), prompt.end()), Segment{rq.span_offset(), rq.span_size()}, layers,
                                       rq.published_quirks());
     a.blocks = to_blocks(kv, {rq.request_id(), rq.episode(), rq.step(), rq.span_offset(), cfg.num_key_value_heads});
+    a.reply.reused_tokens(static_cast<std::uint32_t>(backbone_.last_reused_tokens()));
     extracted_.emplace_front(rq.request_id(), kv);
     trim_caches();
     return a;
@@ -107,6 +111,7 @@ BackboneServer::Answer BackboneService::handle(const uniwm::msg::BackboneRequest
   const auto out = backbone_.generate(std::vector<int>(prompt.begin(), prompt.end()), role, decoding,
                                       mem.layers.empty() ? nullptr : &mem);
   a.reply.tokens(std::vector<int32_t>(out.begin(), out.end()));
+  a.reply.reused_tokens(static_cast<std::uint32_t>(backbone_.last_reused_tokens()));
   return a;
 }
 

@@ -43,12 +43,29 @@ std::vector<LayerKv> RemoteBackbone::extract(std::span<const int> prompt, Segmen
   rq.span_size(span.size);
   rq.layers(std::vector<int32_t>(layers.begin(), layers.end()));
   rq.published_quirks(published_quirks);
+  rq.prefix_handle(prefix_handle_);
   auto r = client_.call(rq, {}, options_);
   check(r.reply, "backbone");
+  note_reuse(r.reply);
   if (r.kv.size() != layers.size())
     throw Error("backbone returned K/V of " + std::to_string(r.kv.size()) + " layers, " + std::to_string(layers.size()) + " requested");
   if (provenance_) provenance_->extracted(rq.request_id(), r.kv);  // the backbone keeps them under this id
   return std::move(r.kv);
+}
+
+void RemoteBackbone::use_prefix_handle(std::uint64_t handle) {
+  prefix_handle_ = handle;
+  reusing_ = false;
+}
+
+void RemoteBackbone::note_reuse(const uniwm::msg::BackboneReply& reply) {
+  last_reused_tokens_ = static_cast<int>(reply.reused_tokens());
+  if (prefix_handle_ == 0) return;
+  if (last_reused_tokens_ > 0 && !reusing_)
+    client_.event(reply.server() + " reuses the episode's prompt prefix (" + std::to_string(last_reused_tokens_) + " tokens)");
+  else if (last_reused_tokens_ == 0 && reusing_)
+    client_.event(reply.server() + " holds no prefix of the episode (a new backbone): it recomputed the prompt");
+  reusing_ = last_reused_tokens_ > 0;
 }
 
 std::vector<int> RemoteBackbone::generate(std::span<const int> prompt, planner::Role role, const DecodingSettings& decoding,
@@ -72,6 +89,7 @@ std::vector<int> RemoteBackbone::generate(std::span<const int> prompt, planner::
     rq.op(role == planner::Role::Action ? uniwm::msg::BACKBONE_GENERATE_ACTION : uniwm::msg::BACKBONE_GENERATE_IMAGE);
     rq.prompt(std::vector<int32_t>(prompt.begin(), prompt.end()));
     rq.decoding(to_msg(decoding));
+    rq.prefix_handle(prefix_handle_);
     std::vector<uniwm::msg::KvBlock> blocks;
     if (memory) {
       if (as_parts) {
@@ -96,6 +114,7 @@ std::vector<int> RemoteBackbone::generate(std::span<const int> prompt, planner::
       continue;
     }
     check(r.reply, "backbone");
+    note_reuse(r.reply);
     if (memory && !by_reference && !as_parts) {
       sent_memory_ = *memory;
       sent_memory_id_ = rq.request_id();

@@ -39,10 +39,20 @@ class RemoteBackbone final : public planner::Backbone {
                                            bool published_quirks) override;
   std::vector<int> generate(std::span<const int> prompt, planner::Role role, const worldmodel::DecodingSettings& decoding,
                             const worldmodel::AttentionMemory* memory) override;
+  // Sent with every request: the backbone keys its prefix cache by this client and handle, so
+  // a replaced backbone (which holds none) recomputes.
+  void use_prefix_handle(std::uint64_t handle) override;
   BackboneClient& client() { return client_; }
+  // Prompt positions the backbone reused for the last answer (its reply's reused_tokens).
+  int last_reused_tokens() const { return last_reused_tokens_; }
 
  private:
   BackboneClient client_;
+  // Notes the reply's reused_tokens, and says when the backbone starts or stops reusing.
+  void note_reuse(const uniwm::msg::BackboneReply& reply);
+  std::uint64_t prefix_handle_ = 0;
+  int last_reused_tokens_ = 0;
+  bool reusing_ = false;
   int kv_heads_;
   KvProvenance* provenance_;
   CallOptions options_;

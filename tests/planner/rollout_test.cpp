@@ -11,6 +11,7 @@
 #include "planner/trainer.h"
 #include "sim/generator.h"
 #include "worldmodel/error.h"
+#include "worldmodel/json_file.h"
 
 namespace uniwm::planner {
 namespace {
@@ -91,6 +92,15 @@ TEST_F(RolloutTest, SeparatePairRoutesRolesAndIsEvaluated) {
   train(TrainConfig::from_json(pair_config("pair-planner", "planner"), "p"));
   train(TrainConfig::from_json(pair_config("pair-world", "world"), "w"));
   EXPECT_THROW_WITH(TrainConfig::from_json(pair_config("x", "neither"), "cfg.json"), Error, "field 'roles'");
+  // Mixed precision is the config's "compute": the same seed trains other weights, and the
+  // written config says what ran.
+  auto mixed = pair_config("pair-planner-bf16", "planner");
+  mixed["compute"] = "bf16";
+  train(TrainConfig::from_json(mixed, "m"));
+  EXPECT_FALSE(same_bytes_of(dir_->path() / "pair-planner" / "model.safetensors", dir_->path() / "pair-planner-bf16" / "model.safetensors"));
+  EXPECT_EQ(worldmodel::read_json_file(dir_->path() / "pair-planner-bf16" / "train_config.json", "test").at("compute"), "bf16");
+  mixed["compute"] = "fp8";
+  EXPECT_THROW_WITH(TrainConfig::from_json(mixed, "cfg.json"), Error, "cfg.json: field 'compute': matmul precision 'fp8'");
   const ModelBundle planner = ModelBundle::load(dir_->path() / "pair-planner");
   const ModelBundle world = ModelBundle::load(dir_->path() / "pair-world");
   EXPECT_FALSE(same_bytes_of(dir_->path() / "pair-planner" / "model.safetensors", dir_->path() / "pair-world" / "model.safetensors"));

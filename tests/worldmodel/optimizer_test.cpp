@@ -6,6 +6,7 @@
 
 #include "../test_util.h"
 #include "worldmodel/backprop.h"
+#include "worldmodel/cpu_features.h"
 #include "worldmodel/error.h"
 
 namespace uniwm::worldmodel {
@@ -109,6 +110,53 @@ TEST(AdamW, AccumulatedGradientsEqualTheFullBatchAndTrainingLowersTheLoss) {
   }
   const double end = forward_backward(m, nullptr, seq, spec).total;
   EXPECT_LT(end, 0.2 * start) << start << " -> " << end;
+}
+
+// Mixed precision (BF16 products, F32 master weights and optimizer state) follows the F32 loss
+// curve of the same seed within a few percent, lowers the loss as far, and really runs in BF16
+// (the curves are not identical).
+TEST(AdamW, MixedPrecisionTrainingFollowsTheF32LossCurve) {
+  if (!cpu_runs_bf16()) GTEST_SKIP() << "no AVX-512 BF16 here: bf16 falls back to f32";
+  ModelConfig c;
+  c.vocab_size = 61;
+  c.hidden_size = 32;
+  c.intermediate_size = 52;
+  c.num_hidden_layers = 2;
+  c.num_attention_heads = 4;
+  c.num_key_value_heads = 4;
+  c.max_position_embeddings = 64;
+  std::vector<int> seq;
+  for (int t = 0; t < 48; ++t) seq.push_back((t * 17 + 5) % 61);
+  LossSpec spec;
+  CrossEntropyTerm ce;
+  for (int t = 0; t + 1 < static_cast<int>(seq.size()); ++t) ce.targets.push_back({t, seq[t + 1], 1.0f});
+  spec.cross_entropy.push_back(ce);
+  auto curve = [&](MatmulPrecision precision) {
+    Model m = Model::random(c, 7, 0.1f);
+    m.set_matmul_precision(precision);
+    AdamWConfig oc;
+    oc.lr = 1e-2f;
+    AdamW opt(m.weights(), oc);
+    ParameterSet g = m.weights().zeros_like();
+    std::vector<double> losses;
+    for (int s = 0; s < 50; ++s) {
+      zero(g);
+      losses.push_back(forward_backward(m, nullptr, seq, spec, {&g, nullptr}).total);
+      opt.step(m.weights(), g);
+    }
+    return losses;
+  };
+  const auto f32 = curve(MatmulPrecision::F32), bf16 = curve(MatmulPrecision::BF16);
+  ASSERT_NEAR(bf16.front(), f32.front(), 0.01 * f32.front()) << "the same model before any step";
+  EXPECT_LT(bf16.back(), 0.2 * bf16.front()) << bf16.front() << " -> " << bf16.back();
+  double worst = 0;
+  bool differs = false;
+  for (std::size_t s = 0; s < f32.size(); ++s) {
+    worst = std::max(worst, std::abs(bf16[s] - f32[s]));
+    differs = differs || bf16[s] != f32[s];
+  }
+  EXPECT_LT(worst, 0.05 * f32.front()) << "the BF16 curve leaves the F32 one";
+  EXPECT_TRUE(differs) << "the BF16 products were not taken";
 }
 
 }  // namespace
