@@ -114,6 +114,7 @@ std::vector<Variant> build_variants(const EvalConfig& c, const EvalModels& m) {
     rc.step_strategy = StepStrategy::Interleave;
     variants.push_back({"separate-pair", &*m.pair_planner, rc, false, &*m.pair_world});
   }
+  for (Variant& v : variants) v.config.reuse_prefixes = c.reuse_prefixes;
   return variants;
 }
 

@@ -41,6 +41,7 @@ struct EvalConfig {
   std::uint64_t split_seed = 0;
   int threads = 2;
   bool closed_loop = true;      // also execute the last memory variant in the simulator (generated datasets)
+  bool reuse_prefixes = true;   // the backbone may reuse an episode's prompt prefixes (RolloutConfig::reuse_prefixes)
   // Replace the models' uniwm.json decoding and memory settings (every model that plans); they
   // travel with each request, so remote runs use them as in-process ones do.
   worldmodel::DecodingOverrides decoding;

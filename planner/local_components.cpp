@@ -17,9 +17,9 @@ std::vector<LayerKv> LocalBackbone::extract(std::span<const int> prompt, Segment
   for (int l : layers) marks.layers.push_back({l, RowMatrix(0, transformer_.config().kv_dim()), RowMatrix(0, transformer_.config().kv_dim())});
   const AttentionMemory* memory = published_quirks ? &marks : nullptr;
   const auto lease = prefixes_.acquire(handle_, transformer_.config(), prompt, memory, static_cast<int>(prompt.size()));
-  transformer_.forward(prompt.subspan(static_cast<std::size_t>(lease.reused)), *lease.cache, memory, true);
-  prefixes_.keep(handle_, prompt, memory);
-  return transformer_.span_kv(*lease.cache, layers, span.offset, span.offset + span.size, published_quirks);
+  transformer_.forward(prompt.subspan(static_cast<std::size_t>(lease.reused())), lease.cache(), memory, true);
+  prefixes_.keep(lease, prompt, memory);
+  return transformer_.span_kv(lease.cache(), layers, span.offset, span.offset + span.size, published_quirks);
 }
 
 int LocalBackbone::max_new_tokens(Role role) const {
@@ -32,8 +32,8 @@ std::vector<int> LocalBackbone::generate(std::span<const int> prompt, Role role,
   const int max_new = max_new_tokens(role);
   // generate() also runs the last token, so that the cache could continue the sequence.
   const auto lease = prefixes_.acquire(handle_, transformer_.config(), prompt, memory, static_cast<int>(prompt.size()) + max_new + 1);
-  const auto out = generate_after(prompt.subspan(static_cast<std::size_t>(lease.reused)), *lease.cache, role, decoding, memory, max_new);
-  prefixes_.keep(handle_, prompt, memory);
+  const auto out = generate_after(prompt.subspan(static_cast<std::size_t>(lease.reused())), lease.cache(), role, decoding, memory, max_new);
+  prefixes_.keep(lease, prompt, memory);
   return out;
 }
 

@@ -179,28 +179,38 @@ void causal_attention(const RowMatrix& q, const RowMatrix& k, const RowMatrix& v
     thread_local RowMatrix reused;
     RowMatrix owned;
     RowMatrix& s = probs ? owned : reused;
-    s.noalias() = (q.middleCols(h * d, d) * k.block(0, g * d, n, d).transpose()) * scale;
-    RowMatrix sm;
-    if (mk) sm = (q.middleCols(h * d, d) * mk->middleCols(g * d, d).transpose()) * scale;
-    for (int i = 0; i < T; ++i) {
-      const int visible = first + i + 1;
-      const int pos = first + i;
-      const bool sees_memory = mk && pos >= memory.query_begin && pos < memory.query_end;
-      float m = s.row(i).head(visible).maxCoeff();
-      if (sees_memory) m = std::max(m, sm.row(i).maxCoeff());
-      float sum = 0.0f;
-      for (int j = 0; j < visible; ++j) sum += (s(i, j) = std::exp(s(i, j) - m));
-      if (sees_memory)
-        for (int j = 0; j < M; ++j) sum += (sm(i, j) = std::exp(sm(i, j) - m));
-      else if (mk)
-        sm.row(i).setZero();
-      const float inv = 1.0f / sum;
-      s.row(i).head(visible) *= inv;
-      s.row(i).tail(n - visible).setZero();
-      if (sees_memory) sm.row(i) *= inv;
+    s.resize(T, n);
+    RowMatrix sm(mk ? T : 0, M);
+    // Query blocks end at multiples of kAttentionQueryBlock positions and take only the keys
+    // their rows can see: a block's products are the same in whichever run computes it (a whole
+    // prompt, or the rest after a reused prefix that ends on a block boundary).
+    for (int i0 = 0; i0 < T;) {
+      const int i1 = std::min(T, ((first + i0) / kAttentionQueryBlock + 1) * kAttentionQueryBlock - first);
+      const int rows = i1 - i0, keys = first + i1;
+      const auto qb = q.block(i0, h * d, rows, d);
+      s.block(i0, 0, rows, keys).noalias() = (qb * k.block(0, g * d, keys, d).transpose()) * scale;
+      if (mk) sm.middleRows(i0, rows).noalias() = (qb * mk->middleCols(g * d, d).transpose()) * scale;
+      for (int i = i0; i < i1; ++i) {
+        const int visible = first + i + 1;
+        const int pos = first + i;
+        const bool sees_memory = mk && pos >= memory.query_begin && pos < memory.query_end;
+        float m = s.row(i).head(visible).maxCoeff();
+        if (sees_memory) m = std::max(m, sm.row(i).maxCoeff());
+        float sum = 0.0f;
+        for (int j = 0; j < visible; ++j) sum += (s(i, j) = std::exp(s(i, j) - m));
+        if (sees_memory)
+          for (int j = 0; j < M; ++j) sum += (sm(i, j) = std::exp(sm(i, j) - m));
+        else if (mk)
+          sm.row(i).setZero();
+        const float inv = 1.0f / sum;
+        s.row(i).head(visible) *= inv;
+        s.row(i).tail(n - visible).setZero();
+        if (sees_memory) sm.row(i) *= inv;
+      }
+      out.block(i0, h * d, rows, d).noalias() = s.block(i0, 0, rows, keys) * v.block(0, g * d, keys, d);
+      if (mk) out.block(i0, h * d, rows, d).noalias() += sm.middleRows(i0, rows) * memory.v->middleCols(g * d, d);
+      i0 = i1;
     }
-    out.middleCols(h * d, d).noalias() = s * v.block(0, g * d, n, d);
-    if (mk) out.middleCols(h * d, d).noalias() += sm * memory.v->middleCols(g * d, d);
     if (probs) (*probs)[h] = std::move(s);
   }
 }

@@ -45,6 +45,9 @@ struct MemoryKv {
   int query_begin = 0, query_end = 0;
 };
 
+// Queries attend in blocks of this many positions, aligned to absolute positions, so a prompt
+// resumed at a multiple of it (a reused prefix) gives the outputs of running it whole, bit for bit.
+inline constexpr int kAttentionQueryBlock = 16;
 // The one attention kernel of inference and training: T queries (rows of q) at positions
 // first ... first + T - 1 attend causally to rows [0, first + T) of k and v (a KV cache may hold
 // more rows; they are ignored) and, where memory says so, to the memory rows; grouped-query

@@ -2,6 +2,9 @@
 
 #include <algorithm>
 #include <limits>
+#include <set>
+
+#include "worldmodel/layers.h"
 
 namespace uniwm::worldmodel {
 
@@ -11,49 +14,75 @@ int memory_free_positions(const AttentionMemory* memory) {
   return std::max(0, memory->query_begin);
 }
 
-PrefixCache::Entry& PrefixCache::entry_for(std::uint64_t handle, const ModelConfig& config, int capacity) {
-  if (handle == kNoPrefixHandle) {
-    scratch_.tokens.clear();
-    scratch_.clean = 0;
-    if (!scratch_.cache || scratch_.cache->capacity() < capacity) scratch_.cache = std::make_unique<KvCache>(config, capacity);
-    return scratch_;
+int PrefixCache::reusable(const Slot& slot, std::span<const int> prompt, const AttentionMemory* memory) {
+  const auto shared = std::mismatch(slot.tokens.begin(), slot.tokens.end(), prompt.begin(), prompt.end()).first - slot.tokens.begin();
+  const int n = std::min({static_cast<int>(shared), slot.clean, memory_free_positions(memory), static_cast<int>(prompt.size()) - kMinRunTokens});
+  return std::max(n, 0) / kAttentionQueryBlock * kAttentionQueryBlock;  // resumed on an attention block boundary
+}
+
+void PrefixCache::make_room_for_handle(std::uint64_t handle) {
+  std::set<std::uint64_t> handles;
+  for (const Slot& s : slots_) handles.insert(s.handle);
+  if (handles.contains(handle) || static_cast<int>(handles.size()) < max_handles_) return;
+  // The handle used least recently (by its newest slot) goes whole.
+  std::uint64_t oldest = 0, oldest_use = std::numeric_limits<std::uint64_t>::max();
+  for (std::uint64_t h : handles) {
+    std::uint64_t newest = 0;
+    for (const Slot& s : slots_)
+      if (s.handle == h) newest = std::max(newest, s.last_use);
+    if (newest < oldest_use) oldest_use = newest, oldest = h;
   }
-  auto it = std::find_if(entries_.begin(), entries_.end(), [&](const Entry& e) { return e.handle == handle; });
-  if (it == entries_.end()) {
-    if (static_cast<int>(entries_.size()) >= max_handles_) {  // the least recently used handle goes
-      entries_.erase(std::min_element(entries_.begin(), entries_.end(), [](const Entry& a, const Entry& b) { return a.last_use < b.last_use; }));
-    }
-    entries_.push_back(Entry{handle, {}, 0, std::make_unique<KvCache>(config, capacity), 0});
-    it = entries_.end() - 1;
+  release(oldest);
+}
+
+PrefixCache::Slot& PrefixCache::slot_for(std::uint64_t handle, const ModelConfig& config, std::span<const int> prompt,
+                                         const AttentionMemory* memory, int capacity) {
+  Slot* best = nullptr;
+  Slot* least_recent = nullptr;
+  int best_reuse = -1, count = 0;
+  for (Slot& s : slots_) {
+    if (s.handle != handle) continue;
+    ++count;
+    if (const int r = reusable(s, prompt, memory); r > best_reuse) best_reuse = r, best = &s;
+    if (!least_recent || s.last_use < least_recent->last_use) least_recent = &s;
   }
-  it->last_use = ++uses_;
-  return *it;
+  if (best && best_reuse > 0) return *best;
+  if (count > 0 && count >= slots_per_handle_) return *least_recent;  // nothing to reuse, no room: the oldest slot
+  make_room_for_handle(handle);
+  slots_.push_back(Slot{handle, {}, 0, std::make_unique<KvCache>(config, capacity), 0});
+  return slots_.back();
 }
 
 PrefixCache::Lease PrefixCache::acquire(std::uint64_t handle, const ModelConfig& config, std::span<const int> prompt,
                                         const AttentionMemory* memory, int capacity) {
-  Entry& e = entry_for(handle, config, capacity);
-  const auto shared = std::mismatch(e.tokens.begin(), e.tokens.end(), prompt.begin(), prompt.end()).first - e.tokens.begin();
-  int reused = std::min({static_cast<int>(shared), e.clean, memory_free_positions(memory), static_cast<int>(prompt.size()) - kMinRunTokens});
-  reused = std::max(reused, 0);
-  e.cache->truncate(std::min(reused, e.cache->length()));
-  e.cache->ensure_capacity(capacity);
-  e.tokens.resize(static_cast<std::size_t>(e.cache->length()));
-  e.clean = std::min(e.clean, e.cache->length());
-  last_reused_ = e.cache->length();
-  return {e.cache.get(), e.cache->length()};
+  // A run that memory reaches from its first block on would leave nothing reusable: it takes the
+  // scratch cache and leaves the slots to runs that will.
+  if (handle == kNoPrefixHandle || memory_free_positions(memory) < kAttentionQueryBlock) {
+    if (!scratch_.cache || scratch_.cache->capacity() < capacity) scratch_.cache = std::make_unique<KvCache>(config, capacity);
+    scratch_.cache->clear();
+    last_reused_ = 0;
+    return Lease(&scratch_, 0);
+  }
+  Slot& s = slot_for(handle, config, prompt, memory, capacity);
+  const int reused = reusable(s, prompt, memory);
+  s.cache->truncate(std::min(reused, s.cache->length()));
+  s.cache->ensure_capacity(capacity);
+  s.tokens.resize(static_cast<std::size_t>(s.cache->length()));
+  s.clean = std::min(s.clean, s.cache->length());
+  s.last_use = ++uses_;
+  last_reused_ = s.cache->length();
+  return Lease(&s, s.cache->length());
 }
 
-void PrefixCache::keep(std::uint64_t handle, std::span<const int> prompt, const AttentionMemory* memory) {
-  if (handle == kNoPrefixHandle) return;
-  auto it = std::find_if(entries_.begin(), entries_.end(), [&](const Entry& e) { return e.handle == handle; });
-  if (it == entries_.end() || it->cache->length() < static_cast<int>(prompt.size())) return;
-  it->tokens.assign(prompt.begin(), prompt.end());
-  it->clean = std::min(static_cast<int>(prompt.size()), memory_free_positions(memory));
+void PrefixCache::keep(const Lease& lease, std::span<const int> prompt, const AttentionMemory* memory) {
+  Slot& s = *lease.slot_;
+  if (&s == &scratch_ || s.cache->length() < static_cast<int>(prompt.size())) return;
+  s.tokens.assign(prompt.begin(), prompt.end());
+  s.clean = std::min(static_cast<int>(prompt.size()), memory_free_positions(memory));
 }
 
 void PrefixCache::release(std::uint64_t handle) {
-  std::erase_if(entries_, [&](const Entry& e) { return e.handle == handle; });
+  slots_.remove_if([&](const Slot& s) { return s.handle == handle; });
 }
 
 }  // namespace uniwm::worldmodel

@@ -55,17 +55,16 @@ std::vector<LayerKv> RemoteBackbone::extract(std::span<const int> prompt, Segmen
 
 void RemoteBackbone::use_prefix_handle(std::uint64_t handle) {
   prefix_handle_ = handle;
-  reusing_ = false;
+  reuse_noted_for_.clear();
 }
 
 void RemoteBackbone::note_reuse(const uniwm::msg::BackboneReply& reply) {
   last_reused_tokens_ = static_cast<int>(reply.reused_tokens());
-  if (prefix_handle_ == 0) return;
-  if (last_reused_tokens_ > 0 && !reusing_)
-    client_.event(reply.server() + " reuses the episode's prompt prefix (" + std::to_string(last_reused_tokens_) + " tokens)");
-  else if (last_reused_tokens_ == 0 && reusing_)
-    client_.event(reply.server() + " holds no prefix of the episode (a new backbone): it recomputed the prompt");
-  reusing_ = last_reused_tokens_ > 0;
+  // Said once per episode and server: a replacement starts without the episode's K/V, rebuilds
+  // them by recomputing, and says so when it reuses them in turn.
+  if (prefix_handle_ == 0 || last_reused_tokens_ == 0 || reply.server() == reuse_noted_for_) return;
+  client_.event(reply.server() + " reuses the episode's prompt prefix (" + std::to_string(last_reused_tokens_) + " tokens)");
+  reuse_noted_for_ = reply.server();
 }
 
 std::vector<int> RemoteBackbone::generate(std::span<const int> prompt, planner::Role role, const DecodingSettings& decoding,

@@ -48,11 +48,11 @@ class RemoteBackbone final : public planner::Backbone {
 
  private:
   BackboneClient client_;
-  // Notes the reply's reused_tokens, and says when the backbone starts or stops reusing.
+  // Notes the reply's reused_tokens, and says when a server first reuses the episode's prefix.
   void note_reuse(const uniwm::msg::BackboneReply& reply);
   std::uint64_t prefix_handle_ = 0;
   int last_reused_tokens_ = 0;
-  bool reusing_ = false;
+  std::string reuse_noted_for_;
   int kv_heads_;
   KvProvenance* provenance_;
   CallOptions options_;

@@ -50,7 +50,8 @@ class Distributed : public ::testing::Test {
     const auto r = run_command(std::string(UNIWM_CLI) + " sim generate --style office --trajectories 3 --seed 5 --out " + data_ + " 2>&1");
     ASSERT_EQ(r.exit_code, 0) << r.out;
     reference_ = dir_->path() / "reference";
-    const auto ref = run_command(std::string(UNIWM_CLI) + " navigate " + common_args(reference_) + " --threads 1 2>&1");
+    // The reference recomputes every prompt whole: the nodes' runs reuse prefixes.
+    const auto ref = run_command(std::string(UNIWM_CLI) + " navigate " + common_args(reference_) + " --threads 1 --no-prefix-reuse 2>&1");
     ASSERT_EQ(ref.exit_code, 0) << ref.out;
   }
   static void TearDownTestSuite() { delete dir_; }
@@ -311,6 +312,12 @@ TEST_F(Distributed, BackboneKilledMidEpisodeIsReplacedAndTheResultIsUnchanged) {
   ASSERT_EQ(nav.exit_code(), 0) << nav.output();
   // The new backbone holds none of the K/V the fused memory refers to: it came in full.
   EXPECT_NE(nav.output().find("sending the memory in full"), std::string::npos) << nav.output();
+  // Both backbones reused the episode's prompt prefix (the new one after rebuilding it), and the
+  // episodes are still the in-process ones, computed without any reuse.
+  const std::string said = nav.output();
+  const auto first = said.find("reuses the episode's prompt prefix");
+  ASSERT_NE(first, std::string::npos) << said;
+  EXPECT_NE(said.find("reuses the episode's prompt prefix", said.find("no live server any more")), std::string::npos) << said;
   expect_same_as_reference(out);
 }
 

@@ -34,6 +34,8 @@ class RecordingBackbone final : public Backbone {
     r_.outputs.push_back(inner_.generate(p, role, sp, m));
     return r_.outputs.back();
   }
+  void use_prefix_handle(std::uint64_t h) override { inner_.use_prefix_handle(h); }
+  void release_prefix_handle(std::uint64_t h) override { inner_.release_prefix_handle(h); }
 
  private:
   Backbone& inner_;

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <fstream>
 
 #include "../test_util.h"
@@ -47,6 +48,63 @@ TEST_F(RolloutTest, FollowsAlgorithmOneStepForStep) {
     EXPECT_NEAR(p.x, r.poses[t + 1].x, 1e-12);
     EXPECT_NEAR(p.yaw, r.poses[t + 1].yaw, 1e-12);
     EXPECT_EQ(r.steps[t].imagined.size(), 64u);
+  }
+}
+
+// Every generate and extract of the local backbone, and how many prompt positions it reused.
+class ReuseWatcher final : public Backbone {
+ public:
+  explicit ReuseWatcher(LocalBackbone& inner) : inner_(inner) {}
+  std::vector<worldmodel::LayerKv> extract(std::span<const int> p, worldmodel::Segment s, std::span<const int> l, bool quirks) override {
+    auto kv = inner_.extract(p, s, l, quirks);
+    reused.push_back(inner_.last_reused_tokens());
+    return kv;
+  }
+  std::vector<int> generate(std::span<const int> p, Role role, const worldmodel::DecodingSettings& d, const worldmodel::AttentionMemory* m) override {
+    auto out = inner_.generate(p, role, d, m);
+    reused.push_back(inner_.last_reused_tokens());
+    return out;
+  }
+  void use_prefix_handle(std::uint64_t h) override { inner_.use_prefix_handle(h); }
+  void release_prefix_handle(std::uint64_t h) override { inner_.release_prefix_handle(h); }
+  std::vector<int> reused;
+
+ private:
+  LocalBackbone& inner_;
+};
+
+// Reusing the episode's prompt prefixes across steps and substeps changes no output, in every
+// memory mode, and does reuse (the fixture's prompts share their instruction, start and goal).
+TEST_F(RolloutTest, PrefixReuseAcrossStepsAndSubstepsChangesNothing) {
+  CodeCache codes(*bundle_->images);
+  const RolloutContext ctx{bundle_->vocab, bundle_->text, bundle_->prompt_template};
+  for (MemoryMode mode : {MemoryMode::None, MemoryMode::Intra, MemoryMode::IntraCross}) {
+    std::vector<RolloutResult> runs;
+    std::vector<std::vector<int>> reused;
+    for (bool reuse : {false, true}) {
+      LocalBackbone local(*bundle_->model, bundle_->vocab, bundle_->images->tokens_per_image());
+      ReuseWatcher backbone(local);
+      LocalMemoryStore store(bundle_->memory);
+      RolloutConfig rc;
+      rc.max_steps = 4;
+      rc.memory = mode;
+      rc.memory_config = bundle_->memory;
+      rc.decoding.sampling.temperature = 1.0f;  // an untrained model: sample so that it moves
+      rc.decoding.sampling.seed = 11;
+      rc.reuse_prefixes = reuse;
+      runs.push_back(rollout(ctx, backbone, store, inputs(codes), rc));
+      reused.push_back(backbone.reused);
+    }
+    const std::string what = "memory mode " + std::to_string(static_cast<int>(mode));
+    ASSERT_EQ(runs[0].steps.size(), runs[1].steps.size()) << what;
+    for (std::size_t t = 0; t < runs[0].steps.size(); ++t) {
+      EXPECT_EQ(runs[0].steps[t].stop, runs[1].steps[t].stop) << what << " step " << t;
+      EXPECT_EQ(runs[0].steps[t].action, runs[1].steps[t].action) << what << " step " << t;
+      EXPECT_EQ(runs[0].steps[t].imagined, runs[1].steps[t].imagined) << what << " step " << t;
+    }
+    EXPECT_EQ(*std::max_element(reused[0].begin(), reused[0].end()), 0) << what << ": reuse off";
+    EXPECT_GT(*std::max_element(reused[1].begin(), reused[1].end()), 0) << what << ": nothing was reused";
+    EXPECT_EQ(reused[1].front(), 0) << what << ": the episode's first call has nothing to reuse";
   }
 }
 

@@ -42,8 +42,8 @@ RowMatrix whole(const Transformer& tf, std::span<const int> prompt, const Attent
 RowMatrix reusing(PrefixCache& cache, std::uint64_t handle, const Transformer& tf, std::span<const int> prompt,
                   const AttentionMemory* memory = nullptr) {
   const auto lease = cache.acquire(handle, tf.config(), prompt, memory, static_cast<int>(prompt.size()) + 4);
-  RowMatrix logits = tf.forward(prompt.subspan(static_cast<std::size_t>(lease.reused)), *lease.cache, memory, false);
-  cache.keep(handle, prompt, memory);
+  RowMatrix logits = tf.forward(prompt.subspan(static_cast<std::size_t>(lease.reused())), lease.cache(), memory, false);
+  cache.keep(lease, prompt, memory);
   return logits;
 }
 
@@ -55,14 +55,14 @@ void expect_reuse_is_exact(const Model& model, const std::string& what) {
   reusing(cache, 7, tf, a);
   EXPECT_EQ(cache.last_reused(), 0) << what << ": nothing held yet";
   const RowMatrix got = reusing(cache, 7, tf, b);
-  ASSERT_EQ(cache.last_reused(), 200) << what;
+  ASSERT_EQ(cache.last_reused(), 192) << what << ": 200 shared, resumed on the attention block boundary below (16s)";
   const RowMatrix want = whole(tf, b);
   EXPECT_TRUE(got.cwiseEqual(want.bottomRows(got.rows())).all()) << what << ": reused logits differ from the whole prompt's";
   // A prompt that only adds a few tokens still runs kMinRunTokens of them.
   std::vector<int> c = b;
   c.push_back(5);
   const RowMatrix few = reusing(cache, 7, tf, c);
-  EXPECT_EQ(cache.last_reused(), static_cast<int>(c.size()) - PrefixCache::kMinRunTokens) << what;
+  EXPECT_EQ(cache.last_reused(), 336) << what << ": 351 tokens, 8 of them run at least, from a block boundary";
   EXPECT_TRUE(few.cwiseEqual(whole(tf, c).bottomRows(few.rows())).all()) << what;
 }
 
@@ -96,11 +96,11 @@ TEST(PrefixCache, MemoryLimitsReuseToThePositionsBeforeItsQuerySpan) {
   PrefixCache cache;
   reusing(cache, 1, tf, a, &memory);
   const RowMatrix got = reusing(cache, 1, tf, b, &memory);
-  EXPECT_EQ(cache.last_reused(), 120) << "positions from the query span on attended to memory";
+  EXPECT_EQ(cache.last_reused(), 112) << "positions from the query span (120) on attended to memory";
   EXPECT_TRUE(got.cwiseEqual(whole(tf, b, &memory).bottomRows(got.rows())).all());
   // Without memory now, still only the 120 computed without it before.
   const RowMatrix plain = reusing(cache, 1, tf, b);
-  EXPECT_EQ(cache.last_reused(), 120);
+  EXPECT_EQ(cache.last_reused(), 112);
   EXPECT_TRUE(plain.cwiseEqual(whole(tf, b).bottomRows(plain.rows())).all());
   // The published code's arithmetic reuses nothing.
   AttentionMemory quirks = memory;
@@ -119,9 +119,9 @@ TEST(PrefixCache, AFailedRunLeavesNothingStaleAndUnknownHandlesReuseNothing) {
   reusing(cache, 1, tf, a);
   // b is acquired but its run "fails" (no forward, no keep): the handle holds a's first 100.
   cache.acquire(1, tf.config(), b, nullptr, 200);
-  EXPECT_EQ(cache.last_reused(), 100);
+  EXPECT_EQ(cache.last_reused(), 96);
   const RowMatrix again = reusing(cache, 1, tf, a);
-  EXPECT_EQ(cache.last_reused(), 100);
+  EXPECT_EQ(cache.last_reused(), 96);
   EXPECT_TRUE(again.cwiseEqual(whole(tf, a).bottomRows(again.rows())).all());
   // Another handle (a restarted backbone's view of an old one) holds nothing; handle 0 keeps nothing.
   reusing(cache, 2, tf, a);
@@ -134,10 +134,31 @@ TEST(PrefixCache, AFailedRunLeavesNothingStaleAndUnknownHandlesReuseNothing) {
   reusing(cache, 1, tf, a);
   EXPECT_EQ(cache.last_reused(), 0) << "handle 1 was evicted";
   reusing(cache, 3, tf, a);
-  EXPECT_EQ(cache.last_reused(), static_cast<int>(a.size()) - PrefixCache::kMinRunTokens);
+  EXPECT_EQ(cache.last_reused(), 192) << "200 tokens: the last block boundary with 8 to run";
   cache.release(3);
   reusing(cache, 3, tf, a);
   EXPECT_EQ(cache.last_reused(), 0) << "released";
+}
+
+// An episode alternates kinds of prompt (action, view) that share little with each other: each
+// kind keeps its own slot, so both keep reusing their own predecessors.
+TEST(PrefixCache, AlternatingKindsOfPromptEachReuseTheirOwnPredecessor) {
+  const Model model = Model::random(small_config(), 13, 0.2f);
+  const Transformer tf(model);
+  auto kind = [](int first, int step) {
+    std::vector<int> p = tokens(200, first);  // the kind's fixed part
+    for (int t : tokens(40, 100 + step)) p.push_back(t);
+    return p;
+  };
+  PrefixCache cache;
+  for (int step = 0; step < 3; ++step) {
+    for (int k : {1, 2}) {
+      const auto prompt = kind(k, step);
+      const RowMatrix got = reusing(cache, 5, tf, prompt);
+      EXPECT_EQ(cache.last_reused(), step == 0 ? 0 : 192) << "kind " << k << " step " << step;
+      EXPECT_TRUE(got.cwiseEqual(whole(tf, prompt).bottomRows(got.rows())).all());
+    }
+  }
 }
 
 }  // namespace
