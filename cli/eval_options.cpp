@@ -41,8 +41,8 @@ void add_eval_options(CLI::App& cmd, planner::EvalConfig& c, bool require_data) 
   cmd.add_option("--matmul", c.matmul, "what --model's mapped BF16 matrices compute prompts in: f32 (the reference) or bf16 (oneDNN)")
       ->transform(CLI::CheckedTransformer(std::map<std::string, worldmodel::MatmulPrecision>{
                      {"f32", worldmodel::MatmulPrecision::F32}, {"bf16", worldmodel::MatmulPrecision::BF16}}));
-  cmd.add_flag("--no-prefix-reuse{false}", c.reuse_prefixes,
-               "recompute every prompt whole (by default the backbone reuses the K/V of an episode's shared prompt prefixes; the results are the same)");
+  cmd.add_flag("--prefix-reuse,!--no-prefix-reuse", c.reuse_prefixes,
+               "reuse the K/V of an episode's shared prompt prefixes (the default), or recompute every prompt whole; the results are the same");
   cmd.add_option("--data", c.data, "dataset folders")->required(require_data);
   cmd.add_option("--out", c.out, "output folder")->required(require_data);
   cmd.add_option("--baseline", c.baseline, "direct-policy model folder (trained with planner_only)");
