@@ -1,7 +1,7 @@
 // An Anole-7B-shaped random folder (32 layers, hidden 4096, vocabulary 65536 + 1554 bin
 // tokens, BF16, Chameleon's VQGAN; made to open its image at once in the visualisation substep,
-// AnoleLayoutOptions::opens_images) written in Anole's layout, loaded mapped, and run: the
-// prefill of an action prompt's length and one decoded token, or (--step, --steps N) whole UniWM
+// AnoleLayoutOptions::opens_images) written in Anole's layout, loaded (mapped or resident), and run: the
+// prefill of an action prompt's length and 8 decoded tokens, or (--step, --steps N) whole UniWM
 // steps as the rollout runs them on an official model: the memory extraction of the action
 // prompt, the action's generation (up to 128 tokens of free text), the visualisation prompt
 // and its 784 generated image codes, generated as the official code does (interleaved text and
@@ -9,8 +9,9 @@
 // seconds of each part, the prompt tokens it reused and the peak resident memory (getrusage),
 // the figures of docs/PERFORMANCE.md.
 //
-// usage: anole7b_bench DIR [PREFILL_TOKENS=2400] [THREADS=2] [--step | --steps N] [--no-reuse] [--matmul f32|bf16]
-// (--matmul: what the mapped BF16 matrices compute prompts in; f32, the reference, by default)
+// usage: anole7b_bench DIR [PREFILL_TOKENS=2400] [THREADS=2] [--step | --steps N] [--no-reuse] [--matmul f32|bf16] [--resident]
+// (--matmul: what the mapped BF16 matrices compute prompts in; f32, the reference, by default;
+// --resident: the weights copied into huge pages, WeightStorage::Resident, instead of mapped)
 // DIR is written when it has no config.json (about 14.6 GB; reused by later runs).
 #include <sys/resource.h>
 
@@ -40,18 +41,26 @@ double peak_rss_gib() {
   return usage.ru_maxrss / 1024.0 / 1024.0;  // ru_maxrss is in KiB on Linux
 }
 
+// Major page faults so far: weights the kernel had evicted from the page cache and read again.
+long major_faults() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return usage.ru_majflt;
+}
+
 // An episode's UniWM steps as planner::rollout makes their backbone calls with memory
 // intra+cross on an official model, the episode's prompt prefixes reused across steps and
 // substeps unless `reuse` is off. A random model writes no parseable action, so the image
 // substep is given a fixed move; the action's generation still runs (its free text, up to 128
 // tokens). Each step's current view is the view the step before imagined.
-int time_uniwm_steps(const std::filesystem::path& dir, uw::MatmulPrecision matmul, int steps, bool reuse) {
+int time_uniwm_steps(const std::filesystem::path& dir, uw::MatmulPrecision matmul, int steps, bool reuse, bool resident) {
   namespace up = uniwm::planner;
   auto t0 = std::chrono::steady_clock::now();
   up::ModelLoadOptions options;
   options.matmul = matmul;
+  options.resident_weights = resident;
   const up::ModelBundle bundle = up::ModelBundle::load(dir, options);
-  std::cout << "bundle loaded (mapped) in " << seconds_since(t0) << " s; peak RSS " << peak_rss_gib() << " GiB\n";
+  std::cout << "bundle loaded (" << (resident ? "resident" : "mapped") << ") in " << seconds_since(t0) << " s; peak RSS " << peak_rss_gib() << " GiB\n";
   up::LocalBackbone backbone(bundle);
   backbone.use_prefix_handle(reuse ? 1 : uw::kNoPrefixHandle);
   up::LocalMemoryStore store(bundle.memory);
@@ -80,7 +89,7 @@ int time_uniwm_steps(const std::filesystem::path& dir, uw::MatmulPrecision matmu
       const double s = seconds_since(t1);
       total += s;
       std::cout << "step " << t + 1 << ": " << what << ": " << s << " s (" << backbone.last_reused_tokens() << " prompt tokens reused); peak RSS "
-                << peak_rss_gib() << " GiB" << std::endl;
+                << peak_rss_gib() << " GiB; major faults " << major_faults() << std::endl;
     };
     uniwm::memory::IntraStepMemory intra;
     intra.step = t;
@@ -119,13 +128,13 @@ int time_uniwm_steps(const std::filesystem::path& dir, uw::MatmulPrecision matmu
 
 int main(int argc, char** argv) {
   if (argc < 2) {
-    std::cerr << "usage: anole7b_bench DIR [PREFILL_TOKENS] [THREADS] [--step] [--steps N] [--no-reuse] [--matmul f32|bf16]\n";
+    std::cerr << "usage: anole7b_bench DIR [PREFILL_TOKENS] [THREADS] [--step] [--steps N] [--no-reuse] [--matmul f32|bf16] [--resident]\n";
     return 2;
   }
   const std::filesystem::path dir = argv[1];
   const int prefill = argc > 2 ? std::stoi(argv[2]) : 2400;
   const int threads = argc > 3 ? std::stoi(argv[3]) : 2;
-  bool step = false, reuse = true;
+  bool step = false, reuse = true, resident = false;
   int steps = 1;
   uw::MatmulPrecision matmul = uw::MatmulPrecision::F32;
   for (int i = 4; i < argc; ++i) {
@@ -133,6 +142,7 @@ int main(int argc, char** argv) {
     if (a == "--step") step = true;
     else if (a == "--steps" && i + 1 < argc) step = true, steps = std::stoi(argv[++i]);
     else if (a == "--no-reuse") reuse = false;
+    else if (a == "--resident") resident = true;
     else if (a == "--matmul" && i + 1 < argc) matmul = uw::parse_matmul_precision(argv[++i], "--matmul");
     else {
       std::cerr << "anole7b_bench: unknown argument " << a << "\n";
@@ -154,13 +164,14 @@ int main(int argc, char** argv) {
     uw::write_anole_folder(dir, config, options);
     std::cout << "wrote " << dir << " in " << seconds_since(t0) << " s\n";
   }
-  if (step) return time_uniwm_steps(dir, matmul, steps, reuse);
+  if (step) return time_uniwm_steps(dir, matmul, steps, reuse, resident);
   auto t0 = std::chrono::steady_clock::now();
-  uw::Model model = uw::Model::load(dir, uw::WeightStorage::Mapped);
+  uw::Model model = uw::Model::load(dir, resident ? uw::WeightStorage::Resident : uw::WeightStorage::Mapped);
   model.set_matmul_precision(matmul);
-  std::cout << "loaded mapped in " << seconds_since(t0) << " s; peak RSS " << peak_rss_gib() << " GiB\n";
+  std::cout << "loaded " << (resident ? "resident" : "mapped") << " in " << seconds_since(t0) << " s; peak RSS " << peak_rss_gib() << " GiB\n";
   const uw::Transformer tf(model);
-  uw::KvCache cache(model.config(), prefill + 1);
+  const int decoded = 8;
+  uw::KvCache cache(model.config(), prefill + decoded);
   std::mt19937 rng(5);
   std::uniform_int_distribution<int> id(0, model.config().vocab_size - 1);
   std::vector<int> tokens(prefill);
@@ -171,9 +182,14 @@ int main(int argc, char** argv) {
   const double params = 32.0 * (4 * 4096.0 * 4096 + 3 * 4096.0 * 11008);
   std::cout << "prefill " << prefill << " tokens: " << prefill_s << " s (" << 2.0 * params * prefill / prefill_s / 1e9
             << " GFLOP/s in the layer matmuls); peak RSS " << peak_rss_gib() << " GiB\n";
-  t0 = std::chrono::steady_clock::now();
-  tf.forward(std::vector<int>{id(rng)}, cache, nullptr, true);
-  std::cout << "one decoded token after " << prefill << ": " << seconds_since(t0) << " s; peak RSS " << peak_rss_gib()
-            << " GiB (threads " << threads << ")\n";
+  double total = 0, best = 1e30;
+  for (int i = 0; i < decoded; ++i) {
+    t0 = std::chrono::steady_clock::now();
+    tf.forward(std::vector<int>{id(rng)}, cache, nullptr, true);
+    const double s = seconds_since(t0);
+    total += s, best = std::min(best, s);
+  }
+  std::cout << decoded << " decoded tokens after " << prefill << ": mean " << total / decoded << " s, best " << best << " s; peak RSS "
+            << peak_rss_gib() << " GiB; major faults " << major_faults() << " (threads " << threads << ")\n";
   return 0;
 }

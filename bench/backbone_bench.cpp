@@ -292,6 +292,11 @@ BENCHMARK_CAPTURE(BM_DecodeStored, anole_layer_ctx784_f16, anole_layer_config(),
     ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_DecodeStored, anole_layer_ctx784_int8, anole_layer_config(), 784, uw::DType::I8)
     ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+// The 7B step's image substep decodes after 3,471 to 4,257 positions: the cache's bytes rival the weights'.
+BENCHMARK_CAPTURE(BM_DecodeStored, anole_layer_ctx4000_bf16, anole_layer_config(), 4000, uw::DType::BF16)
+    ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_DecodeStored, anole_layer_ctx4000_int8, anole_layer_config(), 4000, uw::DType::I8)
+    ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_PrefillStored, anole_layer_784_int8_weights_bf16_matmul, anole_layer_config(), 784, uw::DType::I8,
                   uw::MatmulPrecision::BF16)
     ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);

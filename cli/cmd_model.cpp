@@ -96,7 +96,7 @@ void add_model_commands(CLI::App& app, Action& run) {
     auto* cmd = app.add_subcommand("forward", "Write float32 logits [T, vocab] (row-major) for a token sequence");
     struct Opts {
       std::string model, adapter, tokens, out;
-      bool incremental = false, merge = false;
+      bool incremental = false, merge = false, resident = false;
       worldmodel::MatmulPrecision matmul = worldmodel::MatmulPrecision::F32;
       int threads = 1;
     };
@@ -107,6 +107,7 @@ void add_model_commands(CLI::App& app, Action& run) {
     cmd->add_option("--matmul", o->matmul, "what mapped BF16 matrices compute in: f32 (the reference) or bf16 (oneDNN)")
         ->transform(CLI::CheckedTransformer(std::map<std::string, worldmodel::MatmulPrecision>{
                      {"f32", worldmodel::MatmulPrecision::F32}, {"bf16", worldmodel::MatmulPrecision::BF16}}));
+    cmd->add_flag("--resident-weights", o->resident, "copy the weights into huge pages instead of mapping them (faster decoding, not shared)");
     cmd->add_option("--tokens", o->tokens, "comma-separated token ids")->required();
     cmd->add_option("--out", o->out, "output .f32 file")->required();
     cmd->add_flag("--incremental", o->incremental, "one token at a time through the KV cache");
@@ -119,7 +120,9 @@ void add_model_commands(CLI::App& app, Action& run) {
         if (o->merge && o->adapter.empty()) throw UsageError("--merge needs --adapter");
         // Inference reads the weights where they lie, in their stored dtype, unless an adapter
         // is to be merged into them.
-        auto model = worldmodel::Model::load(o->model, o->merge ? worldmodel::WeightStorage::Owned : worldmodel::WeightStorage::Mapped);
+        auto model = worldmodel::Model::load(o->model, o->merge      ? worldmodel::WeightStorage::Owned
+                                                       : o->resident ? worldmodel::WeightStorage::Resident
+                                                                     : worldmodel::WeightStorage::Mapped);
         std::optional<worldmodel::PeftAdapter> adapter;
         if (!o->adapter.empty()) {
           adapter.emplace(worldmodel::PeftAdapter::load(o->adapter, model.config()));

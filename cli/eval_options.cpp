@@ -41,6 +41,9 @@ void add_eval_options(CLI::App& cmd, planner::EvalConfig& c, bool require_data) 
   cmd.add_option("--matmul", c.matmul, "what --model's mapped BF16 matrices compute prompts in: f32 (the reference) or bf16 (oneDNN)")
       ->transform(CLI::CheckedTransformer(std::map<std::string, worldmodel::MatmulPrecision>{
                      {"f32", worldmodel::MatmulPrecision::F32}, {"bf16", worldmodel::MatmulPrecision::BF16}}));
+  cmd.add_flag("--resident-weights", c.resident_weights,
+               "copy an Anole folder's weights into huge pages instead of mapping them: about twice the decode speed of a 7B model, "
+               "in memory that is neither shared nor evictable");
   cmd.add_flag("--prefix-reuse,!--no-prefix-reuse", c.reuse_prefixes,
                "reuse the K/V of an episode's shared prompt prefixes (the default), or recompute every prompt whole; the results are the same");
   cmd.add_option("--data", c.data, "dataset folders")->required(require_data);

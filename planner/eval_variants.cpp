@@ -54,6 +54,7 @@ EvalModels EvalModels::load(const EvalConfig& c) {
   load.adapter = c.adapter;
   load.merge = c.merge_adapter;
   load.matmul = c.matmul;
+  load.resident_weights = c.resident_weights;
   EvalModels m{ModelBundle::load(c.model, load)};
   if (!c.baseline.empty()) m.baseline.emplace(ModelBundle::load(c.baseline));
   if (c.pair_planner.empty() != c.pair_world.empty()) throw UsageError("eval: the separate pair needs both a planner and a world model");

@@ -19,6 +19,7 @@ struct EvalConfig {
   std::string adapter;        // a PEFT LoRA adapter for the main model (run unmerged unless merge_adapter)
   bool merge_adapter = false;
   worldmodel::MatmulPrecision matmul = worldmodel::MatmulPrecision::F32;  // the main model's mapped BF16 matrices
+  bool resident_weights = false;  // ModelLoadOptions::resident_weights
   std::vector<std::string> data;
   std::string out;
   std::string baseline;  // optional: a direct-policy model folder (trained with planner_only)

@@ -68,7 +68,9 @@ void grow_vocabulary(worldmodel::Model& model, int rows, std::uint64_t seed) {
 
 ModelBundle load_anole(const fs::path& dir, const ModelLoadOptions& options) {
   auto model = std::make_unique<worldmodel::Model>(
-      worldmodel::Model::load(dir, options.merge ? worldmodel::WeightStorage::Owned : worldmodel::WeightStorage::Mapped));
+      worldmodel::Model::load(dir, options.merge              ? worldmodel::WeightStorage::Owned
+                                   : options.resident_weights ? worldmodel::WeightStorage::Resident
+                                                              : worldmodel::WeightStorage::Mapped));
   auto lora = apply_adapter(*model, options);  // before the vocabulary: it may resize the embedding
   auto images = worldmodel::official::load_framed_image_tokenizer(dir);
   auto text = worldmodel::BpeTokenizer::load(dir / "tokenizer.json");

@@ -30,6 +30,9 @@ struct ModelLoadOptions {
   // What the mapped BF16 matrices compute in (prefill and training's forward): F32, the
   // reference, or oneDNN's BF16 matmul.
   worldmodel::MatmulPrecision matmul = worldmodel::MatmulPrecision::F32;
+  // An Anole folder's weights copied into huge pages (WeightStorage::Resident) rather than
+  // mapped from the page cache: a 7B model decodes about twice as fast; the copy is not shared.
+  bool resident_weights = false;
 };
 
 // A Hugging Face Chameleon/Anole folder (config.json with vocabulary_map, tokenizer.json,

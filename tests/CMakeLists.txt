@@ -45,6 +45,7 @@ message(STATUS "gnm-samples: ${UNIWM_SAMPLES_DIR}")
 uniwm_test(worldmodel_tests
   SOURCES
     worldmodel/safetensors_test.cpp
+    worldmodel/mapped_file_test.cpp
     worldmodel/weight_matrix_test.cpp
     worldmodel/action_tokenizer_test.cpp
     worldmodel/vocabulary_test.cpp
@@ -55,6 +56,7 @@ uniwm_test(worldmodel_tests
     worldmodel/official_prompt_test.cpp
     worldmodel/bpe_tokenizer_test.cpp
     worldmodel/transformer_test.cpp
+    worldmodel/decode_attention_test.cpp
     worldmodel/generation_test.cpp
     worldmodel/backprop_test.cpp
     worldmodel/optimizer_test.cpp

@@ -75,7 +75,7 @@ void write_checkpoint(const fs::path& dir, const std::vector<TensorToWrite>& ten
   write_json_file(dir / "model.safetensors.index.json", {{"metadata", {{"total_size", total}}}, {"weight_map", weight_map}});
 }
 
-Checkpoint::Checkpoint(const fs::path& dir) : dir_(dir) {
+Checkpoint::Checkpoint(const fs::path& dir, FileResidency residency) : dir_(dir) {
   const fs::path index = dir / "model.safetensors.index.json";
   const fs::path single = dir / "model.safetensors";
   if (fs::exists(index)) {
@@ -85,7 +85,7 @@ Checkpoint::Checkpoint(const fs::path& dir) : dir_(dir) {
       const fs::path path = dir / shard;
       if (!fs::exists(path))
         throw Error(path.string() + ": shard missing (model.safetensors.index.json puts '" + names.front() + "' in it)");
-      files_.push_back(std::make_unique<SafetensorsFile>(path));
+      files_.push_back(std::make_unique<SafetensorsFile>(path, residency));
       for (const auto& name : names) {
         if (!files_.back()->contains(name))
           throw Error(path.string() + ": tensor '" + name + "' is absent, but model.safetensors.index.json puts it here");
@@ -93,7 +93,7 @@ Checkpoint::Checkpoint(const fs::path& dir) : dir_(dir) {
       }
     }
   } else if (fs::exists(single)) {
-    files_.push_back(std::make_unique<SafetensorsFile>(single));
+    files_.push_back(std::make_unique<SafetensorsFile>(single, residency));
     for (const auto& t : files_.back()->tensors()) where_[t.name] = files_.back().get();
   } else {
     throw Error(dir.string() + ": no model.safetensors or model.safetensors.index.json");

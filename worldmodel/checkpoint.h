@@ -31,7 +31,8 @@ void write_checkpoint(const std::filesystem::path& dir, const std::vector<Tensor
 
 class Checkpoint final : public TensorSource {
  public:
-  explicit Checkpoint(const std::filesystem::path& dir);
+  // residency: where the files' bytes lie (mapped_file.h).
+  explicit Checkpoint(const std::filesystem::path& dir, FileResidency residency = FileResidency::PageCache);
 
   const std::filesystem::path& dir() const { return dir_; }
   bool sharded() const { return sharded_; }

@@ -102,7 +102,8 @@ void check_finite(const TensorInfo& t, const std::string& file) {
 
 Model Model::load(const fs::path& dir, WeightStorage storage) {
   const ModelConfig config = ModelConfig::load(dir / "config.json");
-  auto checkpoint = std::make_shared<const Checkpoint>(dir);
+  auto checkpoint = std::make_shared<const Checkpoint>(
+      dir, storage == WeightStorage::Resident ? FileResidency::HugePages : FileResidency::PageCache);
   if (storage == WeightStorage::Owned) {
     Model m(config);
     for (const auto& t : m.weights_.tensors()) {
@@ -139,6 +140,7 @@ Model Model::load(const fs::path& dir, WeightStorage storage) {
     m.mapped_.emplace(t.name, WeightMatrix(info.dtype, info.data.data(), t.shape[0], t.shape[1]));
   }
   m.checkpoint_ = std::move(checkpoint);
+  m.storage_ = storage;
   return m;
 }
 

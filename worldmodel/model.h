@@ -23,8 +23,10 @@ class Checkpoint;
 // How a loaded model holds its weights. Owned: every tensor widened to F32 in one buffer
 // (trainable). Mapped: the projection, embedding and lm_head matrices stay in the
 // memory-mapped checkpoint in their stored dtype (read-only; a BF16 7B model takes 14 GB, not
-// 28), the small norm tensors are widened.
-enum class WeightStorage { Owned, Mapped };
+// 28), the small norm tensors are widened. Resident: as Mapped, from a private copy of the files
+// in huge pages (FileResidency::HugePages): the fastest decode; that memory is neither shared
+// nor evictable.
+enum class WeightStorage { Owned, Mapped, Resident };
 
 class Model {
  public:
@@ -41,7 +43,7 @@ class Model {
   void save(const std::filesystem::path& dir, DType dtype = DType::F32, std::size_t shard_bytes = 0) const;
 
   const ModelConfig& config() const { return config_; }
-  WeightStorage storage() const { return checkpoint_ ? WeightStorage::Mapped : WeightStorage::Owned; }
+  WeightStorage storage() const { return storage_; }
   // Every weight as F32, for training and saving; throws for a mapped model.
   ParameterSet& weights();
   const ParameterSet& weights() const;
@@ -70,6 +72,7 @@ class Model {
   std::map<std::string, WeightMatrix> mapped_;
   std::vector<std::shared_ptr<const void>> owners_;  // files that replaced matrices live in
   MatmulPrecision precision_ = MatmulPrecision::F32;
+  WeightStorage storage_ = WeightStorage::Owned;
 };
 
 // True for the tensors a mapped model keeps in the checkpoint (the large matrices).

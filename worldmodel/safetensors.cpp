@@ -37,7 +37,7 @@ std::int64_t TensorInfo::numel() const {
   return n;
 }
 
-SafetensorsFile::SafetensorsFile(const std::filesystem::path& path) : file_(path) {
+SafetensorsFile::SafetensorsFile(const std::filesystem::path& path, FileResidency residency) : file_(path, residency) {
   const std::string where = path.string();
   const auto bytes = file_.bytes();
   if (bytes.size() < 8) throw Error(where + ": truncated safetensors file (" + std::to_string(bytes.size()) + " bytes, no header length)");

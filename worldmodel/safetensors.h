@@ -27,7 +27,7 @@ class SafetensorsFile {
  public:
   static constexpr std::uint64_t kMaxHeaderBytes = 100u << 20;  // same bound as Hugging Face
 
-  explicit SafetensorsFile(const std::filesystem::path& path);
+  explicit SafetensorsFile(const std::filesystem::path& path, FileResidency residency = FileResidency::PageCache);
 
   const std::filesystem::path& path() const { return file_.path(); }
   const std::map<std::string, std::string>& metadata() const { return metadata_; }

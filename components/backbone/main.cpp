@@ -21,6 +21,9 @@ int main(int argc, char** argv) {
   app.add_option("--matmul", load.matmul, "what mapped BF16 matrices compute prompts in: f32 (the reference) or bf16 (oneDNN)")
       ->transform(CLI::CheckedTransformer(std::map<std::string, worldmodel::MatmulPrecision>{
                      {"f32", worldmodel::MatmulPrecision::F32}, {"bf16", worldmodel::MatmulPrecision::BF16}}));
+  app.add_flag("--resident-weights", load.resident_weights,
+               "copy an Anole folder's weights into huge pages instead of mapping them: about twice the decode speed of a 7B model, "
+               "in memory that is neither shared nor evictable");
   app.add_option("--kv-cache-mb", cache_mb, "MiB of extracted K/V kept so that requests can refer to it")->capture_default_str();
   app.add_option("--threads", threads, "compute threads")->check(CLI::Range(1, 256));
   add_participant_options(app, po);

@@ -374,34 +374,34 @@ TEST(Transformer, BadInputNamesTheTensorOrPosition) {
   rewrite("missing", [&](SafetensorsWriter& w, const TensorInfo& t, const std::vector<float>& v) {
     if (t.name != victim) w.add_f32(t.name, t.shape, v);
   });
-  for (const auto storage : {WeightStorage::Owned, WeightStorage::Mapped})
+  for (const auto storage : {WeightStorage::Owned, WeightStorage::Mapped, WeightStorage::Resident})
     EXPECT_THROW_WITH(Model::load(dir / "missing", storage), Error, "'" + victim + "' is missing");
   rewrite("shape", [&](SafetensorsWriter& w, const TensorInfo& t, const std::vector<float>& v) {
     w.add_f32(t.name, t.name == victim ? std::vector<std::int64_t>{1, static_cast<std::int64_t>(v.size())} : t.shape, v);
   });
-  for (const auto storage : {WeightStorage::Owned, WeightStorage::Mapped})
+  for (const auto storage : {WeightStorage::Owned, WeightStorage::Mapped, WeightStorage::Resident})
     EXPECT_THROW_WITH(Model::load(dir / "shape", storage), Error, "'" + victim + "' has shape [1, 16], expected [2, 8]");
   rewrite("dtype", [&](SafetensorsWriter& w, const TensorInfo& t, const std::vector<float>& v) {
     if (t.name == victim) w.add_i32(t.name, t.shape, std::vector<std::int32_t>(v.size(), 0));
     else w.add_f32(t.name, t.shape, v);
   });
-  for (const auto storage : {WeightStorage::Owned, WeightStorage::Mapped})
+  for (const auto storage : {WeightStorage::Owned, WeightStorage::Mapped, WeightStorage::Resident})
     EXPECT_THROW_WITH(Model::load(dir / "dtype", storage), Error, "'" + victim + "' has dtype I32");
   rewrite("dtype_matrix", [&](SafetensorsWriter& w, const TensorInfo& t, const std::vector<float>& v) {
     if (t.name == "model.layers.0.self_attn.q_proj.weight") w.add_i32(t.name, t.shape, std::vector<std::int32_t>(v.size(), 0));
     else w.add_f32(t.name, t.shape, v);
   });
-  for (const auto storage : {WeightStorage::Owned, WeightStorage::Mapped})
+  for (const auto storage : {WeightStorage::Owned, WeightStorage::Mapped, WeightStorage::Resident})
     EXPECT_THROW_WITH(Model::load(dir / "dtype_matrix", storage), Error, "'model.layers.0.self_attn.q_proj.weight' has dtype I32");
   rewrite("nan", [&](SafetensorsWriter& w, const TensorInfo& t, std::vector<float> v) {
     if (t.name == "lm_head.weight") v[5] = v[v.size() - 1] = std::nanf("");  // the first is named
     w.add_f32(t.name, t.shape, v);
   });
-  for (const auto storage : {WeightStorage::Owned, WeightStorage::Mapped})
+  for (const auto storage : {WeightStorage::Owned, WeightStorage::Mapped, WeightStorage::Resident})
     EXPECT_THROW_WITH(Model::load(dir / "nan", storage), Error, "'lm_head.weight' holds a non-finite value at element 5");
   std::filesystem::create_directories(dir / "noweights");
   std::filesystem::copy_file(dir / "good" / "config.json", dir / "noweights" / "config.json");
-  for (const auto storage : {WeightStorage::Owned, WeightStorage::Mapped})
+  for (const auto storage : {WeightStorage::Owned, WeightStorage::Mapped, WeightStorage::Resident})
     EXPECT_THROW_WITH(Model::load(dir / "noweights", storage), Error, "no model.safetensors");
   EXPECT_NO_THROW(Model::load(dir / "good"));
   EXPECT_NO_THROW(Model::load(dir / "good", WeightStorage::Mapped));
@@ -427,6 +427,12 @@ TEST(Transformer, MappedBf16ShardsGiveTheOwnedLogits) {
   EXPECT_LT((next - b.row(4)).cwiseAbs().maxCoeff(), 1e-5);
   EXPECT_THROW_WITH(mapped.weights(), Error, "mapped read-only");
   EXPECT_THROW_WITH(mapped.save(dir / "copy"), Error, "mapped read-only");
+  // The same bytes copied into huge pages compute the same bits.
+  const Model resident = Model::load(dir / "bf16", WeightStorage::Resident);
+  EXPECT_EQ(resident.storage(), WeightStorage::Resident);
+  EXPECT_EQ(resident.matrix("lm_head.weight").dtype(), DType::BF16);
+  EXPECT_TRUE((full_logits(resident, kTokens).array() == b.array()).all());
+  EXPECT_THROW_WITH(resident.weights(), Error, "mapped read-only");
 }
 
 // A sharded checkpoint (model.safetensors.index.json + shards), as Hugging Face stores 7B models.
