@@ -213,13 +213,14 @@ void write_stored(const uw::ModelConfig& config, uw::DType dtype, const std::fil
 
 // Decoding one token over weights stored in `dtype` and memory-mapped, as a Hugging Face folder
 // loads: the bytes it must stream are the weights' and the cache's.
-void BM_DecodeStored(benchmark::State& state, uw::ModelConfig config, int context, uw::DType dtype) {
+void BM_DecodeStored(benchmark::State& state, uw::ModelConfig config, int context, uw::DType dtype,
+                     uw::WeightStorage storage = uw::WeightStorage::Mapped) {
   const int threads = static_cast<int>(state.range(0));
   uw::set_num_threads(threads);
   const auto dir = std::filesystem::temp_directory_path() / ("uniwm_bench_" + std::to_string(::getpid()) + "_" + std::string(uw::dtype_name(dtype)));
   write_stored(config, dtype, dir);
   {
-    decode_after_context(state, uw::Model::load(dir, uw::WeightStorage::Mapped), context);
+    decode_after_context(state, uw::Model::load(dir, storage), context);
     const double layer_params = 4.0 * config.hidden_size * config.hidden_size + 3.0 * config.hidden_size * config.intermediate_size;
     const double bytes = config.num_hidden_layers * (layer_params * uw::dtype_size(dtype) + 2.0 * context * config.kv_dim() * sizeof(float)) +
                          2.0 * config.vocab_size * config.hidden_size * uw::dtype_size(dtype);
@@ -286,17 +287,23 @@ BENCHMARK_CAPTURE(BM_PrefillStored, anole_layer_784_bf16_weights_bf16_matmul, an
                   uw::MatmulPrecision::BF16)
     ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 BENCHMARK_CAPTURE(BM_Decode, anole_layer_ctx784, anole_layer_config(), 784)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+// Decode timings on this VM move by a third between runs: five repetitions, their mean, median and spread.
 BENCHMARK_CAPTURE(BM_DecodeStored, anole_layer_ctx784_bf16, anole_layer_config(), 784, uw::DType::BF16)
-    ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+    ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->Repetitions(5)->ReportAggregatesOnly(true);
 BENCHMARK_CAPTURE(BM_DecodeStored, anole_layer_ctx784_f16, anole_layer_config(), 784, uw::DType::F16)
     ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_DecodeStored, anole_layer_ctx784_int8, anole_layer_config(), 784, uw::DType::I8)
-    ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+    ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->Repetitions(5)->ReportAggregatesOnly(true);
 // The 7B step's image substep decodes after 3,471 to 4,257 positions: the cache's bytes rival the weights'.
 BENCHMARK_CAPTURE(BM_DecodeStored, anole_layer_ctx4000_bf16, anole_layer_config(), 4000, uw::DType::BF16)
-    ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+    ->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->Repetitions(5)->ReportAggregatesOnly(true);
 BENCHMARK_CAPTURE(BM_DecodeStored, anole_layer_ctx4000_int8, anole_layer_config(), 4000, uw::DType::I8)
-    ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+    ->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->Repetitions(5)->ReportAggregatesOnly(true);
+// The weights copied into huge pages (WeightStorage::Resident), as anole7b_bench --resident loads them.
+BENCHMARK_CAPTURE(BM_DecodeStored, anole_layer_ctx4000_bf16_resident, anole_layer_config(), 4000, uw::DType::BF16, uw::WeightStorage::Resident)
+    ->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->Repetitions(5)->ReportAggregatesOnly(true);
+BENCHMARK_CAPTURE(BM_DecodeStored, anole_layer_ctx4000_int8_resident, anole_layer_config(), 4000, uw::DType::I8, uw::WeightStorage::Resident)
+    ->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->Repetitions(5)->ReportAggregatesOnly(true);
 BENCHMARK_CAPTURE(BM_PrefillStored, anole_layer_784_int8_weights_bf16_matmul, anole_layer_config(), 784, uw::DType::I8,
                   uw::MatmulPrecision::BF16)
     ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);

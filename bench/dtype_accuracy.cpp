@@ -15,6 +15,7 @@
 #include "planner/model_bundle.h"
 #include "planner/probe_tasks.h"
 #include "planner/training_sequences.h"
+#include "worldmodel/logit_agreement.h"
 #include "worldmodel/quantize_folder.h"
 #include "worldmodel/transformer.h"
 
@@ -41,13 +42,7 @@ uw::RowMatrix logits_over(const uw::Model& model, const std::vector<std::vector<
 
 void compare(const std::string& what, const uw::RowMatrix& reference, const uw::RowMatrix& got) {
   const uw::RowMatrix diff = (got - reference).cwiseAbs();
-  int same = 0;
-  for (Eigen::Index t = 0; t < reference.rows(); ++t) {
-    Eigen::Index a, b;
-    reference.row(t).maxCoeff(&a);
-    got.row(t).maxCoeff(&b);
-    same += a == b;
-  }
+  const int same = uw::top1_matches(reference, got);
   std::cout << std::left << std::setw(44) << what << " max |diff| " << std::setw(10) << diff.maxCoeff() << " mean |diff| " << std::setw(10)
             << diff.mean() << " top-1 agreement " << same << "/" << reference.rows() << "\n";
 }

@@ -56,7 +56,6 @@ uniwm_test(worldmodel_tests
     worldmodel/official_prompt_test.cpp
     worldmodel/bpe_tokenizer_test.cpp
     worldmodel/transformer_test.cpp
-    worldmodel/decode_attention_test.cpp
     worldmodel/generation_test.cpp
     worldmodel/backprop_test.cpp
     worldmodel/optimizer_test.cpp

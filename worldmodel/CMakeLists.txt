@@ -12,7 +12,6 @@ add_library(uniwm_worldmodel STATIC
   checkpoint.cpp
   conv2d.cpp
   cpu_features.cpp
-  decode_attention.cpp
   dtype.cpp
   generation.cpp
   image_io.cpp

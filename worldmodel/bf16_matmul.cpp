@@ -76,6 +76,8 @@ std::uint16_t to_bf16(float f) {
   return static_cast<std::uint16_t>(u >> 16);
 }
 
+}  // namespace
+
 // Sixteen floats at a time with the CPU's own rounding (vcvtneps2bf16, nearest even) where it
 // has it; the scalar rule covers the tail and other CPUs.
 __attribute__((target("avx512f,avx512bf16,avx512vl"))) void round_block_to_bf16(const float* values, Eigen::Index n, std::uint16_t* out) {
@@ -85,6 +87,8 @@ __attribute__((target("avx512f,avx512bf16,avx512vl"))) void round_block_to_bf16(
     _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + i), reinterpret_cast<__m256i>(_mm512_cvtneps_pbh(_mm512_loadu_ps(values + i))));
   for (; i < n; ++i) out[i] = to_bf16(values[i]);
 }
+
+namespace {
 
 // n floats rounded to BF16 into `out` (resized), in parallel blocks.
 void round_to_bf16(const float* values, Eigen::Index n, std::vector<std::uint16_t>& out) {

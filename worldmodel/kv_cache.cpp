@@ -1,5 +1,7 @@
 #include "worldmodel/kv_cache.h"
 
+#include <algorithm>
+
 #include "worldmodel/error.h"
 
 namespace uniwm::worldmodel {
@@ -37,6 +39,18 @@ void KvCache::ensure_capacity(int capacity) {
     for (RowMatrix& m : *layers)
       if (m.rows() > 0) m.conservativeResize(capacity, kv_dim_);
   capacity_ = capacity;
+}
+
+void KvCache::shrink_to(int positions) {
+  if (positions < 0) throw Error("KV cache: cannot shrink to " + std::to_string(positions) + " positions");
+  const int capacity = std::max(positions, 1);
+  if (capacity >= capacity_) return;
+  // Matrix by matrix, so that the copy needs one layer's room at a time.
+  for (auto* layers : {&k_, &v_, &raw_k_})
+    for (RowMatrix& m : *layers)
+      if (m.rows() > 0) m.conservativeResize(capacity, kv_dim_);
+  capacity_ = capacity;
+  length_ = std::min(length_, positions);
 }
 
 void KvCache::set_length(int length) {

@@ -18,6 +18,8 @@ class KvCache {
   void truncate(int position);  // keeps positions [0, position)
   // Room for `capacity` positions, the ones held kept (a reused prefix grows into a longer prompt).
   void ensure_capacity(int capacity);
+  // Keeps positions [0, positions) and frees the room past them (capacity: positions, at least 1).
+  void shrink_to(int positions);
   void clear() { length_ = 0; }
 
   // Keys without q/k norm (after RoPE), kept only for the layers where the published code's

@@ -1,7 +1,5 @@
 #include "worldmodel/layers.h"
 
-#include "worldmodel/decode_attention.h"
-
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -171,11 +169,6 @@ void causal_attention(const RowMatrix& q, const RowMatrix& k, const RowMatrix& v
   const RowMatrix* mk = memory.k && memory.k->rows() > 0 ? memory.k : nullptr;  // empty memory: exactly the plain pass
   const int M = mk ? static_cast<int>(mk->rows()) : 0;
   out.resize(T, q.cols());
-  if (T == 1 && !probs) {  // a decoded token: stream the cache rows once, all heads together
-    const bool sees_memory = mk && first >= memory.query_begin && first < memory.query_end;
-    decode_attention(q.data(), k, v, n, sees_memory ? mk : nullptr, sees_memory ? memory.v : nullptr, heads, kv_heads, out.data());
-    return;
-  }
   if (probs) probs->resize(heads);
   // Heads write disjoint columns: parallel and still bit-identical for any thread count.
 #pragma omp parallel for schedule(static)

@@ -79,6 +79,20 @@ void PrefixCache::keep(const Lease& lease, std::span<const int> prompt, const At
   if (&s == &scratch_ || s.cache->length() < static_cast<int>(prompt.size())) return;
   s.tokens.assign(prompt.begin(), prompt.end());
   s.clean = std::min(static_cast<int>(prompt.size()), memory_free_positions(memory));
+  // A slot keeps in memory only what a later prompt may reuse (a 7B prompt's K/V take about
+  // 1 MiB a token: after an action prompt with memory, a third of its cache), when that frees a
+  // quarter of it or more; the next run grows it again.
+  const int kept = s.clean / kAttentionQueryBlock * kAttentionQueryBlock;
+  if (4 * (s.cache->capacity() - kept) >= s.cache->capacity()) {
+    s.cache->shrink_to(kept);
+    s.tokens.resize(static_cast<std::size_t>(s.cache->length()));
+  }
+}
+
+long PrefixCache::held_positions() const {
+  long n = 0;
+  for (const Slot& s : slots_) n += s.cache->capacity();
+  return n;
 }
 
 void PrefixCache::release(std::uint64_t handle) {

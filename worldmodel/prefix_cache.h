@@ -72,6 +72,9 @@ class PrefixCache {
 
   // Positions reused by the last acquire (diagnostics and tests).
   int last_reused() const { return last_reused_; }
+  // Positions the slots have room for, all handles together (their memory: times 2 kv_dim
+  // floats a layer).
+  long held_positions() const;
 
  private:
   // How much of `prompt` the slot may give.

@@ -58,14 +58,14 @@ void WeightMatrix::row_to(Eigen::Index row, float* out) const {
 
 void WeightMatrix::rows_as_bf16(Eigen::Index begin, Eigen::Index count, std::vector<std::byte>& block) const {
   block.resize(static_cast<std::size_t>(count * cols_) * 2);
+  auto* out = reinterpret_cast<std::uint16_t*>(block.data());
 #pragma omp parallel
   {
-    std::vector<float> row(static_cast<std::size_t>(cols_));
+    std::vector<float> row(static_cast<std::size_t>(cols_));  // one per thread, not per row
 #pragma omp for schedule(static)
     for (Eigen::Index r = 0; r < count; ++r) {
       row_to(begin + r, row.data());
-      const auto bf16 = convert_from_f32(DType::BF16, row);
-      std::memcpy(block.data() + static_cast<std::size_t>(r * cols_) * 2, bf16.data(), bf16.size());
+      round_block_to_bf16(row.data(), cols_, out + r * cols_);
     }
   }
 }

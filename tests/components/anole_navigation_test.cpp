@@ -83,7 +83,8 @@ class AnoleNavigation : public ::testing::Test {
       EXPECT_TRUE(nodes.back()->wait_for_output("serving", std::chrono::seconds(30))) << nodes.back()->output();
     };
     start("tokenizer", {"--official-frames", "--threads", "1"});  // the planner's thread count: bit-identical views
-    start("backbone", {"--threads", "1", "--adapter", adapter().string()});
+    // Its weights copied into huge pages (--resident-weights), the in-process reference's mapped: the same bits.
+    start("backbone", {"--threads", "1", "--adapter", adapter().string(), "--resident-weights"});
     std::vector<std::string> memory = {"--log", (work / "memory.log").string()};
     memory.insert(memory.end(), memory_extra.begin(), memory_extra.end());
     start("memory", memory);

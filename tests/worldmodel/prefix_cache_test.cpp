@@ -95,6 +95,7 @@ TEST(PrefixCache, MemoryLimitsReuseToThePositionsBeforeItsQuerySpan) {
   b[240] = (b[240] + 1) % 97;
   PrefixCache cache;
   reusing(cache, 1, tf, a, &memory);
+  EXPECT_EQ(cache.held_positions(), 112) << "the slot keeps only the positions a later prompt may reuse";
   const RowMatrix got = reusing(cache, 1, tf, b, &memory);
   EXPECT_EQ(cache.last_reused(), 112) << "positions from the query span (120) on attended to memory";
   EXPECT_TRUE(got.cwiseEqual(whole(tf, b, &memory).bottomRows(got.rows())).all());

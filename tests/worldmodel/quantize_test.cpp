@@ -11,6 +11,7 @@
 #include "worldmodel/checkpoint.h"
 #include "worldmodel/error.h"
 #include "worldmodel/json_file.h"
+#include "worldmodel/logit_agreement.h"
 #include "worldmodel/safetensors.h"
 #include "worldmodel/transformer.h"
 
@@ -27,17 +28,6 @@ RowMatrix logits_of(const Model& m, int tokens) {
   for (int i = 0; i < tokens; ++i) ids[i] = (i * 7919 + 11) % m.config().vocab_size;
   KvCache cache(m.config(), tokens);
   return Transformer(m).forward(ids, cache);
-}
-
-double top1_agreement(const RowMatrix& a, const RowMatrix& b) {
-  int same = 0;
-  for (Eigen::Index t = 0; t < a.rows(); ++t) {
-    Eigen::Index i, j;
-    a.row(t).maxCoeff(&i);
-    b.row(t).maxCoeff(&j);
-    same += i == j;
-  }
-  return static_cast<double>(same) / static_cast<double>(a.rows());
 }
 
 TEST(Quantize, Int8FolderOfTheDefaultModelLoadsAsItIsAndKeepsItsPredictions) {
