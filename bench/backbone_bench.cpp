@@ -300,6 +300,10 @@ BENCHMARK_CAPTURE(BM_DecodeStored, anole_layer_ctx4000_bf16, anole_layer_config(
 BENCHMARK_CAPTURE(BM_DecodeStored, anole_layer_ctx4000_int8, anole_layer_config(), 4000, uw::DType::I8)
     ->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->Repetitions(5)->ReportAggregatesOnly(true);
 // The weights copied into huge pages (WeightStorage::Resident), as anole7b_bench --resident loads them.
+BENCHMARK_CAPTURE(BM_DecodeStored, anole_layer_ctx784_bf16_resident, anole_layer_config(), 784, uw::DType::BF16, uw::WeightStorage::Resident)
+    ->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->Repetitions(5)->ReportAggregatesOnly(true);
+BENCHMARK_CAPTURE(BM_DecodeStored, anole_layer_ctx784_int8_resident, anole_layer_config(), 784, uw::DType::I8, uw::WeightStorage::Resident)
+    ->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->Repetitions(5)->ReportAggregatesOnly(true);
 BENCHMARK_CAPTURE(BM_DecodeStored, anole_layer_ctx4000_bf16_resident, anole_layer_config(), 4000, uw::DType::BF16, uw::WeightStorage::Resident)
     ->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->Repetitions(5)->ReportAggregatesOnly(true);
 BENCHMARK_CAPTURE(BM_DecodeStored, anole_layer_ctx4000_int8_resident, anole_layer_config(), 4000, uw::DType::I8, uw::WeightStorage::Resident)

@@ -3,6 +3,10 @@
 // echoes every chunk back; one-way time is half the round trip. memcpy bandwidth of the same
 // sizes is measured in the same run as this machine's peak.
 //   build/bench/kv_transfer_bench [--benchmark_...]    (spawns itself with --echo)
+// UNIWM_KV_BENCH_PROFILES=FILE gives both processes that profiles file; UNIWM_KV_BENCH_SECURITY=DIR
+// (deploy/security/make_security.sh's output) gives the sender the planner's and the echo the
+// backbone's secure profiles, for the cost of DDS Security. The blocks travel on the backbone's
+// K/V topics, which those identities may use.
 #include <benchmark/benchmark.h>
 #include <spawn.h>
 #include <sys/wait.h>
@@ -11,6 +15,7 @@
 #include <atomic>
 #include <chrono>
 #include <csignal>
+#include <cstdlib>
 #include <cstring>
 #include <memory>
 #include <thread>
@@ -35,14 +40,26 @@ std::vector<worldmodel::LayerKv> layer_of_megabytes(int mb) {
   return {std::move(l)};
 }
 
-int echo(int domain) {
+const char* kPing = "rq/uniwm/backboneKv";
+const char* kPong = "rr/uniwm/backboneKv";
+
+// The participant of one side: the environment's profiles (see the top), else loopback only.
+ParticipantOptions side(int domain, const char* name, const char* principal) {
   ParticipantOptions o;
   o.domain = domain;
-  o.name = "kv-bench-echo";
+  o.name = name;
   o.loopback_only = true;
-  Participant p(o);
-  Writer<uniwm::msg::KvBlockPubSubType> pong(p, "bench/pong", Channel::Bulk);
-  Reader<uniwm::msg::KvBlockPubSubType> ping(p, "bench/ping", Channel::Bulk, [&](auto&& r) { pong.write(r.sample); });
+  if (const char* dir = std::getenv("UNIWM_KV_BENCH_SECURITY"); dir && *dir)
+    o.profiles_file = std::string(dir) + "/" + principal + "/profiles.xml";
+  else if (const char* file = std::getenv("UNIWM_KV_BENCH_PROFILES"); file && *file)
+    o.profiles_file = file;
+  return o;
+}
+
+int echo(int domain) {
+  Participant p(side(domain, "kv-bench-echo", "backbone"));
+  Writer<uniwm::msg::KvBlockPubSubType> pong(p, kPong, Channel::Bulk);
+  Reader<uniwm::msg::KvBlockPubSubType> ping(p, kPing, Channel::Bulk, [&](auto&& r) { pong.write(r.sample); });
   static std::atomic<bool> stop{false};
   std::signal(SIGTERM, [](int) { stop = true; });
   while (!stop) std::this_thread::sleep_for(std::chrono::milliseconds(50));
@@ -61,13 +78,9 @@ struct Link {
     const std::string d = std::to_string(domain);
     char* args[] = {const_cast<char*>(self), const_cast<char*>("--echo"), const_cast<char*>(d.c_str()), nullptr};
     posix_spawn(&child, self, nullptr, nullptr, args, environ);
-    ParticipantOptions o;
-    o.domain = domain;
-    o.name = "kv-bench";
-    o.loopback_only = true;
-    p = std::make_unique<Participant>(o);
-    ping = std::make_unique<Writer<uniwm::msg::KvBlockPubSubType>>(*p, "bench/ping", Channel::Bulk);
-    pong = std::make_unique<Reader<uniwm::msg::KvBlockPubSubType>>(*p, "bench/pong", Channel::Bulk,
+    p = std::make_unique<Participant>(side(domain, "kv-bench", "planner"));
+    ping = std::make_unique<Writer<uniwm::msg::KvBlockPubSubType>>(*p, kPing, Channel::Bulk);
+    pong = std::make_unique<Reader<uniwm::msg::KvBlockPubSubType>>(*p, kPong, Channel::Bulk,
                                                                      [this](auto&& r) { assembler.add(r.sample); });
     ping->wait_for_readers(1, std::chrono::seconds(20));
     pong->wait_for_writers(1, std::chrono::seconds(20));

@@ -22,6 +22,7 @@ void add_eval_command(CLI::App& app, Action& run);
 void add_navigate_command(CLI::App& app, Action& run);
 void add_replay_command(CLI::App& app, Action& run);
 void add_request_command(CLI::App& app, Action& run);
+void add_memory_log_command(CLI::App& app, Action& run);
 // The options eval and navigate share.
 
 }  // namespace uniwm::cli

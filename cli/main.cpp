@@ -26,6 +26,7 @@ int main(int argc, char** argv) {
   uniwm::cli::add_navigate_command(app, run);
   uniwm::cli::add_replay_command(app, run);
   uniwm::cli::add_request_command(app, run);
+  uniwm::cli::add_memory_log_command(app, run);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -5,6 +5,7 @@
 #include <unistd.h>
 #include <zlib.h>
 
+#include <algorithm>
 #include <bit>
 #include <cerrno>
 #include <cmath>
@@ -97,9 +98,9 @@ void write_all(int fd, const char* data, std::size_t n, const std::string& where
 
 }  // namespace
 
-MemoryLog::MemoryLog(std::filesystem::path path) : path_(std::move(path)) {
-  if (path_.has_parent_path()) std::filesystem::create_directories(path_.parent_path());
-  fd_ = ::open(path_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+MemoryLog::MemoryLog(std::filesystem::path path, LogAccess access) : path_(std::move(path)), access_(access) {
+  if (access_ == LogAccess::ReadWrite && path_.has_parent_path()) std::filesystem::create_directories(path_.parent_path());
+  fd_ = access_ == LogAccess::ReadOnly ? ::open(path_.c_str(), O_RDONLY | O_CLOEXEC) : ::open(path_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
   if (fd_ < 0) throw Error(path_.string() + ": cannot open memory log: " + std::strerror(errno));
   try {
     replay();
@@ -113,6 +114,49 @@ MemoryLog::~MemoryLog() {
   if (fd_ >= 0) ::close(fd_);
 }
 
+namespace {
+
+// The length of the record at `at` if it is whole and intact (magic, plausible size, checksum), else 0.
+std::uint64_t intact_record(const char* buf, std::uint64_t size, std::uint64_t at) {
+  if (size - at < kHeader + 4) return 0;
+  const char* p = buf + at;
+  if (get<std::uint32_t>(p) != kMagic) return 0;
+  const std::uint32_t payload = get<std::uint32_t>(p + 28);
+  if (payload > kMaxPayload || size - at < kHeader + payload + 4) return 0;
+  return crc(p, kHeader + payload) == get<std::uint32_t>(p + kHeader + payload) ? kHeader + payload + 4 : 0;
+}
+
+// Why the bytes at `at` are not an intact record.
+std::string what_is_wrong(const char* buf, std::uint64_t size, std::uint64_t at) {
+  const char* p = buf + at;
+  if (size - at < kHeader) return "too short for a record header";
+  if (get<std::uint32_t>(p) != kMagic) return "bad magic";
+  const std::uint32_t payload = get<std::uint32_t>(p + 28);
+  if (payload > kMaxPayload) return "payload size " + std::to_string(payload) + " is implausible";
+  if (size - at < kHeader + payload + 4) return "the record runs past the end of the file";
+  return "checksum mismatch";
+}
+
+// The offset of the first intact record at or after `from`, or `size` if there is none.
+std::uint64_t next_intact(const char* buf, std::uint64_t size, std::uint64_t from) {
+  const char first = static_cast<char>(kMagic & 0xFF);
+  for (std::uint64_t at = from; at + kHeader + 4 <= size; ++at) {
+    const void* hit = std::memchr(buf + at, first, size - at);
+    if (!hit) break;
+    at = static_cast<std::uint64_t>(static_cast<const char*>(hit) - buf);
+    if (intact_record(buf, size, at)) return at;
+  }
+  return size;
+}
+
+// Whether the bytes at `at` begin as a record does (what a write cut short leaves).
+bool starts_a_record(const char* buf, std::uint64_t size, std::uint64_t at) {
+  const std::uint32_t magic = kMagic;
+  return std::memcmp(buf + at, &magic, std::min<std::uint64_t>(4, size - at)) == 0;
+}
+
+}  // namespace
+
 void MemoryLog::replay() {
   struct stat st {};
   if (::fstat(fd_, &st) != 0) throw Error(path_.string() + ": fstat failed");
@@ -120,42 +164,40 @@ void MemoryLog::replay() {
   std::vector<char> buf(size);
   if (size > 0 && ::pread(fd_, buf.data(), size, 0) != static_cast<ssize_t>(size))
     throw Error(path_.string() + ": cannot read the memory log");
+  const char* b = buf.data();
   std::uint64_t at = 0;
-  // A crash mid-append leaves a final record that was never acknowledged: cut it off.
-  auto cut_torn_tail = [&](std::uint64_t bytes, const std::string& where) {
-    recovery_.torn_bytes = bytes;
-    if (::ftruncate(fd_, static_cast<off_t>(at)) != 0 || ::fdatasync(fd_) != 0)
-      throw Error(where + ": cannot cut off the torn final record");
-  };
   while (at < size) {
     const std::string where = path_.string() + ": record at offset " + std::to_string(at);
-    const std::uint64_t left = size - at;
-    const char* p = buf.data() + at;
-    bool torn = left < kHeader;
-    std::uint32_t payload = 0;
-    if (!torn) {
-      if (get<std::uint32_t>(p) != kMagic) throw Error(where + ": bad magic (not a UniWM memory log, or damaged)");
-      payload = get<std::uint32_t>(p + 28);
-      if (payload > kMaxPayload) throw Error(where + ": payload size " + std::to_string(payload) + " is implausible");
-      torn = left < kHeader + payload + 4;
-    }
-    if (torn) {
-      cut_torn_tail(left, where);
-      break;
-    }
-    const std::uint64_t length = kHeader + payload + 4;
-    const std::uint32_t stored = get<std::uint32_t>(p + kHeader + payload);
-    if (crc(p, kHeader + payload) != stored) {
-      if (at + length == size) {  // the final record, partly written
-        cut_torn_tail(length, where);
+    const std::uint64_t length = intact_record(b, size, at);
+    if (length == 0) {
+      const std::uint64_t next = next_intact(b, size, at + 1);
+      if (next < size) {
+        // Damage with intact records after it: skip and report the damaged bytes, keep them in
+        // the file as they are, and go on with the records that follow.
+        recovery_.damaged.push_back({at, next - at, where + ": " + what_is_wrong(b, size, at) + "; " + std::to_string(next - at) +
+                                                        " bytes skipped up to the next intact record at offset " + std::to_string(next)});
+        at = next;
+        continue;
+      }
+      if (starts_a_record(b, size, at)) {
+        // A final record that began but never completed (a crash mid-append): it was never
+        // acknowledged, so it is cut off and appending continues after the last intact record.
+        recovery_.torn_bytes = size - at;
+        if (access_ == LogAccess::ReadWrite && (::ftruncate(fd_, static_cast<off_t>(at)) != 0 || ::fdatasync(fd_) != 0))
+          throw Error(where + ": cannot cut off the torn final record");
         break;
       }
-      throw Error(where + ": checksum mismatch with more records after it; the log is damaged and was left as it is");
+      if (at == 0) throw Error(where + ": bad magic and no intact record anywhere (not a UniWM memory log); the file was left as it is");
+      recovery_.damaged.push_back({at, size - at, where + ": " + what_is_wrong(b, size, at) + "; the last " + std::to_string(size - at) +
+                                                      " bytes are not a record and were left as they are"});
+      break;
     }
+    const char* p = b + at;
     const auto kind = get<std::uint32_t>(p + 4);
     const auto episode = get<std::uint64_t>(p + 8);
     const auto request = get<std::uint64_t>(p + 16);
     const auto step = get<std::int32_t>(p + 24);
+    const std::uint32_t payload = get<std::uint32_t>(p + 28);
     try {
       if (kind == kEntry) {
         apply_entry(episode, p + kHeader, payload, step, where);
@@ -186,9 +228,20 @@ void MemoryLog::apply_entry(std::uint64_t episode, const char* payload, std::siz
   ++recovery_.entries;
 }
 
+std::map<std::uint64_t, std::vector<int>> MemoryLog::steps_by_episode() const {
+  std::map<std::uint64_t, std::vector<int>> steps;
+  for (const auto& [episode, bank] : banks_)
+    for (const auto& e : bank.entries()) steps[episode].push_back(e.step);
+  return steps;
+}
+
 std::string LogRecovery::summary(const std::string& log_name) const {
   std::string s = log_name + ": recovered " + std::to_string(entries) + " entries, " + std::to_string(resets) + " resets";
   if (torn_bytes) s += ", cut off a torn final record of " + std::to_string(torn_bytes) + " bytes";
+  if (!damaged.empty()) {
+    s += ", skipped " + std::to_string(damaged.size()) + " damaged byte range(s) (kept in the file):";
+    for (const auto& d : damaged) s += " [" + d.reason + "]";
+  }
   if (!skipped.empty()) {
     s += ", skipped " + std::to_string(skipped.size()) + " record(s) that cannot be applied (kept in the file):";
     for (const auto& r : skipped) s += " [" + r.reason + "]";
@@ -217,6 +270,7 @@ void MemoryLog::validate(const IntraStepMemory& e, const CrossStepBank* earlier)
 
 void MemoryLog::write_record(std::uint32_t kind, std::uint64_t episode, std::uint64_t request_id, std::int32_t step,
                              const std::string& payload) {
+  if (access_ == LogAccess::ReadOnly) throw Error(path_.string() + ": the memory log was opened read-only");
   if (payload.size() > kMaxPayload) throw Error(path_.string() + ": memory entry of " + std::to_string(payload.size()) + " bytes is too large");
   std::string r;
   r.reserve(kHeader + payload.size() + 4);

@@ -2,8 +2,10 @@
 // The memory store's system of record: an append-only file of cross-step memory entries and
 // episode resets. Every record carries a CRC-32 and is fdatasync'ed before append() returns, so
 // an acknowledged entry survives a kill or power loss. Opening replays the file into per-episode
-// banks; a torn final record (a crash mid-append, never acknowledged) is cut off, while damage
-// followed by more records is an error that names the file and offset and truncates nothing.
+// banks; a torn final record (a crash mid-append, never acknowledged) is cut off, while damaged
+// bytes followed by intact records (a flipped bit, a bad sector) are skipped up to the next
+// intact record and reported with their offset, and left in the file: the store still starts
+// with every intact record. A file with no intact record and no magic is refused untouched.
 // A whole, intact record that cannot be applied (a step out of order, another layer layout:
 // written by an older version that validated less) is skipped and reported; every record
 // before and after it is kept, so one bad append never stops the store from starting.
@@ -29,18 +31,32 @@ struct SkippedRecord {
   std::string reason;  // names the file, offset, episode and what was wrong
 };
 
+// Bytes that are not an intact record (a checksum that fails, a bad magic or size), with
+// intact records after them: skipped on replay, left in the file.
+struct DamagedRange {
+  std::uint64_t offset = 0;
+  std::uint64_t bytes = 0;
+  std::string reason;  // names the file, offset and what was wrong
+};
+
 struct LogRecovery {
   std::size_t entries = 0;       // entry records replayed
   std::size_t resets = 0;        // reset records replayed
   std::uint64_t torn_bytes = 0;  // bytes of an incomplete final record that were cut off
   std::vector<SkippedRecord> skipped;  // intact records that could not be applied (left in the file)
+  std::vector<DamagedRange> damaged;   // damaged bytes skipped (left in the file)
   std::string summary(const std::string& log_name) const;  // one line for a node's startup log
 };
 
+// ReadOnly inspects a log without changing it: a torn final record is reported, not cut off,
+// and append and reset refuse.
+enum class LogAccess { ReadWrite, ReadOnly };
+
 class MemoryLog {
  public:
-  // Opens (creating if needed) and replays the log. Throws uniwm::Error on corruption.
-  explicit MemoryLog(std::filesystem::path path);
+  // Opens (creating if needed) and replays the log. Throws uniwm::Error for a file that is not a
+  // memory log (no intact record, no magic) or cannot be read or cut.
+  explicit MemoryLog(std::filesystem::path path, LogAccess access = LogAccess::ReadWrite);
   ~MemoryLog();
   MemoryLog(const MemoryLog&) = delete;
   MemoryLog& operator=(const MemoryLog&) = delete;
@@ -57,6 +73,8 @@ class MemoryLog {
   const CrossStepBank& bank(std::uint64_t episode) const;
   bool knows(std::uint64_t episode) const { return banks_.count(episode) != 0; }
   std::size_t episodes() const { return banks_.size(); }
+  // The steps each episode's bank holds, in order.
+  std::map<std::uint64_t, std::vector<int>> steps_by_episode() const;
   const LogRecovery& recovery() const { return recovery_; }
   const std::filesystem::path& path() const { return path_; }
 
@@ -73,6 +91,7 @@ class MemoryLog {
 
   std::filesystem::path path_;
   int fd_ = -1;
+  LogAccess access_;
   std::map<std::uint64_t, CrossStepBank> banks_;
   std::set<std::uint64_t> applied_;
   LogRecovery recovery_;

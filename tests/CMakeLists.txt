@@ -77,6 +77,13 @@ add_dependencies(worldmodel_tests uniwm)
 uniwm_test(dataset_tests SOURCES dataset/dataset_test.cpp LIBS uniwm_dataset)
 uniwm_test(sim_tests SOURCES sim/sim_test.cpp LIBS uniwm_sim)
 uniwm_test(memory_tests SOURCES memory/memory_test.cpp memory/memory_log_test.cpp LIBS uniwm_memory)
+# The memory log's crash-consistency campaign (the long runs: docs/RELIABILITY.md), and a short run of it.
+add_executable(memory_log_campaign memory/memory_log_campaign.cpp)
+target_link_libraries(memory_log_campaign PRIVATE uniwm_memory)
+set(_campaign_dir "${CMAKE_CURRENT_BINARY_DIR}/memory_log_campaign_runs")
+add_test(NAME MemoryLogCampaign.KilledWritersAndDamagedCopiesLoseNoAcknowledgedEntry
+         COMMAND bash -c "rm -rf '${_campaign_dir}' && '$<TARGET_FILE:memory_log_campaign>' kills '${_campaign_dir}' 40 1 && '$<TARGET_FILE:memory_log_campaign>' damage '${_campaign_dir}/memory-0.log' 300 1")
+set_tests_properties(MemoryLogCampaign.KilledWritersAndDamagedCopiesLoseNoAcknowledgedEntry PROPERTIES TIMEOUT 120)
 uniwm_test(planner_tests SOURCES planner/metrics_test.cpp planner/rollout_test.cpp planner/trainer_test.cpp planner/probes_test.cpp planner/augmentation_test.cpp planner/evaluation_test.cpp planner/official_style_test.cpp LIBS uniwm_planner uniwm_sim)
 add_dependencies(planner_tests uniwm)
 
@@ -87,6 +94,15 @@ uniwm_test(components_tests SOURCES components/kv_blocks_test.cpp components/nod
   LOCK dds_nodes TIMEOUT 300)
 target_compile_definitions(components_tests PRIVATE UNIWM_NODE_DIR="$<TARGET_FILE_DIR:uniwm-backbone>")
 add_dependencies(components_tests uniwm uniwm-backbone uniwm-memory uniwm-tokenizer uniwm-logger uniwm-gateway uniwm-planner)
+# The nodes on hosts of their own: network namespaces on a bridge (tests/net/hosts.sh, root
+# only), under packet loss, bandwidth limits, a partition and a host's loss.
+uniwm_test(net_tests SOURCES net/multi_host_test.cpp LIBS uniwm_worldmodel LOCK dds_nodes TIMEOUT 300)
+target_compile_definitions(net_tests PRIVATE UNIWM_NODE_DIR="$<TARGET_FILE_DIR:uniwm-backbone>")
+add_dependencies(net_tests uniwm uniwm-backbone uniwm-memory uniwm-tokenizer uniwm-logger uniwm-gateway uniwm-planner)
+# DDS Security on loopback: identities, governance and permissions from deploy/security/.
+uniwm_test(security_tests SOURCES security/security_test.cpp LIBS uniwm_recording LOCK dds_nodes TIMEOUT 300)
+target_compile_definitions(security_tests PRIVATE UNIWM_NODE_DIR="$<TARGET_FILE_DIR:uniwm-backbone>")
+add_dependencies(security_tests uniwm uniwm-backbone uniwm-memory uniwm-tokenizer uniwm-logger uniwm-gateway uniwm-planner)
 # The participant alone (no node processes): QoS profiles, shared-memory port ids.
 uniwm_test(dds_tests SOURCES components/participant_test.cpp LIBS uniwm_dds)
 uniwm_test(recording_tests SOURCES recording/mcap_test.cpp LIBS uniwm_recording)

@@ -12,12 +12,17 @@
 # --all-nodes also starts uniwm-logger, uniwm-gateway and uniwm-planner --serve, as deploy/launch.sh does. The smallest
 # reproduction of the Fast DDS 2.9 port-reuse stall (components/common/shm_ports.h):
 #   --victims memory --first-kill 0.3 0.5 --pause 2.8 2.8 --kills-per-round 1
+# --hosts N runs every node in a network namespace of its own among N hosts (tests/net/hosts.sh,
+# root only) found through a discovery server on one more host, with deploy/fastdds/multi_host.xml
+# pointed at it; a killed node is restarted on another host, chosen at random.
+# After each round the memory store's log must hold the entries of a round without kills, run
+# first (`uniwm memory-log`): no acknowledged entry lost, none stored twice.
 # Prints one line per round and a summary; exit 1 if any round failed.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${UNIWM_BUILD_DIR:-$root/build}"
 rounds=5 seed=1 episodes=8 kill_min=1 kill_max=3 pause_min=0.3 pause_max=3 domain=77 round_timeout=150
-first_min="" first_max="" max_kills=1000000 victims="tokenizer backbone memory" all_nodes=0
+first_min="" first_max="" max_kills=1000000 victims="tokenizer backbone memory" all_nodes=0 hosts=0
 profiles="$root/deploy/fastdds/loopback.xml" out="$build/restart-stress"
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -34,6 +39,7 @@ while [ $# -gt 0 ]; do
     --domain) domain="$2"; shift 2 ;;
     --out) out="$2"; shift 2 ;;
     --round-timeout) round_timeout="$2"; shift 2 ;;
+    --hosts) hosts="$2"; shift 2 ;;
     *) echo "restart_stress.sh: unknown option $1" >&2; exit 2 ;;
   esac
 done
@@ -53,7 +59,22 @@ for l in open(sys.argv[1]):
     j = json.loads(l); j.pop("step_seconds", None); print(json.dumps(j, sort_keys=True))' "$1"; }
 want="$(strip "$out/reference-$episodes/trajectories.jsonl")"
 
-declare -A pid
+# On hosts: host 1 runs the discovery server, 2..hosts+1 the nodes, the planner the last one.
+net_tag="rs$$"
+on_host=()
+planner_host=()
+if [ "$hosts" -gt 0 ]; then
+  [ "$(id -u)" = 0 ] || { echo "restart_stress.sh: --hosts needs root" >&2; exit 2; }
+  "$root/tests/net/hosts.sh" up "$net_tag" $((hosts + 2))
+  sed "s|<address>127.0.0.1</address>|<address>$("$root/tests/net/hosts.sh" addr 1)</address>|" "$root/deploy/fastdds/multi_host.xml" > "$out/hosts.xml"
+  profiles="$out/hosts.xml"
+  ip netns exec "$net_tag-h1" fast-discovery-server -i 0 -l "$("$root/tests/net/hosts.sh" addr 1)" -p 11811 > "$out/discovery.log" 2>&1 &
+  discovery=$!
+  planner_host=(ip netns exec "$net_tag-h$((hosts + 2))")
+fi
+random_host() { echo $((2 + RANDOM % hosts)); }
+
+declare -A pid where
 start() {  # name
   local extra=()
   [ "$1" = memory ] && extra=(--log "$out/round/memory-bank.log")
@@ -63,14 +84,28 @@ start() {  # name
   [ "$1" = planner ] && extra=(--serve)
   local with_model=(--model "$model")
   case "$1" in logger|gateway) with_model=() ;; esac
-  "$nodes/uniwm-$1" "${with_model[@]}" --domain "$domain" --profiles "$profiles" "${extra[@]}" >> "$out/round/$1.out" 2>&1 &
+  on_host=()
+  if [ "$hosts" -gt 0 ]; then
+    local h; h=$(random_host)
+    # A restart goes to another host than the one that lost the node.
+    [ "$hosts" -gt 1 ] && while [ "$h" = "${where[$1]:-}" ]; do h=$(random_host); done
+    where[$1]=$h
+    on_host=(ip netns exec "$net_tag-h$h")
+  fi
+  "${on_host[@]}" "$nodes/uniwm-$1" "${with_model[@]}" --domain "$domain" --profiles "$profiles" "${extra[@]}" >> "$out/round/$1.out" 2>&1 &
   pid[$1]=$!
 }
 stop_all() { for n in "${!pid[@]}"; do kill -KILL "${pid[$n]}" 2>/dev/null || true; wait "${pid[$n]}" 2>/dev/null || true; done; }
-trap stop_all EXIT
+cleanup() {
+  stop_all
+  if [ "$hosts" -gt 0 ]; then kill -KILL "$discovery" 2>/dev/null || true; "$root/tests/net/hosts.sh" down "$net_tag"; fi
+}
+trap cleanup EXIT
+# The memory entries (episodes and their steps) a round leaves in the store's log, as
+# `uniwm memory-log` lists them: after kills they must be those of a round without any.
+entries_of() { "$cli" memory-log "$1" 2>&1 | grep '^episode '; }
 
-passed=0 stalled=0 wrong=0 kills=0
-for round in $(seq "$rounds"); do
+start_round() {
   rm -rf "$out/round"; mkdir -p "$out/round"
   nodes_now=(tokenizer backbone memory)
   [ "$all_nodes" = 1 ] && nodes_now=(logger gateway tokenizer backbone memory planner)
@@ -78,7 +113,23 @@ for round in $(seq "$rounds"); do
   for n in "${nodes_now[@]}"; do
     for _ in $(seq 200); do grep -q serving "$out/round/$n.out" 2>/dev/null && break; sleep 0.1; done
   done
-  "$cli" navigate --remote --discovery-timeout 20 --resend-after 3 "${args[@]}" --out "$out/round/nav" \
+}
+navigate_remote() {
+  "${planner_host[@]}" "$cli" navigate --remote --discovery-timeout 20 --resend-after 3 "${args[@]}" --out "$out/round/nav" \
+    --domain "$domain" --profiles "$profiles" > "$out/round/navigate.log" 2>&1
+}
+
+# A round without kills: the memory entries every round must leave.
+start_round
+navigate_remote || { echo "restart_stress: the round without kills failed:" >&2; tail -5 "$out/round/navigate.log" >&2; exit 1; }
+want_entries="$(entries_of "$out/round/memory-bank.log")"
+stop_all; pid=()
+fastdds shm clean > /dev/null 2>&1 || true
+
+passed=0 stalled=0 wrong=0 kills=0
+for round in $(seq "$rounds"); do
+  start_round
+  "${planner_host[@]}" "$cli" navigate --remote --discovery-timeout 20 --resend-after 3 "${args[@]}" --out "$out/round/nav" \
     --domain "$domain" --profiles "$profiles" > "$out/round/navigate.log" 2>&1 &
   nav=$!
   began=$SECONDS round_kills=0
@@ -107,7 +158,12 @@ for round in $(seq "$rounds"); do
     stalled=$((stalled + 1)); verdict="STALLED ($(grep -o 'no reply to request.*' "$out/round/navigate.log" | head -1))"
     cp -r "$out/round" "$out/stalled-round-$round"
   elif [ $rc = 0 ] && [ "$(strip "$out/round/nav/trajectories.jsonl")" = "$want" ]; then
-    passed=$((passed + 1)); verdict="passed"
+    if [ "$(entries_of "$out/round/memory-bank.log")" = "$want_entries" ]; then
+      passed=$((passed + 1)); verdict="passed"
+    else
+      wrong=$((wrong + 1)); verdict="FAILED (the memory log's entries differ from a round without kills)"
+      cp -r "$out/round" "$out/failed-round-$round"
+    fi
   else
     wrong=$((wrong + 1)); verdict="FAILED (exit or trajectories differ)"
     cp -r "$out/round" "$out/failed-round-$round"
@@ -116,5 +172,5 @@ for round in $(seq "$rounds"); do
   stop_all; pid=()
   fastdds shm clean > /dev/null 2>&1 || true
 done
-echo "restart_stress: $passed of $rounds rounds passed, $stalled stalled, $wrong failed; $kills kills (seed $seed, profiles $(basename "$profiles"))"
+echo "restart_stress: $passed of $rounds rounds passed, $stalled stalled, $wrong failed; $kills kills (seed $seed, profiles $(basename "$profiles")$([ "$hosts" -gt 0 ] && echo ", $hosts hosts"))"
 [ "$passed" = "$rounds" ]

@@ -138,11 +138,17 @@ std::vector<uniwm::msg::KvBlock> to_blocks(const std::vector<LayerKv>& layers, c
   return out;
 }
 
-void KvAssembler::add(const uniwm::msg::KvBlock& b) {
+std::uint64_t participant_key(const eprosima::fastrtps::rtps::GUID_t& guid) {
+  std::uint64_t h = 1469598103934665603ull;  // FNV-1a over the 12 prefix bytes
+  for (auto byte : guid.guidPrefix.value) h = (h ^ byte) * 1099511628211ull;
+  return h;
+}
+
+void KvAssembler::add(const uniwm::msg::KvBlock& b, std::uint64_t sender) {
   {
     std::lock_guard lock(mutex_);
     Pending& p = pending_[b.request_id()];
-    if (p.order == 0) p.order = ++counter_;
+    if (p.order == 0) p.order = ++counter_, p.sender = sender ? sender : b.request_id() >> 32;
     const std::string name = "KV block " + std::to_string(b.block_index()) + " (layer " + std::to_string(b.layer()) +
                              ") of request " + std::to_string(b.request_id());
     auto fail = [&](const std::string& why) {
@@ -169,17 +175,32 @@ void KvAssembler::add(const uniwm::msg::KvBlock& b) {
       fail("chunk does not hold whole elements");
     } else if (b.block_index() >= b.block_count()) {
       fail("block_index beyond block_count");
+    } else if (b.block_count() > kMaxBlocks || b.tokens() > kMaxBlockTokens || b.heads() > kMaxBlockHeads || b.head_dim() > kMaxBlockHeadDim) {
+      fail("block_count, tokens, heads or head_dim past this server's bounds (" + std::to_string(kMaxBlocks) + ", " +
+           std::to_string(kMaxBlockTokens) + ", " + std::to_string(kMaxBlockHeads) + ", " + std::to_string(kMaxBlockHeadDim) + ")");
+    } else if (!p.blocks.count(b.block_index()) && !make_room(b.request_id(), sizeof(float) * b.total_bytes() / eb)) {
+      fail("its " + std::to_string(b.total_bytes()) + " bytes do not fit the server's K/V budget of " + std::to_string(budget_bytes_));
     } else {
       Block& blk = p.blocks[b.block_index()];
       if (blk.have.empty()) {
         blk.shape = {b.total_bytes(), b.chunks(), b.layer(), b.tokens(), b.heads(), b.head_dim(), b.dtype(), b.block_count()};
         blk.kv.layer = b.layer();
         const int width = b.heads() * b.head_dim();
-        blk.kv.k.resize(b.tokens(), width);
-        blk.kv.v.resize(b.tokens(), width);
+        try {
+          blk.kv.k.resize(b.tokens(), width);
+          blk.kv.v.resize(b.tokens(), width);
+        } catch (const std::bad_alloc&) {
+          blk.kv = {};
+          fail("cannot allocate its " + std::to_string(b.total_bytes()) + " bytes");
+          p.blocks.erase(b.block_index());
+          return;
+        }
         prefer_huge_pages(blk.kv.k.data(), sizeof(float) * static_cast<std::size_t>(blk.kv.k.size()));
         prefer_huge_pages(blk.kv.v.data(), sizeof(float) * static_cast<std::size_t>(blk.kv.v.size()));
         blk.have.assign(b.chunks(), false);
+        blk.bytes = 2 * sizeof(float) * static_cast<std::size_t>(blk.kv.k.size());
+        p.bytes += blk.bytes;
+        held_bytes_ += blk.bytes;
       }
       const BlockShape seen{b.total_bytes(), b.chunks(), b.layer(), b.tokens(), b.heads(), b.head_dim(), b.dtype(), b.block_count()};
       if (!(seen == blk.shape)) {
@@ -200,10 +221,48 @@ void KvAssembler::add(const uniwm::msg::KvBlock& b) {
     while (pending_.size() > max_pending_) {
       auto oldest = std::min_element(pending_.begin(), pending_.end(),
                                      [](const auto& a, const auto& c) { return a.second.order < c.second.order; });
-      pending_.erase(oldest);
+      drop(oldest);
     }
   }
   cv_.notify_all();
+}
+
+void KvAssembler::drop(std::map<std::uint64_t, Pending>::iterator it) {
+  held_bytes_ -= it->second.bytes;
+  pending_.erase(it);
+}
+
+bool KvAssembler::make_room(std::uint64_t request_id, std::uint64_t bytes) {
+  if (bytes > budget_bytes_) return false;
+  // Over budget: the pending requests of the sender holding the most go first, oldest first, so
+  // that one client flooding the server cannot push out another's blocks.
+  while (held_bytes_ + bytes > budget_bytes_) {
+    std::map<std::uint64_t, std::uint64_t> by_client;
+    for (const auto& [id, p] : pending_)
+      if (id != request_id) by_client[p.sender] += p.bytes;
+    if (by_client.empty()) return false;
+    const auto heaviest = std::max_element(by_client.begin(), by_client.end(), [](const auto& a, const auto& b) { return a.second < b.second; });
+    if (heaviest->second == 0) return false;
+    auto victim = pending_.end();
+    for (auto it = pending_.begin(); it != pending_.end(); ++it)
+      if (it->first != request_id && it->second.sender == heaviest->first && it->second.bytes > 0 &&
+          (victim == pending_.end() || it->second.order < victim->second.order))
+        victim = it;
+    drop(victim);
+  }
+  return true;
+}
+
+bool KvAssembler::ready(std::uint64_t id, std::uint32_t count) {
+  if (count == 0) return true;
+  std::lock_guard lock(mutex_);
+  auto it = pending_.find(id);
+  return it != pending_.end() && complete(it->second, count);
+}
+
+std::size_t KvAssembler::held_bytes() {
+  std::lock_guard lock(mutex_);
+  return held_bytes_;
 }
 
 bool KvAssembler::complete(const Pending& p, std::uint32_t count) {
@@ -222,11 +281,11 @@ std::vector<LayerKv> KvAssembler::take(std::uint64_t id, std::uint32_t count, st
     return it != pending_.end() && complete(it->second, count);
   });
   if (!done) {
-    pending_.erase(id);
+    if (auto it = pending_.find(id); it != pending_.end()) drop(it);
     throw IncompleteBlocks("KV blocks of request " + std::to_string(id) + ": not all " + std::to_string(count) + " arrived in time");
   }
   Pending p = std::move(pending_.at(id));
-  pending_.erase(id);
+  drop(pending_.find(id));
   lock.unlock();
   if (!p.error.empty()) throw Error(p.error);
   std::vector<LayerKv> out;
@@ -237,7 +296,7 @@ std::vector<LayerKv> KvAssembler::take(std::uint64_t id, std::uint32_t count, st
 
 void KvAssembler::forget(std::uint64_t id) {
   std::lock_guard lock(mutex_);
-  pending_.erase(id);
+  if (auto it = pending_.find(id); it != pending_.end()) drop(it);
 }
 
 }  // namespace uniwm::components

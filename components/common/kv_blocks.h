@@ -10,6 +10,8 @@
 #include <string>
 #include <vector>
 
+#include <fastdds/rtps/common/Guid.h>
+
 #include "UniwmPubSubTypes.h"
 #include "worldmodel/error.h"
 #include "worldmodel/kv_cache.h"
@@ -38,11 +40,26 @@ class IncompleteBlocks : public Error {
   using Error::Error;
 };
 
+// A participant's GUID prefix as one number: who sent a sample, for fairness and budgets.
+std::uint64_t participant_key(const eprosima::fastrtps::rtps::GUID_t& guid);
+
+// Bounds on one block a server accepts (what a 7B model's span needs, with room to spare).
+inline constexpr std::uint32_t kMaxBlocks = 4096;
+inline constexpr std::int32_t kMaxBlockTokens = 65536, kMaxBlockHeads = 1024, kMaxBlockHeadDim = 1024;
+
 class KvAssembler {
  public:
-  explicit KvAssembler(std::size_t max_pending = 64) : max_pending_(max_pending) {}
+  // At most max_pending requests' blocks, holding at most budget_bytes of decoded K/V.
+  explicit KvAssembler(std::size_t max_pending = 64, std::uint64_t budget_bytes = std::uint64_t{8} << 30)
+      : max_pending_(max_pending), budget_bytes_(budget_bytes) {}
 
-  void add(const uniwm::msg::KvBlock& block);
+  // Never throws: a block that is inconsistent, out of bounds or past the budget marks its
+  // request with an error, which take() reports. `sender` groups requests by who sent them for
+  // the budget (0: by the high 32 bits of the request id).
+  void add(const uniwm::msg::KvBlock& block, std::uint64_t sender = 0);
+  // Whether take(request_id, count) would return at once.
+  bool ready(std::uint64_t request_id, std::uint32_t count);
+  std::size_t held_bytes();  // decoded K/V of the pending requests
   // Waits until all `count` blocks of the request are complete. Throws uniwm::Error naming the
   // block and field when one is inconsistent, IncompleteBlocks on timeout. Forgets the request afterwards.
   std::vector<worldmodel::LayerKv> take(std::uint64_t request_id, std::uint32_t count, std::chrono::milliseconds timeout);
@@ -62,15 +79,23 @@ class KvAssembler {
     worldmodel::LayerKv kv;              // chunks are decoded straight into place
     std::vector<bool> have;
     std::uint32_t received = 0;
+    std::uint64_t bytes = 0;             // of kv
   };
   struct Pending {
     std::map<std::uint32_t, Block> blocks;
     std::string error;
     std::uint64_t order = 0;
+    std::uint64_t bytes = 0;             // of its blocks
+    std::uint64_t sender = 0;
   };
   static bool complete(const Pending& p, std::uint32_t count);
+  void drop(std::map<std::uint64_t, Pending>::iterator it);
+  // Frees room for `bytes` more (other clients' pending requests, heaviest client first); false if it cannot.
+  bool make_room(std::uint64_t request_id, std::uint64_t bytes);
 
   std::size_t max_pending_;
+  std::uint64_t budget_bytes_;
+  std::uint64_t held_bytes_ = 0;
   std::mutex mutex_;
   std::condition_variable cv_;
   std::map<std::uint64_t, Pending> pending_;

@@ -63,8 +63,12 @@ Participant::Participant(const ParticipantOptions& o) : name_(o.name) {
   // names an id keeps it.
   if (q.wire_protocol().participant_id < 0)
     if (const auto id = fresh_participant_id(o.domain)) q.wire_protocol().participant_id = *id;
+  for (const auto& property : q.properties().properties())
+    if (property.name() == "dds.sec.access.plugin") access_control_ = true;
   participant_ = factory->create_participant(o.domain, q);
-  if (!participant_) throw Error("DDS: cannot create a participant on domain " + std::to_string(o.domain));
+  if (!participant_)
+    throw Error("DDS: cannot create a participant on domain " + std::to_string(o.domain) +
+                (access_control_ ? " (DDS Security is on: check the identity, governance and permissions files " + o.profiles_file + " names)" : ""));
   publisher_ = participant_->create_publisher(PUBLISHER_QOS_DEFAULT);
   subscriber_ = participant_->create_subscriber(SUBSCRIBER_QOS_DEFAULT);
   try {
@@ -117,13 +121,17 @@ void Participant::load_endpoint_profiles(const ParticipantOptions& o) {
     throw Error(qos_source_ + ": Fast DDS could not load the endpoint QoS profiles (give them with --qos-profiles or UNIWM_QOS_PROFILES)");
 }
 
+std::string Participant::denied_hint() const {
+  return access_control_ ? " (DDS Security is on: this participant's permissions may not allow the topic)" : "";
+}
+
 DataWriter* Participant::create_writer(Topic* topic, Channel c, DataWriterListener* listener) {
   DataWriterQos q;
   const std::string profile = endpoint_profile(c, true);
   if (publisher_->get_datawriter_qos_from_profile(profile, q) != ReturnCode_t::RETCODE_OK)
     throw Error(qos_source_ + ": no data_writer profile named '" + profile + "' (for topic '" + topic->get_name() + "')");
   DataWriter* w = publisher_->create_datawriter(topic, q, listener);
-  if (!w) throw Error("DDS: cannot create a writer on '" + topic->get_name() + "' with profile " + profile);
+  if (!w) throw Error("DDS: cannot create a writer on '" + topic->get_name() + "' with profile " + profile + denied_hint());
   return w;
 }
 
@@ -133,7 +141,7 @@ DataReader* Participant::create_reader(Topic* topic, Channel c, DataReaderListen
   if (subscriber_->get_datareader_qos_from_profile(profile, q) != ReturnCode_t::RETCODE_OK)
     throw Error(qos_source_ + ": no data_reader profile named '" + profile + "' (for topic '" + topic->get_name() + "')");
   DataReader* r = subscriber_->create_datareader(topic, q, listener);
-  if (!r) throw Error("DDS: cannot create a reader on '" + topic->get_name() + "' with profile " + profile);
+  if (!r) throw Error("DDS: cannot create a reader on '" + topic->get_name() + "' with profile " + profile + denied_hint());
   return r;
 }
 

@@ -76,6 +76,8 @@ class Participant {
 
   std::string name_;
   bool from_profiles_ = false;
+  bool access_control_ = false;  // DDS Security's access control is on: a refused endpoint may be denied
+  std::string denied_hint() const;
   std::string qos_source_;  // the file the endpoint profiles came from (for errors)
   eprosima::fastdds::dds::DomainParticipant* participant_ = nullptr;
   eprosima::fastdds::dds::Publisher* publisher_ = nullptr;

@@ -15,6 +15,7 @@
 #include <functional>
 #include <list>
 #include <memory>
+#include <optional>
 #include <string>
 #include <unistd.h>
 #include <utility>
@@ -214,22 +215,100 @@ class ServiceServer {
         server_(p.name()),
         handler_(std::move(handler)),
         blocks_timeout_(blocks_timeout),
-        kv_in_(p, "rq/" + service + "Kv", Channel::Bulk, [this](auto&& r) { assembler_.add(r.sample); }),
+        kv_in_(p, "rq/" + service + "Kv", Channel::Bulk, [this](auto&& r) { assembler_.add(r.sample, client_of(r.info)); }),
         requests_(p, "rq/" + service + "Request", Channel::Control),
         replies_(p, "rr/" + service + "Reply", Channel::Control),
         kv_out_(p, "rr/" + service + "Kv", Channel::Bulk) {}
 
-  // Serves one request if one arrives within `wait`; returns whether one was served.
+  // Serves one request if one is ready within `wait`; returns whether one was served. Requests
+  // wait for their K/V blocks here without holding up the others (until blocks_timeout, then
+  // STATUS_INCOMPLETE), and clients take turns, so that a client flooding the server with
+  // requests, or with requests whose blocks never come, cannot starve another.
   bool serve_one(std::chrono::milliseconds wait) {
-    auto got = requests_.take(wait);
-    if (!got) return false;
-    const Request& rq = got->sample;
+    const auto until = std::chrono::steady_clock::now() + wait;
+    for (;;) {
+      while (auto got = requests_.take(std::chrono::milliseconds(0))) admit(std::move(*got));
+      if (auto next = pick()) {
+        serve(std::move(next->got));
+        return true;
+      }
+      const auto now = std::chrono::steady_clock::now();
+      if (now >= until) return false;
+      // A request, or the blocks of one already waiting (checked again within a few ms).
+      const auto step = waiting_.empty() ? until - now : std::min<std::chrono::steady_clock::duration>(until - now, std::chrono::milliseconds(2));
+      if (auto got = requests_.take(std::chrono::duration_cast<std::chrono::milliseconds>(step))) admit(std::move(*got));
+    }
+  }
+
+  // Requests from one client (the high 32 bits of its ids) that may wait here at once, and from all.
+  static constexpr std::size_t kMaxWaitingPerClient = 16, kMaxWaiting = 256;
+
+  void run(const std::atomic<bool>& stop) {
+    while (!stop) serve_one(std::chrono::milliseconds(100));
+  }
+
+  std::function<void(const std::string&)> on_error;  // one log line per failed request
+
+ private:
+  using Received = typename Reader<ReqType>::Received;
+  struct Waiting {
+    Received got;
+    std::chrono::steady_clock::time_point blocks_due;
+    std::uint64_t client;
+  };
+
+  // Who sent a sample: its participant (the writer's GUID prefix), which a request id cannot fake.
+  static std::uint64_t client_of(const eprosima::fastdds::dds::SampleInfo& info) { return participant_key(info.sample_identity.writer_guid()); }
+
+  // A new request joins the waiting ones, unless its client (or everyone) already has too many
+  // waiting or it names more blocks than any request may carry: those get an error reply at once.
+  void admit(Received got) {
+    const std::uint64_t client = client_of(got.info);
+    std::size_t mine = 0;
+    for (const auto& w : waiting_) mine += w.client == client;
+    std::string refusal;
+    if (got.sample.kv_blocks() > kMaxBlocks)
+      refusal = "kv_blocks " + std::to_string(got.sample.kv_blocks()) + " is more than a request may carry (" + std::to_string(kMaxBlocks) + ")";
+    else if (mine >= kMaxWaitingPerClient || waiting_.size() >= kMaxWaiting)
+      refusal = "too many requests waiting (" + std::to_string(mine) + " from this client, " + std::to_string(waiting_.size()) + " in all); try again";
+    if (refusal.empty()) {
+      waiting_.push_back({std::move(got), std::chrono::steady_clock::now() + blocks_timeout_, client});
+      return;
+    }
     Answer a;
-    if (const Answer* cached = find(rq.request_id())) {
+    a.reply.status(uniwm::msg::STATUS_BAD_REQUEST);
+    a.reply.error(service_ + ": " + refusal);
+    if (on_error) on_error(a.reply.error());
+    assembler_.forget(got.sample.request_id());
+    send(got, a);
+  }
+
+  // The next request to serve: one whose answer is cached, whose blocks are all here or whose
+  // wait for them is over, from the client after the last one served (clients in turn).
+  std::optional<Waiting> pick() {
+    const auto now = std::chrono::steady_clock::now();
+    auto best = waiting_.end();
+    auto rank = [&](std::uint64_t client) { return client > last_client_ ? client - last_client_ : client + (~std::uint64_t{0} - last_client_); };
+    for (auto it = waiting_.begin(); it != waiting_.end(); ++it) {
+      const Request& rq = it->got.sample;
+      const bool ready = find(key(it->got)) || now >= it->blocks_due || assembler_.ready(rq.request_id(), rq.kv_blocks());
+      if (ready && (best == waiting_.end() || rank(it->client) < rank(best->client))) best = it;
+    }
+    if (best == waiting_.end()) return std::nullopt;
+    Waiting w = std::move(*best);
+    waiting_.erase(best);
+    last_client_ = w.client;
+    return w;
+  }
+
+  void serve(Received got) {
+    const Request& rq = got.sample;
+    Answer a;
+    if (const Answer* cached = find(key(got))) {
       a = *cached;  // a re-issued request: the same answer again
     } else {
       try {
-        auto kv = assembler_.take(rq.request_id(), rq.kv_blocks(), blocks_timeout_);
+        auto kv = assembler_.take(rq.request_id(), rq.kv_blocks(), std::chrono::milliseconds(0));
         a = handler_(rq, std::move(kv));
         a.reply.status(uniwm::msg::STATUS_OK);
       } catch (const std::exception& e) {
@@ -243,27 +322,30 @@ class ServiceServer {
       a.reply.kv_blocks(static_cast<std::uint32_t>(count_blocks(a.blocks)));
       for (auto& b : a.blocks) b.request_id(rq.request_id());
       // Missing blocks are not the request's answer: its re-issue, with them, is served afresh.
-      if (a.reply.status() != uniwm::msg::STATUS_INCOMPLETE) remember(rq.request_id(), a);
+      if (a.reply.status() != uniwm::msg::STATUS_INCOMPLETE) remember(key(got), a);
     }
+    send(got, a);
+  }
+
+  void send(const Received& got, Answer& a) {
+    a.reply.request_id(got.sample.request_id());
+    a.reply.server(server_);
     try {
       for (const auto& b : a.blocks) kv_out_.write(b);
       eprosima::fastrtps::rtps::WriteParams wp;
-      wp.related_sample_identity(got->info.sample_identity);
+      wp.related_sample_identity(got.info.sample_identity);
       replies_.write(a.reply, &wp);
     } catch (const std::exception& e) {
       // The client re-issues the request and gets the cached answer; keep serving.
       if (on_error) on_error(std::string("reply not sent: ") + e.what());
     }
-    return true;
   }
 
-  void run(const std::atomic<bool>& stop) {
-    while (!stop) serve_one(std::chrono::milliseconds(100));
-  }
+  // Answers are remembered per request id and the writer that sent it: another participant
+  // reusing an id (by mistake or on purpose) never gets, or sets, someone else's answer.
+  using AnswerKey = std::pair<eprosima::fastrtps::rtps::GUID_t, std::uint64_t>;
+  static AnswerKey key(const Received& got) { return {got.info.sample_identity.writer_guid(), got.sample.request_id()}; }
 
-  std::function<void(const std::string&)> on_error;  // one log line per failed request
-
- private:
   static int status_of(const std::exception& e) {
     if (dynamic_cast<const UnknownEpisode*>(&e)) return uniwm::msg::STATUS_UNKNOWN_EPISODE;
     if (dynamic_cast<const MissingReference*>(&e)) return uniwm::msg::STATUS_MISSING_REFERENCE;
@@ -273,12 +355,12 @@ class ServiceServer {
   static std::size_t count_blocks(const std::vector<uniwm::msg::KvBlock>& blocks) {
     return blocks.empty() ? 0 : blocks.front().block_count();
   }
-  const Answer* find(std::uint64_t id) const {
+  const Answer* find(const AnswerKey& id) const {
     for (const auto& [k, a] : cache_)
       if (k == id) return &a;
     return nullptr;
   }
-  void remember(std::uint64_t id, const Answer& a) {
+  void remember(const AnswerKey& id, const Answer& a) {
     cache_.emplace_back(id, a);
     if (cache_.size() > 16) cache_.pop_front();
   }
@@ -287,7 +369,9 @@ class ServiceServer {
   Handler handler_;
   std::chrono::milliseconds blocks_timeout_;
   KvAssembler assembler_;
-  std::list<std::pair<std::uint64_t, Answer>> cache_;
+  std::list<std::pair<AnswerKey, Answer>> cache_;
+  std::list<Waiting> waiting_;  // in arrival order
+  std::uint64_t last_client_ = 0;
   // The K/V reader first, so that clients mostly match it before the request reader.
   Reader<uniwm::msg::KvBlockPubSubType> kv_in_;
   Reader<ReqType> requests_;

@@ -94,5 +94,38 @@ TEST(KvBlocks, AbandonedRequestsAreEvictedSoMemoryStaysBounded) {
   EXPECT_EQ(a.take(10, 3, std::chrono::milliseconds(10)).size(), 3u);
 }
 
+// Hostile blocks: shapes past the server's bounds are refused without allocating them, and
+// whatever they declare (a total of 2^64 bytes, 2^31 tokens) the assembler never throws.
+TEST(KvBlocks, BlocksPastTheBoundsAreRefusedWithoutAllocating) {
+  KvAssembler a;
+  auto huge = to_blocks(layers(2, 4), {5, 0, 0, 0, 1})[0];
+  huge.tokens(std::numeric_limits<std::int32_t>::max());
+  huge.heads(1 << 20);
+  huge.head_dim(1024);
+  huge.total_bytes(2ull * 4 * huge.tokens() * huge.heads() * huge.head_dim());
+  EXPECT_NO_THROW(a.add(huge));
+  EXPECT_EQ(a.held_bytes(), 0u);
+  test::expect_error_containing([&] { a.take(5, 3, std::chrono::milliseconds(10)); }, {"request 5", "bounds"});
+  auto many = to_blocks(layers(2, 4), {6, 0, 0, 0, 1})[0];
+  many.block_count(0xFFFFFFFFu);
+  a.add(many);
+  test::expect_error_containing([&] { a.take(6, 0xFFFFFFFFu, std::chrono::milliseconds(10)); }, {"request 6", "block_count"});
+}
+
+// Past its byte budget the assembler drops the pending blocks of the client holding the most,
+// so one client's flood cannot push out another's request.
+TEST(KvBlocks, ABudgetFullOfOneClientsBlocksMakesRoomForAnothersRequest) {
+  const auto one = to_blocks(layers(8, 16), {1, 0, 0, 0, 1});  // 3 blocks of 8 x 16 x 2 floats = 1 KiB each
+  KvAssembler a(64, 6 * 1024);
+  const std::uint64_t flood = std::uint64_t{7} << 32, valid = std::uint64_t{9} << 32;
+  for (std::uint64_t r = 0; r < 3; ++r)
+    for (auto b : one) b.request_id(flood + r), b.block_count(4), a.add(b);  // never complete: 4 blocks named, 3 sent
+  EXPECT_LE(a.held_bytes(), 6u * 1024);
+  for (auto b : one) b.request_id(valid), a.add(b);
+  EXPECT_EQ(a.take(valid, 3, std::chrono::milliseconds(10)).size(), 3u);
+  EXPECT_LE(a.held_bytes(), 6u * 1024);
+  EXPECT_THROW(a.take(flood, 4, std::chrono::milliseconds(10)), uniwm::Error);  // the oldest of the flood went first
+}
+
 }  // namespace
 }  // namespace uniwm::components

@@ -2,10 +2,14 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
+#include <random>
+#include <set>
 
 #include "../test_util.h"
+#include "log_damage.h"
 #include "worldmodel/error.h"
 
 namespace uniwm::memory {
@@ -116,19 +120,68 @@ TEST(MemoryLog, TornFinalRecordIsCutOffAndAppendingContinues) {
   expect_same(log.bank(1).entries()[1], entry(1, 3));
 }
 
-TEST(MemoryLog, DamageBeforeTheEndIsAnErrorAndChangesNothing) {
+TEST(MemoryLog, DamageBeforeTheEndIsSkippedAndReportedAndTheFileKeptAsItIs) {
   test::TempDir dir;
   const auto path = dir / "memory.log";
   {
     MemoryLog log(path);
     log.append(1, entry(0, 1));
     log.append(1, entry(1, 2));
+    log.append(2, entry(0, 5));
   }
   std::string bytes = test::read_bytes(path);
   bytes[40] ^= 0x5A;  // inside the first record's payload
   test::write_bytes(path, bytes);
-  test::expect_error_containing([&] { MemoryLog log(path); }, {"memory.log", "offset 0", "checksum"});
-  EXPECT_EQ(test::read_bytes(path), bytes);
+  {
+    MemoryLog log(path);
+    ASSERT_EQ(log.recovery().damaged.size(), 1u);
+    EXPECT_EQ(log.recovery().damaged[0].offset, 0u);
+    EXPECT_EQ(log.recovery().damaged[0].bytes, bytes.size() / 3);  // the three records have the same size
+    EXPECT_NE(log.recovery().damaged[0].reason.find("checksum"), std::string::npos) << log.recovery().damaged[0].reason;
+    EXPECT_NE(log.recovery().summary("memory.log").find("damaged"), std::string::npos);
+    ASSERT_EQ(log.bank(1).size(), 1u);
+    expect_same(log.bank(1).entries()[0], entry(1, 2));
+    ASSERT_EQ(log.bank(2).size(), 1u);
+    EXPECT_EQ(test::read_bytes(path), bytes) << "the damaged bytes are kept";
+    log.append(1, entry(2, 3));
+  }
+  MemoryLog log(path);
+  EXPECT_EQ(log.recovery().damaged.size(), 1u);
+  ASSERT_EQ(log.bank(1).size(), 2u);
+  expect_same(log.bank(1).entries()[1], entry(2, 3));
+}
+
+// A short version of tools/memory_log_campaign's corruption runs: bits flipped and the file cut
+// at random places in copies of one log; the store opens every time, keeps every record whose
+// bytes are intact, and accounts for every other one as damaged or torn.
+TEST(MemoryLog, RandomFlipsAndCutsLoseOnlyTheRecordsTheyTouch) {
+  test::TempDir dir;
+  const auto path = dir / "memory.log";
+  std::vector<std::uint64_t> ends;  // each record's end offset
+  {
+    MemoryLog log(path);
+    for (int step = 0; step < 12; ++step) {
+      log.append(1 + step % 3, entry(step / 3, float(step), 1 + step % 3 % 2, 2 + step / 3 % 2));  // layers per episode, rows per step
+      ends.push_back(std::filesystem::file_size(path));
+    }
+  }
+  const std::string clean = test::read_bytes(path);
+  std::mt19937 rng(3);
+  for (int trial = 0; trial < 200; ++trial) {
+    std::string bytes = clean;
+    const std::set<std::size_t> touched = test::damage_log_bytes(bytes, ends, rng, trial, 4);
+    test::write_bytes(path, bytes);
+    std::size_t entries = 0;
+    ASSERT_NO_THROW({
+      MemoryLog log(path);
+      entries = log.recovery().entries;
+      const bool reported = !log.recovery().damaged.empty() || log.recovery().torn_bytes > 0 || !log.recovery().skipped.empty();
+      // A cut exactly between two records leaves nothing to notice.
+      const bool clean_cut = trial % 2 == 1 && (bytes.empty() || std::binary_search(ends.begin(), ends.end(), bytes.size()));
+      EXPECT_TRUE(touched.empty() || clean_cut || reported) << "trial " << trial;
+    }) << "trial " << trial;
+    EXPECT_GE(entries, ends.size() - touched.size()) << "trial " << trial << ": an intact record was lost";
+  }
 }
 
 TEST(MemoryLog, ForeignFileIsRejectedByMagic) {
@@ -136,6 +189,7 @@ TEST(MemoryLog, ForeignFileIsRejectedByMagic) {
   const auto path = dir / "notes.txt";
   test::write_bytes(path, "this is not a memory log, just some text of some length");
   test::expect_error_containing([&] { MemoryLog log(path); }, {"notes.txt", "magic"});
+  EXPECT_EQ(test::read_bytes(path), "this is not a memory log, just some text of some length");
 }
 
 TEST(MemoryLog, InvalidEntriesAreRejectedAndNothingIsStored) {
