@@ -240,7 +240,7 @@ class ServiceServer {
     }
   }
 
-  // Requests from one client (the high 32 bits of its ids) that may wait here at once, and from all.
+  // Requests from one client (one participant) that may wait here at once, and from all clients.
   static constexpr std::size_t kMaxWaitingPerClient = 16, kMaxWaiting = 256;
 
   void run(const std::atomic<bool>& stop) {
