@@ -16,10 +16,16 @@ void add_sim_commands(CLI::App& app, Action& run) {
   {
     auto* cmd = group->add_subcommand("generate", "Write a dataset of one style in the visualnav-transformer layout");
     struct Opts {
-      std::string style = "corridor", out, format = "png";
+      std::string style = "corridor", out, format = "png", benchmark = "v1";
       sim::GenerateConfig cfg;
     };
     auto o = std::make_shared<Opts>();
+    cmd->add_option("--benchmark", o->benchmark, "v1: shortest paths between random points; v2: driven along free space as the paper's datasets were, evaluated as tasks of at most --task-steps")
+        ->check(CLI::IsMember({"v1", "v2"}))
+        ->capture_default_str();
+    cmd->add_option("--first-world", o->cfg.first_world, "number the worlds from this one (a test set in worlds the training set never saw)")
+        ->capture_default_str();
+    cmd->add_option("--task-steps", o->cfg.task_steps, "v2: steps of each evaluation task")->capture_default_str();
     cmd->add_option("--style", o->style, "corridor, office, campus, park (in-domain) or offroad (held out)")->capture_default_str();
     cmd->add_option("--trajectories", o->cfg.trajectories, "number of trajectories")->capture_default_str();
     cmd->add_option("--seed", o->cfg.seed, "random seed")->capture_default_str();
@@ -31,6 +37,7 @@ void add_sim_commands(CLI::App& app, Action& run) {
     cmd->callback([&run, o] {
       run = [o] {
         o->cfg.style = sim::parse_style(o->style);
+        o->cfg.benchmark = o->benchmark == "v2" ? 2 : 1;
         o->cfg.render.height = o->cfg.render.width;
         if (o->format != "png" && o->format != "jpg") throw UsageError("--format must be png or jpg");
         o->cfg.format = o->format == "png" ? dataset::ImageFormat::Png : dataset::ImageFormat::Jpeg;

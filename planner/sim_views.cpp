@@ -16,6 +16,12 @@ std::optional<sim::GenerateConfig> generator_of(const fs::path& dataset_dir) {
     g.style = sim::parse_style(j.at("style").get<std::string>());
     g.seed = j.at("seed").get<std::uint64_t>();
     g.trajectories_per_world = j.at("trajectories_per_world").get<int>();
+    // Datasets written before benchmark v2 name neither: v1 from world 0.
+    const std::string benchmark = j.value("benchmark", std::string("v1"));
+    if (benchmark != "v1" && benchmark != "v2") throw Error(meta.string() + ": benchmark '" + benchmark + "' is neither v1 nor v2");
+    g.benchmark = benchmark == "v1" ? 1 : 2;
+    g.first_world = j.value("first_world", 0);
+    g.task_steps = j.value("task_steps", g.task_steps);
     g.render.width = j.value("image_width", 64);
     g.render.height = j.value("image_height", 64);
   } catch (const nlohmann::json::exception& e) {

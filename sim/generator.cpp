@@ -18,12 +18,30 @@ std::uint64_t mix(std::uint64_t a, std::uint64_t b) {
 }  // namespace
 
 World world_for(const GenerateConfig& c, int index) {
-  return World::generate(c.style, mix(c.seed, 1000003ull * static_cast<std::uint64_t>(c.style) + index / c.trajectories_per_world));
+  const std::uint64_t world = static_cast<std::uint64_t>(c.first_world) + static_cast<std::uint64_t>(index / c.trajectories_per_world);
+  // v1's numbering unchanged; v2's worlds are others for the same seed.
+  const std::uint64_t salt = c.benchmark == 1 ? 0 : 0x5EED0000ull * static_cast<std::uint64_t>(c.benchmark);
+  return World::generate(c.style, mix(c.seed ^ salt, 1000003ull * static_cast<std::uint64_t>(c.style) + world));
 }
+
+namespace {
+std::optional<std::vector<CameraPose>> trajectory_for(const GenerateConfig& c, const World& world, std::mt19937_64& rng) {
+  if (c.benchmark == 1) return sample_trajectory(world, rng, c.trajectory);
+  DrivingConfig d = c.driving;
+  d.step_length = c.trajectory.step_length;
+  d.min_steps = std::max(d.min_steps, c.task_steps + 1);
+  return drive_trajectory(world, rng, d);
+}
+}  // namespace
 
 void generate_dataset(const GenerateConfig& c, const std::filesystem::path& out, const std::function<void(int, int)>& progress) {
   if (c.trajectories < 1) throw UsageError("--trajectories must be at least 1");
   if (c.trajectories_per_world < 1) throw UsageError("trajectories per world must be at least 1");
+  if (c.benchmark < 1 || c.benchmark > kBenchmarkVersions) throw UsageError("--benchmark must be v1 or v2, not v" + std::to_string(c.benchmark));
+  if (c.first_world < 0) throw UsageError("--first-world must be 0 or more");
+  if (c.benchmark == 2 && (c.task_steps < 1 || c.task_steps >= c.driving.max_steps))
+    throw UsageError("v2: the task length (" + std::to_string(c.task_steps) + " steps) must be at least 1 and shorter than a trajectory's " +
+                     std::to_string(c.driving.max_steps) + " steps at most");
   std::filesystem::create_directories(out);
   const std::string style = style_name(c.style);
   for (int w0 = 0; w0 < c.trajectories; w0 += c.trajectories_per_world) {
@@ -31,7 +49,7 @@ void generate_dataset(const GenerateConfig& c, const std::filesystem::path& out,
     const Renderer renderer(world, c.render);
     for (int i = w0; i < std::min(c.trajectories, w0 + c.trajectories_per_world); ++i) {
       std::mt19937_64 rng(mix(c.seed ^ 0xA5A5A5A5ull, static_cast<std::uint64_t>(i)));
-      auto poses = sample_trajectory(world, rng, c.trajectory);
+      auto poses = trajectory_for(c, world, rng);
       if (!poses) throw Error("sim: no collision-free trajectory found in world " + std::to_string(world.seed()) + " for trajectory " + std::to_string(i));
       Eigen::MatrixX2d position(static_cast<Eigen::Index>(poses->size()), 2);
       Eigen::VectorXd yaw(static_cast<Eigen::Index>(poses->size()));
@@ -50,7 +68,8 @@ void generate_dataset(const GenerateConfig& c, const std::filesystem::path& out,
       if (progress) progress(i + 1, c.trajectories);
     }
   }
-  const nlohmann::json meta = {{"generator", "uniwm sim generate"},
+  nlohmann::json meta = {{"generator", "uniwm sim generate"},
+                               {"benchmark", "v" + std::to_string(c.benchmark)},
                                {"style", style},
                                {"held_out", is_held_out(c.style)},
                                {"seed", c.seed},
@@ -59,7 +78,10 @@ void generate_dataset(const GenerateConfig& c, const std::filesystem::path& out,
                                {"step_length", c.trajectory.step_length},
                                {"image_width", c.render.width},
                                {"image_height", c.render.height},
-                               {"fov_deg", c.render.fov_deg}};
+                               {"fov_deg", c.render.fov_deg},
+                               {"first_world", c.first_world},
+                               {"worlds", (c.trajectories + c.trajectories_per_world - 1) / c.trajectories_per_world}};
+  if (c.benchmark == 2) meta["task_steps"] = c.task_steps;
   worldmodel::write_json_file(out / "dataset.json", meta);
 }
 

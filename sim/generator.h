@@ -6,17 +6,29 @@
 #include <functional>
 
 #include "dataset/trajectory.h"
+#include "sim/driving.h"
 #include "sim/navigation.h"
 
 namespace uniwm::sim {
 
+// 1: trajectories are shortest paths between random points (the first benchmark, kept as it
+// is). 2: trajectories are driven along free space as an operator records them (sim/driving.h),
+// evaluated as tasks of at most task_steps steps.
+inline constexpr int kBenchmarkVersions = 2;
+
 struct GenerateConfig {
   Style style = Style::Corridor;
+  int benchmark = 1;
   int trajectories = 10;
   std::uint64_t seed = 0;
   int trajectories_per_world = 10;
+  // Worlds are numbered from this one: a test set in worlds no training set has seen starts past
+  // the training set's worlds (its trajectories / trajectories_per_world).
+  int first_world = 0;
+  int task_steps = 10;  // v2: the length of the evaluation tasks cut from each trajectory
   RenderConfig render;
   TrajectoryConfig trajectory;
+  DrivingConfig driving;
   dataset::ImageFormat format = dataset::ImageFormat::Png;
 };
 
