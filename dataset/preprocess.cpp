@@ -1,5 +1,6 @@
 #include "dataset/preprocess.h"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -85,6 +86,25 @@ std::vector<Episode> preprocess(const Trajectory& t, const std::string& dataset,
     }
   }
   flush(t.length() - 1);
+  return out;
+}
+
+std::vector<Episode> tasks_of(const Episode& e, int task_steps, int min_steps) {
+  if (task_steps < 1) throw UsageError("tasks: task_steps must be at least 1");
+  std::vector<Episode> out;
+  for (int begin = 0; begin < e.steps(); begin += task_steps) {
+    const int end = std::min(e.steps(), begin + task_steps);  // poses [begin, end]
+    if (end - begin < min_steps) break;
+    Episode t;
+    t.dataset = e.dataset;
+    t.trajectory = e.trajectory;
+    t.first_frame = e.first_frame + begin;
+    t.step_length = e.step_length;
+    t.poses.assign(e.poses.begin() + begin, e.poses.begin() + end + 1);
+    t.frames.assign(e.frames.begin() + begin, e.frames.begin() + end + 1);
+    t.actions.assign(e.actions.begin() + begin, e.actions.begin() + end);
+    out.push_back(std::move(t));
+  }
   return out;
 }
 

@@ -54,6 +54,11 @@ std::vector<Episode> preprocess(const Trajectory& trajectory, const std::string&
 // dataset.json, else the published value for the folder's name, else the measured mean.
 std::vector<Episode> load_episodes(const std::filesystem::path& dataset_dir, const PreprocessOptions& options = {});
 
+// Benchmark v2's tasks from one episode: start = frame k * task_steps, goal = task_steps frames
+// later or the episode's last frame, for k = 0, 1, ... (a last stretch shorter than min_steps
+// is no task). Each task is an Episode of its own (first_frame says where it starts).
+std::vector<Episode> tasks_of(const Episode& episode, int task_steps, int min_steps = 3);
+
 // Deterministic split by seed: a trajectory goes to test when a seeded hash of its name falls
 // below test_fraction, so the split does not depend on the order or number of trajectories.
 bool in_test_split(const std::string& trajectory, double test_fraction, std::uint64_t seed);

@@ -21,11 +21,20 @@ namespace {
 
 std::vector<dataset::Episode> eval_episodes(const std::string& dir, const EvalConfig& c) {
   auto eps = dataset::load_episodes(dir);
-  const bool generated = fs::exists(fs::path(dir) / "dataset.json");
+  const auto generator = generator_of(dir);
   std::vector<dataset::Episode> out;
   if (c.task_steps < 0) throw UsageError("eval: --task-steps must be 0 (whole trajectories) or positive");
   for (auto& e : eps) {
-    if (generated && dataset::in_test_split(e.trajectory, c.test_fraction, c.split_seed) == c.training_split) continue;
+    if (generator && dataset::in_test_split(e.trajectory, c.test_fraction, c.split_seed) == c.training_split) continue;
+    // Benchmark v2: every trajectory gives consecutive tasks of the dataset's task length (or --task-steps).
+    if (generator && generator->benchmark == 2) {
+      const int steps = c.task_steps > 0 ? c.task_steps : generator->task_steps;
+      if (e.steps() < steps)
+        throw Error(dir + ": trajectory " + e.trajectory + " has " + std::to_string(e.steps()) + " steps, fewer than the task length of " +
+                    std::to_string(steps) + " (benchmark v2)");
+      for (auto& t : dataset::tasks_of(e, steps)) out.push_back(std::move(t));
+      continue;
+    }
     if (c.task_steps > 0 && e.steps() > c.task_steps) {
       e.actions.resize(static_cast<std::size_t>(c.task_steps));
       e.poses.resize(static_cast<std::size_t>(c.task_steps) + 1);
