@@ -12,6 +12,7 @@ from this much data.
 """
 import argparse
 import glob
+import json
 import os
 import pickle
 
@@ -21,9 +22,21 @@ import torch.nn as nn
 from skimage import io
 
 
+def task_steps_of(folder):
+    """Benchmark v2 datasets are evaluated as tasks of task_steps steps (the goal is the frame that
+    many steps on); v1 trajectories are one task each (the goal is the last frame)."""
+    meta = os.path.join(folder, "dataset.json")
+    if not os.path.exists(meta):
+        return 0
+    with open(meta) as f:
+        j = json.load(f)
+    return int(j.get("task_steps", 0)) if j.get("benchmark") == "v2" else 0
+
+
 def turning_steps(folders, turn):
     views, labels, held_out = [], [], []
     for folder in folders:
+        task = task_steps_of(folder)
         for d in sorted(glob.glob(os.path.join(folder, "*", "traj_data.pkl"))):
             d = os.path.dirname(d)
             yaw = np.asarray(pickle.load(open(os.path.join(d, "traj_data.pkl"), "rb"))["yaw"], dtype=float).reshape(-1)
@@ -32,7 +45,8 @@ def turning_steps(folders, turn):
             for k in range(len(yaw) - 1):
                 dyaw = (yaw[k + 1] - yaw[k] + np.pi) % (2 * np.pi) - np.pi
                 if abs(dyaw) > turn:
-                    views.append(np.concatenate([frames[k], frames[-1]], axis=2))
+                    goal = min(len(yaw) - 1, (k // task + 1) * task) if task else len(yaw) - 1
+                    views.append(np.concatenate([frames[k], frames[goal]], axis=2))
                     labels.append(int(dyaw > 0))
                     held_out.append(index % 10 == 0)
     x = torch.tensor(np.stack(views)).permute(0, 3, 1, 2).float() / 255
