@@ -103,6 +103,82 @@ TEST(Sim, TrajectoriesNeverCrossWallsAndHaveFiveToTwentySteps) {
   }
 }
 
+// Benchmark v2: driven trajectories go forward along free space, turn smoothly (never more
+// than max_turn a step) and last long enough for a whole task.
+TEST(Sim, DrivenTrajectoriesMoveForwardAlongFreeSpaceAndTurnSmoothly) {
+  const DrivingConfig c;
+  int turning = 0, steps_seen = 0;
+  for (Style s : kAll) {
+    for (std::uint64_t seed = 0; seed < 3; ++seed) {
+      const World w = World::generate(s, seed);
+      std::mt19937_64 rng(seed);
+      for (int k = 0; k < 5; ++k) {
+        const auto poses = drive_trajectory(w, rng, c);
+        ASSERT_TRUE(poses.has_value()) << style_name(s) << " seed " << seed;
+        const int steps = static_cast<int>(poses->size()) - 1;
+        EXPECT_GE(steps, c.min_steps);
+        EXPECT_LE(steps, c.max_steps);
+        for (int i = 0; i < steps; ++i) {
+          const auto& a = (*poses)[i];
+          const auto& b = (*poses)[i + 1];
+          ASSERT_TRUE(w.segment_free(a.x, a.y, b.x, b.y, c.radius)) << style_name(s) << " step " << i;
+          EXPECT_NEAR(std::hypot(b.x - a.x, b.y - a.y), c.step_length, 0.12);
+          const double fwd = std::cos(a.yaw) * (b.x - a.x) + std::sin(a.yaw) * (b.y - a.y);
+          EXPECT_GT(fwd, 0.35) << style_name(s);
+          const double turn = std::remainder(b.yaw - a.yaw, 2 * M_PI);
+          EXPECT_LE(std::abs(turn), c.max_turn + 0.12) << style_name(s);  // plus heading noise (std 0.02 per pose)
+          turning += std::abs(turn) > 0.15;
+          ++steps_seen;
+        }
+      }
+    }
+  }
+  // The space turns, so the robot does: not a straight-line benchmark.
+  EXPECT_GT(turning, steps_seen / 10) << turning << " of " << steps_seen << " steps turn";
+}
+
+TEST(Sim, AV2DatasetSaysSoAndCutsIntoTasksOfItsLength) {
+  test::TempDir dir;
+  GenerateConfig c;
+  c.benchmark = 2;
+  c.style = Style::Office;
+  c.trajectories = 3;
+  c.seed = 2;
+  generate_dataset(c, dir / "v2");
+  const auto meta = nlohmann::json::parse(test::read_bytes(dir / "v2" / "dataset.json"));
+  EXPECT_EQ(meta["benchmark"], "v2");
+  EXPECT_EQ(meta["task_steps"], 10);
+  for (const auto& e : dataset::load_episodes(dir / "v2")) {
+    ASSERT_GE(e.steps(), 10) << e.trajectory;
+    const auto tasks = dataset::tasks_of(e, 10);
+    ASSERT_FALSE(tasks.empty());
+    for (std::size_t i = 0; i < tasks.size(); ++i) {
+      EXPECT_EQ(tasks[i].first_frame, e.first_frame + 10 * static_cast<int>(i));
+      EXPECT_LE(tasks[i].steps(), 10);
+      EXPECT_EQ(tasks[i].frames.front(), e.frames[10 * i]);
+      EXPECT_EQ(tasks[i].poses.size(), tasks[i].frames.size());
+    }
+  }
+  // Other worlds from --first-world on, the same worlds again for the same numbering.
+  GenerateConfig later = c;
+  later.first_world = 50;
+  EXPECT_NE(world_for(c, 0).seed(), world_for(later, 0).seed());
+  EXPECT_EQ(world_for(later, 0).seed(), world_for(c, 50 * c.trajectories_per_world).seed());
+  GenerateConfig v1 = c;
+  v1.benchmark = 1;
+  EXPECT_NE(world_for(v1, 0).seed(), world_for(c, 0).seed());
+  // Bad input: named at once.
+  GenerateConfig bad = c;
+  bad.benchmark = 3;
+  EXPECT_THROW_WITH(generate_dataset(bad, dir / "bad"), UsageError, "v1 or v2");
+  bad = c;
+  bad.first_world = -1;
+  EXPECT_THROW_WITH(generate_dataset(bad, dir / "bad"), UsageError, "--first-world");
+  bad = c;
+  bad.task_steps = 60;
+  EXPECT_THROW_WITH(generate_dataset(bad, dir / "bad"), UsageError, "task length");
+}
+
 TEST(Sim, DepthMatchesTheGeometry) {
   World w(12, 12, 1.0, Style::Corridor);
   for (int i = 0; i < 12; ++i) w.set(i, 0, 1), w.set(i, 11, 1), w.set(0, i, 1), w.set(11, i, 1);
