@@ -30,12 +30,15 @@ struct SimulatedRobot {
   sim::Simulator simulator;
   double scale;
   int collisions = 0;
+  std::vector<int> collision_steps;  // 1-based: the pose reached by that step
+  int executed = 0;
   SimulatedRobot(const sim::GenerateConfig& g, const dataset::Episode& e)
       : world(sim::world_for(g, trajectory_index(e.trajectory))), simulator(world, g.render), scale(e.step_length) {
     simulator.reset({e.poses.front().x * scale, e.poses.front().y * scale, e.poses.front().yaw});
   }
   std::vector<int> execute(const Eigen::Vector3d& a, const worldmodel::ImageTokenizer& images) {
-    collisions += simulator.step({a[0] * scale, a[1] * scale, a[2]}).collided;
+    ++executed;
+    if (simulator.step({a[0] * scale, a[1] * scale, a[2]}).collided) ++collisions, collision_steps.push_back(executed);
     cv::Mat rgb;
     simulator.observe(rgb);
     return images.encode(rgb);
@@ -100,6 +103,7 @@ EpisodeRecord run_episode(const Variant& v, const EpisodeTask& task, Backbone& b
   if (robot) {
     r.poses.back() = robot->pose();
     rec.collisions = robot->collisions;
+    rec.collision_steps = robot->collision_steps;
   }
   rec.predicted = in_metres(r.poses, e.step_length);
   rec.steps = std::move(r.steps);

@@ -33,6 +33,7 @@ struct EpisodeRecord {
   double ate = 0, final_distance = 0;
   Rpe rpe;
   int collisions = 0;  // closed loop
+  std::vector<int> collision_steps;  // closed loop: the steps (1-based, into predicted) that ended in contact
 
   // The trajectories.jsonl line: dataset, trajectory, variant, episode, success, ate,
   // ground_truth, predicted, actions (metres or "Stop"), imagined, step_seconds, stopped, and view_failed when it is true.

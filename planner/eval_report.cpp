@@ -114,11 +114,15 @@ void plot_overlays(const fs::path& path, const std::vector<EpisodeRecord>& recor
   cv::imwrite(path.string(), img);
 }
 
-std::string overlay_file_name(const std::string& dataset, const std::string& variant) {
+std::string file_safe(const std::string& variant) {
   std::string safe = variant;
   std::replace(safe.begin(), safe.end(), '/', '_');
   std::replace(safe.begin(), safe.end(), '+', '_');
-  return "trajectories_" + dataset + "_" + safe + ".png";
+  return safe;
+}
+
+std::string overlay_file_name(const std::string& dataset, const std::string& variant) {
+  return "trajectories_" + dataset + "_" + file_safe(variant) + ".png";
 }
 
 void write_report(const fs::path& out, const json& metrics, const json& settings, bool with_imagination) {

@@ -17,6 +17,8 @@ nlohmann::json variant_metrics(const std::vector<EpisodeRecord>& records, bool c
 nlohmann::json pooled_metrics(const nlohmann::json& metrics);
 std::string markdown_table(const nlohmann::json& metrics, bool with_imagination);
 // Ground truth (green) against predicted (red), up to six episodes.
+// A variant name as part of a file name ("uniwm/intra+cross" -> "uniwm_intra_cross").
+std::string file_safe(const std::string& variant);
 void plot_overlays(const std::filesystem::path& png, const std::vector<EpisodeRecord>& records, const std::string& title);
 // The PNG's file name for a dataset's variant ("trajectories_office_uniwm_intra_cross.png").
 std::string overlay_file_name(const std::string& dataset, const std::string& variant);

@@ -1,9 +1,12 @@
 #include "planner/evaluation.h"
 
+#include <algorithm>
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <opencv2/imgcodecs.hpp>
 
+#include "planner/episode_map.h"
 #include "planner/eval_report.h"
 #include "planner/imagination_eval.h"
 #include "planner/local_components.h"
@@ -45,6 +48,21 @@ std::vector<dataset::Episode> eval_episodes(const std::string& dir, const EvalCo
   if (static_cast<int>(out.size()) > c.max_episodes) out.resize(c.max_episodes);
   if (out.empty()) throw Error(dir + ": no usable trajectory to evaluate");
   return out;
+}
+
+// The first `n` episodes of a variant on a generated dataset, each over its world's map:
+// maps/<dataset>_<variant>_<trajectory>.png.
+void write_episode_maps(const fs::path& dir, const sim::GenerateConfig& g, const std::vector<EpisodeRecord>& records,
+                        const std::string& dataset, const std::string& variant, int n) {
+  if (n <= 0) return;
+  fs::create_directories(dir);
+  const std::string safe = file_safe(variant);
+  for (int i = 0; i < std::min<int>(n, static_cast<int>(records.size())); ++i) {
+    const auto& r = records[static_cast<std::size_t>(i)];
+    const sim::World world = sim::world_for(g, trajectory_index(r.trajectory));
+    const fs::path png = dir / (dataset + "_" + safe + "_" + r.trajectory + ".png");
+    if (!cv::imwrite(png.string(), draw_episode_map(world, r))) throw Error(png.string() + ": cannot write");
+  }
 }
 
 struct Dataset {
@@ -138,6 +156,7 @@ json evaluate(const EvalConfig& c, const EvalModels& models, const EvalComponent
       }
       metrics[d.name][v.name] = variant_metrics(records, v.closed_loop);
       plot_overlays(fs::path(c.out) / overlay_file_name(d.name, v.name), records, d.name + " " + v.name);
+      if (d.generator) write_episode_maps(fs::path(c.out) / "maps", *d.generator, records, d.name, v.name, c.map_episodes);
     }
     if (c.image_episodes > 0) {
       LocalBackbone local(models.main);

@@ -37,6 +37,7 @@ struct EvalConfig {
   // whole trajectory is the task.
   int task_steps = 0;
   int image_episodes = 5;       // per dataset, for the imagination metrics
+  int map_episodes = 3;         // per dataset and variant on generated datasets: maps/<dataset>_<variant>_<trajectory>.png
   double test_fraction = 0.1;   // datasets with a dataset.json (generated) use their test split
   bool training_split = false;  // ... or their training split (to calibrate decoding settings, never to report)
   std::uint64_t split_seed = 0;
