@@ -1,8 +1,11 @@
 // uniwm request: what an outside client does. Sends one navigation request (start view, goal
-// view, start pose in metres, step length) to uniwm-gateway and prints the planned trajectory
-// as JSON. The views come from image files, or from a trajectory of a dataset folder (its first
-// and last frames and its start pose, as `uniwm eval` uses them).
+// view, start pose in metres, step length) to uniwm-gateway and prints a one-line summary of
+// the episode (with --json, the planned trajectory as JSON). The views come from image files,
+// or from a trajectory of a dataset folder (its first and last frames, its start pose and its
+// goal pose, as `uniwm eval` uses them).
+#include <cmath>
 #include <iostream>
+#include <optional>
 #include <nlohmann/json.hpp>
 
 #include "cli/commands.h"
@@ -24,11 +27,18 @@ struct RequestOptions {
   int max_steps = 20;
   std::string memory = "intra+cross";
   double timeout = 600;
+  bool json = false;
   components::ParticipantOptions participant;
 };
 
-uniwm::msg::NavigationRequest build_request(const RequestOptions& o) {
+struct Built {
+  uniwm::msg::NavigationRequest request;
+  std::optional<dataset::Pose2> goal;  // metres, when the trajectory gives it
+};
+
+Built build_request(const RequestOptions& o) {
   uniwm::msg::NavigationRequest rq;
+  std::optional<dataset::Pose2> goal_pose;
   cv::Mat start, goal;
   dataset::Pose2 pose;
   double step_length = o.step_length;
@@ -42,6 +52,7 @@ uniwm::msg::NavigationRequest build_request(const RequestOptions& o) {
     goal = worldmodel::read_image(it->frames.back());
     if (step_length <= 0) step_length = it->step_length;
     pose = {it->poses.front().x * step_length, it->poses.front().y * step_length, it->poses.front().yaw};
+    goal_pose = dataset::Pose2{it->poses.back().x * step_length, it->poses.back().y * step_length, it->poses.back().yaw};
   } else {
     if (o.start.empty() || o.goal.empty() || o.pose.size() != 3 || o.step_length <= 0)
       throw UsageError("give --start, --goal, --pose X Y YAW and --step-length (or --data with --trajectory)");
@@ -56,13 +67,30 @@ uniwm::msg::NavigationRequest build_request(const RequestOptions& o) {
   rq.step_length(step_length);
   rq.max_steps(o.max_steps);
   rq.memory(o.memory);
-  return rq;
+  return {rq, goal_pose};
+}
+
+// "reached the goal (0.31 m from it) and stopped after 8 steps", as `uniwm eval` scores an
+// episode (success within one step length of the goal).
+std::string summary(const uniwm::msg::NavigationReply& r, const std::optional<dataset::Pose2>& goal, double step_length) {
+  const int steps = static_cast<int>(r.actions().size() / 3);
+  const auto last = r.poses().empty() ? dataset::Pose2{} : components::from_pose_msg(r.poses().back());
+  const std::string ending = std::string(r.stopped() ? "stopped" : "did not stop") + " after " + std::to_string(steps) + " steps";
+  char where[96];
+  if (!goal) {
+    std::snprintf(where, sizeof where, " at (%.2f, %.2f, yaw %.2f)", last.x, last.y, last.yaw);
+    return "episode " + std::to_string(r.episode()) + ": " + ending + where;
+  }
+  const double d = std::hypot(last.x - goal->x, last.y - goal->y);
+  std::snprintf(where, sizeof where, "%.2f m from it", d);
+  return "episode " + std::to_string(r.episode()) + ": " + (d <= step_length ? "reached the goal (" : "missed the goal (") + where + ") and " +
+         ending;
 }
 
 }  // namespace
 
 void add_request_command(CLI::App& app, Action& run) {
-  auto* cmd = app.add_subcommand("request", "Send a navigation request (start view, goal view, start pose) to uniwm-gateway; print the trajectory as JSON");
+  auto* cmd = app.add_subcommand("request", "Send a navigation request (start view, goal view, start pose) to uniwm-gateway; print how the episode ended (--json: the trajectory)");
   auto o = std::make_shared<RequestOptions>();
   o->participant.name = "uniwm-request";
   cmd->add_option("--data", o->data, "dataset folder to take the views and start pose from")->check(CLI::ExistingDirectory);
@@ -74,11 +102,12 @@ void add_request_command(CLI::App& app, Action& run) {
   cmd->add_option("--max-steps", o->max_steps, "step limit")->capture_default_str();
   cmd->add_option("--memory", o->memory, "none, intra or intra+cross")->capture_default_str();
   cmd->add_option("--timeout", o->timeout, "seconds to wait for the gateway and the reply")->capture_default_str();
+  cmd->add_flag("--json", o->json, "print the trajectory (episode, stopped, server, poses, actions) as JSON instead of a summary");
   components::add_participant_options(*cmd, o->participant);
   cmd->callback([&run, o] {
     run = [o] {
       if (!o->data.empty() && o->trajectory.empty()) throw UsageError("--data needs --trajectory");
-      uniwm::msg::NavigationRequest rq = build_request(*o);
+      auto [rq, goal] = build_request(*o);
       components::Participant p(o->participant);
       components::NavigationClient gateway(p, components::kNavigateService);
       const auto wait = std::chrono::milliseconds(static_cast<long>(o->timeout * 1000));
@@ -100,7 +129,7 @@ void add_request_command(CLI::App& app, Action& run) {
       const auto& a = r.reply.actions();
       for (std::size_t i = 0; i + 2 < a.size(); i += 3) out["actions"].push_back({a[i], a[i + 1], a[i + 2]});
       if (r.reply.stopped()) out["actions"].push_back("Stop");  // as in trajectories.jsonl: the decision ends the list
-      std::cout << out.dump() << "\n";
+      std::cout << (o->json ? out.dump() : summary(r.reply, goal, rq.step_length())) << "\n";
     };
   });
 }

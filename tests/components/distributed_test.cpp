@@ -725,7 +725,7 @@ TEST_F(Distributed, GatewayRunsANavigationRequestFromAnOutsideClientLikeTheInPro
   start("gateway", {"--out", octomaps.string()}, "gateway.log");
   std::string dds;
   for (const auto& a : dds_args()) dds += " " + a;
-  const std::string request = std::string(UNIWM_CLI) + " request --timeout 60" + dds;
+  const std::string request = std::string(UNIWM_CLI) + " request --json --timeout 60" + dds;
   // No planner yet: the gateway says so.
   const auto none = run_command(request + " --data " + data_ + " --trajectory " + episodes_of(reference_)[0]["trajectory"].get<std::string>() +
                                 " --max-steps 8 2>&1");

@@ -144,7 +144,7 @@ TEST_F(MultiHost, SixNodesOnSixHostsServeTheInProcessEpisodesAndAGatewayClient) 
   std::string dds;
   for (const auto& a : dds_args()) dds += " " + a;
   const auto want = episodes_of(reference_)[0];
-  const auto r = run_command(net_->shell_on(kPlanner, std::string(UNIWM_CLI) + " request --timeout 90" + dds + " --data " + data_ +
+  const auto r = run_command(net_->shell_on(kPlanner, std::string(UNIWM_CLI) + " request --json --timeout 90" + dds + " --data " + data_ +
                                                           " --trajectory " + want["trajectory"].get<std::string>() +
                                                           " --max-steps 8 --memory intra+cross 2>/dev/null"));
   ASSERT_EQ(r.exit_code, 0) << r.out;
