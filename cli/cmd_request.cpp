@@ -4,6 +4,7 @@
 // or from a trajectory of a dataset folder (its first and last frames, its start pose and its
 // goal pose, as `uniwm eval` uses them).
 #include <cmath>
+#include <cstdio>
 #include <iostream>
 #include <optional>
 #include <nlohmann/json.hpp>
