@@ -1,5 +1,6 @@
 #include "sim/generator.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <nlohmann/json.hpp>
 
