@@ -14,6 +14,16 @@ namespace uniwm::planner {
 namespace fs = std::filesystem;
 using json = nlohmann::json;
 
+namespace {
+void add_intervals(json& m, const std::vector<EpisodeRecord>& records) {
+  std::vector<double> success, ate;
+  for (const EpisodeRecord& r : records) success.push_back(r.success), ate.push_back(r.ate);
+  const auto sr = bootstrap_ci95(success), a = bootstrap_ci95(ate);
+  m["sr_ci95"] = {sr[0], sr[1]};
+  m["ate_ci95"] = {a[0], a[1]};
+}
+}  // namespace
+
 json variant_metrics(const std::vector<EpisodeRecord>& records, bool closed_loop) {
   double sr = 0, ate_sum = 0, rpe_t = 0, rpe_r = 0, secs = 0, steps = 0, final_dist = 0, collisions = 0, stopped = 0;
   for (const EpisodeRecord& r : records) {
@@ -34,7 +44,13 @@ json variant_metrics(const std::vector<EpisodeRecord>& records, bool closed_loop
             {"rpe_rotation", rpe_r / n}, {"final_distance", final_dist / n}, {"stopped", stopped / n},
             {"seconds_per_step", steps > 0 ? secs / steps : 0}, {"seconds_per_trajectory", secs / n}};
   if (closed_loop) m["collisions_per_episode"] = collisions / n;
+  add_intervals(m, records);
   return m;
+}
+
+void add_pooled_intervals(json& pooled, const std::map<std::string, std::vector<EpisodeRecord>>& records_by_variant) {
+  for (const auto& [variant, records] : records_by_variant)
+    if (pooled.contains(variant)) add_intervals(pooled[variant], records);
 }
 
 json pooled_metrics(const json& metrics) {
@@ -60,16 +76,23 @@ json pooled_metrics(const json& metrics) {
   return pooled;
 }
 
+std::string fixed3(double v) {
+  std::ostringstream o;
+  o << std::fixed << std::setprecision(3) << v;
+  return o.str();
+}
+
 std::string markdown_table(const json& metrics, bool with_imagination) {
   std::ostringstream md;
-  md << "| dataset | variant | episodes | SR | stopped | ATE (m) | RPE trans (m) | RPE rot | final distance (m) | s / trajectory |\n"
+  md << "| dataset | variant | episodes | SR [95 % CI] | stopped | ATE (m) | RPE trans (m) | RPE rot | final distance (m) | s / trajectory |\n"
         "|---|---|---|---|---|---|---|---|---|---|\n";
   for (auto it = metrics.begin(); it != metrics.end(); ++it)
     for (auto v = it.value().begin(); v != it.value().end(); ++v) {
       if (v.key() == "imagination") continue;
       const json& m = v.value();
       md << std::fixed << std::setprecision(3) << "| " << it.key() << " | " << v.key() << " | " << m["episodes"].get<int>() << " | "
-         << m["sr"].get<double>() << " | " << m["stopped"].get<double>() << " | " << m["ate"].get<double>() << " | "
+         << m["sr"].get<double>() << (m.contains("sr_ci95") ? " [" + fixed3(m["sr_ci95"][0].get<double>()) + ", " + fixed3(m["sr_ci95"][1].get<double>()) + "]" : std::string())
+         << " | " << m["stopped"].get<double>() << " | " << m["ate"].get<double>() << " | "
          << m["rpe_translation"].get<double>() << " | " << m["rpe_rotation"].get<double>() << " | " << m["final_distance"].get<double>()
          << " | " << m["seconds_per_trajectory"].get<double>() << " |\n";
     }

@@ -137,6 +137,7 @@ json evaluate(const EvalConfig& c, const EvalModels& models, const EvalComponent
   fs::create_directories(c.out);
   std::ofstream trajectories(fs::path(c.out) / "trajectories.jsonl");
   json metrics = json::object();
+  std::map<std::string, std::vector<EpisodeRecord>> by_variant;  // over every dataset, for the pooled intervals
   for (const Dataset& d : datasets) {
     // Frames are encoded once per model, not once per variant.
     std::map<const ModelBundle*, CodeCache> caches;
@@ -155,6 +156,8 @@ json evaluate(const EvalConfig& c, const EvalModels& models, const EvalComponent
         std::cerr << "\r" << d.name << " " << v.name << ": " << records.size() << "/" << d.episodes.size() << " episodes   " << std::flush;
       }
       metrics[d.name][v.name] = variant_metrics(records, v.closed_loop);
+      auto& all = by_variant[v.name];
+      all.insert(all.end(), records.begin(), records.end());
       plot_overlays(fs::path(c.out) / overlay_file_name(d.name, v.name), records, d.name + " " + v.name);
       if (d.generator) write_episode_maps(fs::path(c.out) / "maps", *d.generator, records, d.name, v.name, c.map_episodes);
     }
@@ -166,7 +169,10 @@ json evaluate(const EvalConfig& c, const EvalModels& models, const EvalComponent
     }
     std::cerr << "\n";
   }
-  if (datasets.size() > 1) metrics["pooled"] = pooled_metrics(metrics);
+  if (datasets.size() > 1) {
+    metrics["pooled"] = pooled_metrics(metrics);
+    add_pooled_intervals(metrics["pooled"], by_variant);
+  }
   write_report(c.out, metrics, settings_of(c, models), c.image_episodes > 0);
   return metrics;
 }

@@ -1,6 +1,8 @@
 #include "planner/metrics.h"
 
+#include <algorithm>
 #include <cmath>
+#include <random>
 #include <limits>
 #include <opencv2/imgproc.hpp>
 
@@ -100,6 +102,21 @@ double psnr(const cv::Mat& a, const cv::Mat& b) {
   const double mse = sse / (static_cast<double>(a.total()) * a.channels());
   if (mse == 0) return std::numeric_limits<double>::infinity();
   return 10.0 * std::log10(255.0 * 255.0 / mse);
+}
+
+std::array<double, 2> bootstrap_ci95(const std::vector<double>& values, std::uint64_t seed, int resamples) {
+  if (values.empty() || resamples < 1) return {0, 0};
+  std::mt19937_64 rng(seed);
+  std::uniform_int_distribution<std::size_t> pick(0, values.size() - 1);
+  std::vector<double> means(static_cast<std::size_t>(resamples));
+  for (double& m : means) {
+    double sum = 0;
+    for (std::size_t i = 0; i < values.size(); ++i) sum += values[pick(rng)];
+    m = sum / static_cast<double>(values.size());
+  }
+  std::sort(means.begin(), means.end());
+  auto at = [&](double q) { return means[static_cast<std::size_t>(std::clamp(q * (resamples - 1), 0.0, resamples - 1.0))]; };
+  return {at(0.025), at(0.975)};
 }
 
 }  // namespace uniwm::planner

@@ -1,6 +1,8 @@
 #pragma once
 // Navigation metrics (SR, ATE, RPE as the paper and evo define them) and image metrics
 // (Gaussian SSIM with scikit-image's semantics, PSNR).
+#include <array>
+#include <cstdint>
 #include <opencv2/core.hpp>
 #include <vector>
 
@@ -23,6 +25,11 @@ struct Rpe {
 };
 // E_i = inv(inv(Q_i) Q_{i+1}) (inv(P_i) P_{i+1}), Q the reference, P the estimate (delta = 1).
 Rpe rpe(const std::vector<Pose2>& estimate, const std::vector<Pose2>& reference);
+
+// The 95 % percentile-bootstrap interval of the mean of `values` (e.g. per-episode success as
+// 0/1): `resamples` draws with replacement, seeded, so the same episodes give the same interval.
+// Empty: {0, 0}.
+std::array<double, 2> bootstrap_ci95(const std::vector<double>& values, std::uint64_t seed = 0, int resamples = 2000);
 
 // Mean SSIM as skimage.metrics.structural_similarity(gaussian_weights=True, sigma=1.5,
 // use_sample_covariance=False, data_range=255, channel_axis=-1): 11-tap Gaussian window, K1 0.01,
