@@ -76,7 +76,7 @@ json pooled_metrics(const json& metrics) {
   return pooled;
 }
 
-std::string fixed3(double v) {
+static std::string fixed3(double v) {
   std::ostringstream o;
   o << std::fixed << std::setprecision(3) << v;
   return o.str();
