@@ -47,8 +47,27 @@ TEST(EvalReport, VariantMetricsAreMeansOverEpisodesAndPoolingWeighsByEpisode) {
   EXPECT_FALSE(pooled.contains("imagination"));
   all["b"].erase("imagination");
   const std::string table = markdown_table(all, false);
-  EXPECT_NE(table.find("| b | v | 3 | 0.000 |"), std::string::npos) << table;
+  EXPECT_NE(table.find("| b | v | 3 | 0.000 [0.000, 0.000] |"), std::string::npos) << table;
   EXPECT_EQ(overlay_file_name("office", "uniwm/intra+cross"), "trajectories_office_uniwm_intra_cross.png");
+}
+
+// SR differences of 0.1 must be told from noise: the interval of the mean over episodes.
+TEST(EvalReport, BootstrapIntervalsContainTheMeanAndNarrowWithMoreEpisodes) {
+  EXPECT_EQ(bootstrap_ci95({}), (std::array<double, 2>{0, 0}));
+  EXPECT_EQ(bootstrap_ci95({1, 1, 1}), (std::array<double, 2>{1, 1}));
+  std::vector<double> few, many;
+  for (int i = 0; i < 20; ++i) few.push_back(i % 2);
+  for (int i = 0; i < 400; ++i) many.push_back(i % 2);
+  const auto a = bootstrap_ci95(few), b = bootstrap_ci95(many);
+  EXPECT_LT(a[0], 0.5);
+  EXPECT_GT(a[1], 0.5);
+  EXPECT_LT(b[1] - b[0], (a[1] - a[0]) / 3);  // 20 times the episodes, a fifth of the width
+  EXPECT_NEAR(b[1] - b[0], 2 * 1.96 * 0.5 / 20, 0.02);  // the normal approximation's width
+  EXPECT_EQ(bootstrap_ci95(few, 7), bootstrap_ci95(few, 7));
+  const auto m = variant_metrics({record(true, 1.0, 1, 1), record(false, 3.0, 1, 1)}, false);
+  ASSERT_TRUE(m.contains("sr_ci95"));
+  EXPECT_LE(m["sr_ci95"][0].get<double>(), 0.5);
+  EXPECT_GE(m["sr_ci95"][1].get<double>(), 0.5);
 }
 
 TEST(EvalReport, AnEpisodeRecordWritesTheTrajectoriesLine) {
