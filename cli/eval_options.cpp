@@ -54,6 +54,8 @@ void add_eval_options(CLI::App& cmd, planner::EvalConfig& c, bool require_data) 
   cmd.add_option("--max-steps", c.max_steps, "step limit per episode")->capture_default_str();
   cmd.add_option("--max-episodes", c.max_episodes, "episodes per dataset")->capture_default_str();
   cmd.add_option("--image-episodes", c.image_episodes, "episodes per dataset for the imagination metrics")->capture_default_str();
+  cmd.add_option("--map-episodes", c.map_episodes, "episodes per dataset and variant drawn over their world's map (generated datasets; maps/)")
+      ->capture_default_str();
   cmd.add_option("--test-fraction", c.test_fraction, "test split of generated datasets")->capture_default_str();
   cmd.add_option("--split-seed", c.split_seed, "seed of the split")->capture_default_str();
   cmd.add_flag("--training-split", c.training_split,
@@ -68,7 +70,7 @@ void add_eval_options(CLI::App& cmd, planner::EvalConfig& c, bool require_data) 
          "the separate planner + world-model pair: PLANNER_DIR WORLD_DIR (trained with roles planner / world)")
       ->expected(2);
   cmd.add_option("--task-steps", c.task_steps,
-                 "cut longer test trajectories to tasks of this many steps (the paper's task-level rollouts: 10); 0: whole trajectories")
+                 "cut longer test trajectories to tasks of this many steps (the paper's task-level rollouts: 10); 0: whole trajectories, or a v2 dataset's own task length (v2 cuts every trajectory into consecutive tasks)")
       ->capture_default_str();
   cmd.add_option("--closed-loop", c.closed_loop, "also run the last memory variant closed loop in the simulator")->capture_default_str();
   add_decoding_options(cmd, c.decoding);
