@@ -24,6 +24,7 @@ struct RequestOptions {
   int max_steps = 20;
   std::string memory = "intra+cross";
   double timeout = 600;
+  double resend_after = 0;  // 0: a quarter of the timeout
   components::ParticipantOptions participant;
 };
 
@@ -74,6 +75,8 @@ void add_request_command(CLI::App& app, Action& run) {
   cmd->add_option("--max-steps", o->max_steps, "step limit")->capture_default_str();
   cmd->add_option("--memory", o->memory, "none, intra or intra+cross")->capture_default_str();
   cmd->add_option("--timeout", o->timeout, "seconds to wait for the gateway and the reply")->capture_default_str();
+  cmd->add_option("--resend-after", o->resend_after, "re-issue the request after this many seconds without a reply (default: a quarter of --timeout)")
+      ->check(CLI::PositiveNumber);
   components::add_participant_options(*cmd, o->participant);
   cmd->callback([&run, o] {
     run = [o] {
@@ -86,7 +89,7 @@ void add_request_command(CLI::App& app, Action& run) {
         throw Error("no uniwm-gateway answered on domain " + std::to_string(o->participant.domain));
       components::CallOptions call;
       call.timeout = wait;
-      call.resend_after = wait / 4;
+      call.resend_after = o->resend_after > 0 ? std::chrono::milliseconds(static_cast<long>(o->resend_after * 1000)) : wait / 4;
       rq.request_id(gateway.next_request_id());
       const auto r = gateway.call(rq, {}, call);
       if (r.reply.status() != uniwm::msg::STATUS_OK) throw Error("gateway (" + r.reply.server() + "): " + r.reply.error());

@@ -156,7 +156,7 @@ void McapWriter::close() {
   if (!out_) throw Error(path_.string() + ": write failed");
 }
 
-McapFile read_mcap(const std::filesystem::path& path) {
+McapFile read_mcap(const std::filesystem::path& path, McapEnd end) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw Error(path.string() + ": cannot open the MCAP file");
   const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
@@ -165,17 +165,26 @@ McapFile read_mcap(const std::filesystem::path& path) {
   McapFile f;
   std::size_t at = 8;
   bool header = false, data_end = false, footer = false;
+  // The file ends early at `at`: refused, or (MayBeCut, once past the Header) what came before.
+  auto ends_early = [&](const std::string& why) {
+    if (end == McapEnd::Closed || !header) throw Error(why);
+    f.cut_at = at;
+    f.cut = why;
+    return std::move(f);
+  };
   while (at < bytes.size()) {
     const std::string where = name + ": record at offset " + std::to_string(at);
     if (footer) {
+      const std::size_t left = bytes.size() - at;
+      if (left < 8 && std::memcmp(bytes.data() + at, kMagic, left) == 0) return ends_early(where + ": the closing magic is cut short");
       if (bytes.size() - at != 8 || std::memcmp(bytes.data() + at, kMagic, 8) != 0) throw Error(where + ": expected the closing magic");
       return f;
     }
-    if (bytes.size() - at < 9) throw Error(where + ": truncated record header");
+    if (bytes.size() - at < 9) return ends_early(where + ": truncated record header");
     const auto op = static_cast<std::uint8_t>(bytes[at]);
     std::uint64_t len;
     std::memcpy(&len, bytes.data() + at + 1, 8);
-    if (len > bytes.size() - at - 9) throw Error(where + ": record of " + std::to_string(len) + " bytes runs past the end (truncated file)");
+    if (len > bytes.size() - at - 9) return ends_early(where + ": record of " + std::to_string(len) + " bytes runs past the end (truncated file)");
     Cursor c(bytes.data() + at + 9, len, where);
     if (!header && op != kHeader) throw Error(where + ": the first record must be a Header");
     switch (op) {
@@ -234,7 +243,8 @@ McapFile read_mcap(const std::filesystem::path& path) {
     }
     at += 9 + len;
   }
-  throw Error(name + ": ends without a Footer and closing magic (truncated file)");
+  return ends_early(name + (footer ? ": ends after its Footer without the closing magic (truncated file)"
+                                   : ": ends without a Footer and closing magic (truncated file)"));
 }
 
 }  // namespace uniwm::recording

@@ -67,9 +67,18 @@ struct McapFile {
   std::map<std::uint16_t, McapSchema> schemas;
   std::map<std::uint16_t, McapChannel> channels;
   std::vector<McapMessage> messages;
+  // Read with McapEnd::MayBeCut from a file that ends early: where the intact records end, and
+  // why the rest was left (empty: the file was closed properly).
+  std::uint64_t cut_at = 0;
+  std::string cut;
 };
 
+// What read_mcap accepts at the end of a file. A recorder killed mid-write leaves no DataEnd,
+// Footer or closing magic, and may stop inside a record: MayBeCut returns every record before
+// that point (and says where it stopped) instead of refusing the file.
+enum class McapEnd { Closed, MayBeCut };
+
 // Reads and validates a whole file; throws uniwm::Error naming the file and offset.
-McapFile read_mcap(const std::filesystem::path& path);
+McapFile read_mcap(const std::filesystem::path& path, McapEnd end = McapEnd::Closed);
 
 }  // namespace uniwm::recording

@@ -1,7 +1,8 @@
 #pragma once
 // Typed writer and reader over a Participant. The reader queues every sample it takes with its
-// SampleInfo (which carries the DDS sample identities request/reply needs); the writer counts
-// matched readers and can notify when a new one appears (a replacement server).
+// SampleInfo (which carries the DDS sample identities request/reply needs), optionally at most so
+// many per sending participant; the writer counts matched readers and can notify when a new one
+// appears (a replacement server).
 #include <chrono>
 #include <condition_variable>
 #include <deque>
@@ -10,6 +11,7 @@
 #include <fastdds/dds/subscriber/SampleInfo.hpp>
 #include <fastrtps/rtps/common/WriteParams.h>
 #include <functional>
+#include <map>
 #include <mutex>
 #include <optional>
 #include <thread>
@@ -120,6 +122,10 @@ class Reader : private eprosima::fastdds::dds::DataReaderListener {
     if (!cv_.wait_for(lock, timeout, [&] { return !queue_.empty() || closed_; }) || queue_.empty()) return std::nullopt;
     Received r = std::move(queue_.front());
     queue_.pop_front();
+    if (max_per_sender_) {
+      auto it = queued_by_sender_.find(r.info.sample_identity.writer_guid().guidPrefix);
+      if (it != queued_by_sender_.end() && --it->second == 0) queued_by_sender_.erase(it);
+    }
     return r;
   }
   void close() {
@@ -138,6 +144,23 @@ class Reader : private eprosima::fastdds::dds::DataReaderListener {
     return cv_.wait_for(lock, timeout, [&] { return matched_ >= n; });
   }
   eprosima::fastdds::dds::DataReader* get() const { return reader_; }
+  // From now on, a sample whose participant already has `n` samples queued is dropped (and
+  // counted), so that one sender flooding the topic neither grows the queue without bound nor
+  // pushes out another's samples. 0: no limit.
+  void limit_queued_per_sender(std::size_t n) {
+    std::lock_guard lock(mutex_);
+    max_per_sender_ = n;
+  }
+  std::uint64_t dropped() const {
+    std::lock_guard lock(mutex_);
+    return dropped_;
+  }
+  // From now on, only samples for which `keep(info)` holds are queued (the others are taken and
+  // dropped on the DDS thread, uncounted): e.g. a client's replies among those to every client.
+  void accept_only(std::function<bool(const eprosima::fastdds::dds::SampleInfo&)> keep) {
+    std::lock_guard lock(mutex_);
+    keep_ = std::move(keep);
+  }
   // Called (from a DDS thread) with the number of live writers each time it changes.
   void on_liveliness(std::function<void(int alive)> f) {
     std::lock_guard lock(mutex_);
@@ -165,6 +188,15 @@ class Reader : private eprosima::fastdds::dds::DataReaderListener {
       }
       {
         std::lock_guard lock(mutex_);
+        if (keep_ && !keep_(got.info)) continue;
+        if (max_per_sender_) {
+          std::size_t& queued = queued_by_sender_[got.info.sample_identity.writer_guid().guidPrefix];
+          if (queued >= max_per_sender_) {
+            ++dropped_;
+            continue;
+          }
+          ++queued;
+        }
         queue_.push_back(std::move(got));
       }
       cv_.notify_all();
@@ -185,6 +217,10 @@ class Reader : private eprosima::fastdds::dds::DataReaderListener {
   mutable std::mutex mutex_;
   std::condition_variable cv_;
   std::deque<Received> queue_;
+  std::size_t max_per_sender_ = 0;
+  std::function<bool(const eprosima::fastdds::dds::SampleInfo&)> keep_;
+  std::map<eprosima::fastrtps::rtps::GuidPrefix_t, std::size_t> queued_by_sender_;
+  std::uint64_t dropped_ = 0;
   bool closed_ = false;
   int matched_ = 0;
   std::function<void(int)> on_liveliness_;

@@ -147,8 +147,9 @@ std::uint64_t participant_key(const eprosima::fastrtps::rtps::GUID_t& guid) {
 void KvAssembler::add(const uniwm::msg::KvBlock& b, std::uint64_t sender) {
   {
     std::lock_guard lock(mutex_);
-    Pending& p = pending_[b.request_id()];
-    if (p.order == 0) p.order = ++counter_, p.sender = sender ? sender : b.request_id() >> 32;
+    const Key request = key_of(b.request_id(), sender);
+    Pending& p = pending_[request];
+    if (p.order == 0) p.order = ++counter_, p.sender = request.first;
     const std::string name = "KV block " + std::to_string(b.block_index()) + " (layer " + std::to_string(b.layer()) +
                              ") of request " + std::to_string(b.request_id());
     auto fail = [&](const std::string& why) {
@@ -178,7 +179,7 @@ void KvAssembler::add(const uniwm::msg::KvBlock& b, std::uint64_t sender) {
     } else if (b.block_count() > kMaxBlocks || b.tokens() > kMaxBlockTokens || b.heads() > kMaxBlockHeads || b.head_dim() > kMaxBlockHeadDim) {
       fail("block_count, tokens, heads or head_dim past this server's bounds (" + std::to_string(kMaxBlocks) + ", " +
            std::to_string(kMaxBlockTokens) + ", " + std::to_string(kMaxBlockHeads) + ", " + std::to_string(kMaxBlockHeadDim) + ")");
-    } else if (!p.blocks.count(b.block_index()) && !make_room(b.request_id(), sizeof(float) * b.total_bytes() / eb)) {
+    } else if (!p.blocks.count(b.block_index()) && !make_room(request, sizeof(float) * b.total_bytes() / eb)) {
       fail("its " + std::to_string(b.total_bytes()) + " bytes do not fit the server's K/V budget of " + std::to_string(budget_bytes_));
     } else {
       Block& blk = p.blocks[b.block_index()];
@@ -217,35 +218,42 @@ void KvAssembler::add(const uniwm::msg::KvBlock& b, std::uint64_t sender) {
         ++blk.received;
       }
     }
-    // Bounded memory: requests nobody takes (a client that died) are dropped oldest first.
-    while (pending_.size() > max_pending_) {
-      auto oldest = std::min_element(pending_.begin(), pending_.end(),
-                                     [](const auto& a, const auto& c) { return a.second.order < c.second.order; });
-      drop(oldest);
-    }
+    // Bounded memory: requests nobody takes (a client that died, or one flooding the server)
+    // are dropped, the oldest of whoever has the most pending first.
+    while (pending_.size() > max_pending_) drop_one_of_the_busiest_sender();
   }
   cv_.notify_all();
 }
 
-void KvAssembler::drop(std::map<std::uint64_t, Pending>::iterator it) {
+void KvAssembler::drop(PendingMap::iterator it) {
   held_bytes_ -= it->second.bytes;
   pending_.erase(it);
 }
 
-bool KvAssembler::make_room(std::uint64_t request_id, std::uint64_t bytes) {
+void KvAssembler::drop_one_of_the_busiest_sender() {
+  std::map<std::uint64_t, std::size_t> by_client;
+  for (const auto& [k, p] : pending_) ++by_client[p.sender];
+  const auto busiest = std::max_element(by_client.begin(), by_client.end(), [](const auto& a, const auto& b) { return a.second < b.second; });
+  auto victim = pending_.end();
+  for (auto it = pending_.begin(); it != pending_.end(); ++it)
+    if (it->second.sender == busiest->first && (victim == pending_.end() || it->second.order < victim->second.order)) victim = it;
+  drop(victim);
+}
+
+bool KvAssembler::make_room(const Key& request, std::uint64_t bytes) {
   if (bytes > budget_bytes_) return false;
   // Over budget: the pending requests of the sender holding the most go first, oldest first, so
   // that one client flooding the server cannot push out another's blocks.
   while (held_bytes_ + bytes > budget_bytes_) {
     std::map<std::uint64_t, std::uint64_t> by_client;
-    for (const auto& [id, p] : pending_)
-      if (id != request_id) by_client[p.sender] += p.bytes;
+    for (const auto& [k, p] : pending_)
+      if (k != request) by_client[p.sender] += p.bytes;
     if (by_client.empty()) return false;
     const auto heaviest = std::max_element(by_client.begin(), by_client.end(), [](const auto& a, const auto& b) { return a.second < b.second; });
     if (heaviest->second == 0) return false;
     auto victim = pending_.end();
     for (auto it = pending_.begin(); it != pending_.end(); ++it)
-      if (it->first != request_id && it->second.sender == heaviest->first && it->second.bytes > 0 &&
+      if (it->first != request && it->second.sender == heaviest->first && it->second.bytes > 0 &&
           (victim == pending_.end() || it->second.order < victim->second.order))
         victim = it;
     drop(victim);
@@ -253,16 +261,21 @@ bool KvAssembler::make_room(std::uint64_t request_id, std::uint64_t bytes) {
   return true;
 }
 
-bool KvAssembler::ready(std::uint64_t id, std::uint32_t count) {
+bool KvAssembler::ready(std::uint64_t id, std::uint32_t count, std::uint64_t sender) {
   if (count == 0) return true;
   std::lock_guard lock(mutex_);
-  auto it = pending_.find(id);
+  auto it = pending_.find(key_of(id, sender));
   return it != pending_.end() && complete(it->second, count);
 }
 
 std::size_t KvAssembler::held_bytes() {
   std::lock_guard lock(mutex_);
   return held_bytes_;
+}
+
+std::size_t KvAssembler::pending() {
+  std::lock_guard lock(mutex_);
+  return pending_.size();
 }
 
 bool KvAssembler::complete(const Pending& p, std::uint32_t count) {
@@ -273,19 +286,20 @@ bool KvAssembler::complete(const Pending& p, std::uint32_t count) {
   return true;
 }
 
-std::vector<LayerKv> KvAssembler::take(std::uint64_t id, std::uint32_t count, std::chrono::milliseconds timeout) {
+std::vector<LayerKv> KvAssembler::take(std::uint64_t id, std::uint32_t count, std::chrono::milliseconds timeout, std::uint64_t sender) {
   if (count == 0) return {};
+  const Key request = key_of(id, sender);
   std::unique_lock lock(mutex_);
   const bool done = cv_.wait_for(lock, timeout, [&] {
-    auto it = pending_.find(id);
+    auto it = pending_.find(request);
     return it != pending_.end() && complete(it->second, count);
   });
   if (!done) {
-    if (auto it = pending_.find(id); it != pending_.end()) drop(it);
+    if (auto it = pending_.find(request); it != pending_.end()) drop(it);
     throw IncompleteBlocks("KV blocks of request " + std::to_string(id) + ": not all " + std::to_string(count) + " arrived in time");
   }
-  Pending p = std::move(pending_.at(id));
-  drop(pending_.find(id));
+  Pending p = std::move(pending_.at(request));
+  drop(pending_.find(request));
   lock.unlock();
   if (!p.error.empty()) throw Error(p.error);
   std::vector<LayerKv> out;
@@ -294,9 +308,9 @@ std::vector<LayerKv> KvAssembler::take(std::uint64_t id, std::uint32_t count, st
   return out;
 }
 
-void KvAssembler::forget(std::uint64_t id) {
+void KvAssembler::forget(std::uint64_t id, std::uint64_t sender) {
   std::lock_guard lock(mutex_);
-  if (auto it = pending_.find(id); it != pending_.end()) drop(it);
+  if (auto it = pending_.find(key_of(id, sender)); it != pending_.end()) drop(it);
 }
 
 }  // namespace uniwm::components

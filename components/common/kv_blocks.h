@@ -54,16 +54,19 @@ class KvAssembler {
       : max_pending_(max_pending), budget_bytes_(budget_bytes) {}
 
   // Never throws: a block that is inconsistent, out of bounds or past the budget marks its
-  // request with an error, which take() reports. `sender` groups requests by who sent them for
-  // the budget (0: by the high 32 bits of the request id).
+  // request with an error, which take() reports. Requests are told apart by sender and id, so
+  // that another participant reusing an id cannot touch a request's blocks; `sender` also
+  // groups requests for the budgets (0: the high 32 bits of the request id stand for it).
   void add(const uniwm::msg::KvBlock& block, std::uint64_t sender = 0);
-  // Whether take(request_id, count) would return at once.
-  bool ready(std::uint64_t request_id, std::uint32_t count);
+  // Whether take(request_id, count, sender) would return at once.
+  bool ready(std::uint64_t request_id, std::uint32_t count, std::uint64_t sender = 0);
   std::size_t held_bytes();  // decoded K/V of the pending requests
+  std::size_t pending();     // requests with blocks held
   // Waits until all `count` blocks of the request are complete. Throws uniwm::Error naming the
   // block and field when one is inconsistent, IncompleteBlocks on timeout. Forgets the request afterwards.
-  std::vector<worldmodel::LayerKv> take(std::uint64_t request_id, std::uint32_t count, std::chrono::milliseconds timeout);
-  void forget(std::uint64_t request_id);
+  std::vector<worldmodel::LayerKv> take(std::uint64_t request_id, std::uint32_t count, std::chrono::milliseconds timeout,
+                                        std::uint64_t sender = 0);
+  void forget(std::uint64_t request_id, std::uint64_t sender = 0);
 
  private:
   struct BlockShape {
@@ -88,17 +91,22 @@ class KvAssembler {
     std::uint64_t bytes = 0;             // of its blocks
     std::uint64_t sender = 0;
   };
+  using Key = std::pair<std::uint64_t, std::uint64_t>;  // sender, request id
+  using PendingMap = std::map<Key, Pending>;
+  static Key key_of(std::uint64_t request_id, std::uint64_t sender) { return {sender ? sender : request_id >> 32, request_id}; }
   static bool complete(const Pending& p, std::uint32_t count);
-  void drop(std::map<std::uint64_t, Pending>::iterator it);
+  void drop(PendingMap::iterator it);
   // Frees room for `bytes` more (other clients' pending requests, heaviest client first); false if it cannot.
-  bool make_room(std::uint64_t request_id, std::uint64_t bytes);
+  bool make_room(const Key& request, std::uint64_t bytes);
+  // Past max_pending requests: the oldest of the sender with the most pending goes.
+  void drop_one_of_the_busiest_sender();
 
   std::size_t max_pending_;
   std::uint64_t budget_bytes_;
   std::uint64_t held_bytes_ = 0;
   std::mutex mutex_;
   std::condition_variable cv_;
-  std::map<std::uint64_t, Pending> pending_;
+  PendingMap pending_;
   std::uint64_t counter_ = 0;
 };
 

@@ -21,14 +21,17 @@ void keep_freed_memory_for_reuse();
 // Runs body(), turning exceptions into one line on stderr and the project's exit codes.
 int run_node(const std::string& node, CLI::App& app, int argc, char** argv, const std::function<void()>& body);
 
-// The serving part of every server node: a log line per failed request, `serving` once
-// (scripts and tests wait for "serving"), requests until SIGINT/SIGTERM, "stopped".
+// The serving part of every server node: log lines for failed requests (a few a second at
+// most), `serving` once (scripts and tests wait for "serving"), requests until SIGINT/SIGTERM,
+// then "stopped" with what was served.
 template <class Server>
 void serve_until_stopped(const std::string& node, Server& server, const std::string& serving) {
   server.on_error = [node](const std::string& m) { log_line(node, "request failed: " + m); };
   log_line(node, serving);
   server.run(stop_requested());
-  log_line(node, "stopped");
+  const auto c = server.counts();
+  log_line(node, "stopped; requests answered " + std::to_string(c.served) + " (" + std::to_string(c.failed) + " with an error), dropped unanswered " +
+                     std::to_string(c.dropped));
 }
 
 }  // namespace uniwm::components

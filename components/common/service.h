@@ -10,10 +10,12 @@
 // new server matches or becomes alive, or no reply came within `resend_after`; servers answer a
 // request id they have already answered from a cache, so re-issuing is idempotent. A send that
 // fails (a full history) and a reply saying STATUS_INCOMPLETE (blocks missed) are re-issues too.
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <functional>
 #include <list>
+#include <map>
 #include <memory>
 #include <optional>
 #include <string>
@@ -74,6 +76,12 @@ class ServiceClient {
           // Ours: this client's ids, or the one being awaited (replayed requests keep theirs).
           if ((r.sample.request_id() >> 32) == (tag_ >> 32) || r.sample.request_id() == awaiting_) assembler_.add(r.sample);
         }) {
+    // Servers answer on one topic for every client: keep only the answers to this client's own
+    // requests (their related identity names its request writer), so that the answers to
+    // another client's flood never pile up here.
+    replies_.accept_only([guid = requests_.get()->guid()](const eprosima::fastdds::dds::SampleInfo& info) {
+      return info.related_sample_identity.writer_guid() == guid;
+    });
     requests_.on_new_reader([this] { new_server_ = true; });
     // A server whose replies stop being alive has died (or stalled): say so; one that becomes
     // alive again, or a replacement, gets the outstanding request re-issued.
@@ -218,7 +226,9 @@ class ServiceServer {
         kv_in_(p, "rq/" + service + "Kv", Channel::Bulk, [this](auto&& r) { assembler_.add(r.sample, client_of(r.info)); }),
         requests_(p, "rq/" + service + "Request", Channel::Control),
         replies_(p, "rr/" + service + "Reply", Channel::Control),
-        kv_out_(p, "rr/" + service + "Kv", Channel::Bulk) {}
+        kv_out_(p, "rr/" + service + "Kv", Channel::Bulk) {
+    requests_.limit_queued_per_sender(kMaxQueuedPerClient);
+  }
 
   // Serves one request if one is ready within `wait`; returns whether one was served. Requests
   // wait for their K/V blocks here without holding up the others (until blocks_timeout, then
@@ -227,9 +237,15 @@ class ServiceServer {
   bool serve_one(std::chrono::milliseconds wait) {
     const auto until = std::chrono::steady_clock::now() + wait;
     for (;;) {
-      while (auto got = requests_.take(std::chrono::milliseconds(0))) admit(std::move(*got));
+      // Bounded, so that requests arriving as fast as they are admitted cannot keep the
+      // waiting ones from being served.
+      for (std::size_t n = 0; n < kMaxAdmittedPerPass; ++n) {
+        auto got = requests_.take(std::chrono::milliseconds(0));
+        if (!got) break;
+        admit(std::move(*got));
+      }
       if (auto next = pick()) {
-        serve(std::move(next->got));
+        serve(std::move(next->got), next->refusal);
         return true;
       }
       const auto now = std::chrono::steady_clock::now();
@@ -240,14 +256,27 @@ class ServiceServer {
     }
   }
 
-  // Requests from one client (one participant) that may wait here at once, and from all clients.
-  static constexpr std::size_t kMaxWaitingPerClient = 16, kMaxWaiting = 256;
+  // Requests from one client (one participant) that may wait here at once, and from all clients;
+  // requests one client may have queued unread; requests read per serving pass.
+  static constexpr std::size_t kMaxWaitingPerClient = 16, kMaxWaiting = 256, kMaxQueuedPerClient = 64, kMaxAdmittedPerPass = 64;
+  // Answers kept for re-issued requests, per client and in all.
+  static constexpr std::size_t kCachedPerClient = 4, kCached = 16;
+  // Failures logged per second; the rest are counted in the next line logged.
+  static constexpr int kErrorLinesPerSecond = 5;
 
   void run(const std::atomic<bool>& stop) {
     while (!stop) serve_one(std::chrono::milliseconds(100));
   }
 
-  std::function<void(const std::string&)> on_error;  // one log line per failed request
+  struct Counts {
+    std::uint64_t served = 0;   // answers sent, errors included
+    std::uint64_t failed = 0;   // of which error answers
+    std::uint64_t dropped = 0;  // requests left unanswered: their client had too many waiting or queued
+  };
+  // May be read from any thread.
+  Counts counts() const { return {served_.load(), failed_.load(), dropped_.load() + requests_.dropped()}; }
+
+  std::function<void(const std::string&)> on_error;  // failed requests, at most kErrorLinesPerSecond lines a second
 
  private:
   using Received = typename Reader<ReqType>::Received;
@@ -255,32 +284,59 @@ class ServiceServer {
     Received got;
     std::chrono::steady_clock::time_point blocks_due;
     std::uint64_t client;
+    std::string refusal;  // not served: answered with this error in its turn
   };
 
   // Who sent a sample: its participant (the writer's GUID prefix), which a request id cannot fake.
   static std::uint64_t client_of(const eprosima::fastdds::dds::SampleInfo& info) { return participant_key(info.sample_identity.writer_guid()); }
 
-  // A new request joins the waiting ones, unless its client (or everyone) already has too many
-  // waiting or it names more blocks than any request may carry: those get an error reply at once.
+  // A new request joins the waiting ones. One whose client (or everyone) already has too many
+  // waiting is dropped unanswered: a client that waits for its answers never has that many (and
+  // re-issues after resend_after), and answering a flood would cost a reply write per request,
+  // the valid clients' replies queued behind them. One that names more blocks than a request may
+  // carry waits its turn to be refused.
   void admit(Received got) {
     const std::uint64_t client = client_of(got.info);
-    std::size_t mine = 0;
-    for (const auto& w : waiting_) mine += w.client == client;
+    const std::size_t mine = waiting_count(client);
+    // All the room taken by many clients: the busiest one's newest request makes room for a
+    // client with fewer waiting, so that many flooding participants cannot lock another out.
+    if (mine < kMaxWaitingPerClient && waiting_.size() >= kMaxWaiting) {
+      auto busiest = busiest_client_newest();
+      if (busiest != waiting_.end() && waiting_count(busiest->client) > mine + 1) drop(busiest, "making room for a less busy client");
+    }
+    if (mine >= kMaxWaitingPerClient || waiting_.size() >= kMaxWaiting) {
+      ++dropped_;
+      assembler_.forget(got.sample.request_id(), client);
+      report("dropped unanswered: too many requests waiting (" + std::to_string(mine) + " from this client, " +
+             std::to_string(waiting_.size()) + " in all)");
+      return;
+    }
     std::string refusal;
     if (got.sample.kv_blocks() > kMaxBlocks)
       refusal = "kv_blocks " + std::to_string(got.sample.kv_blocks()) + " is more than a request may carry (" + std::to_string(kMaxBlocks) + ")";
-    else if (mine >= kMaxWaitingPerClient || waiting_.size() >= kMaxWaiting)
-      refusal = "too many requests waiting (" + std::to_string(mine) + " from this client, " + std::to_string(waiting_.size()) + " in all); try again";
-    if (refusal.empty()) {
-      waiting_.push_back({std::move(got), std::chrono::steady_clock::now() + blocks_timeout_, client});
-      return;
-    }
-    Answer a;
-    a.reply.status(uniwm::msg::STATUS_BAD_REQUEST);
-    a.reply.error(service_ + ": " + refusal);
-    if (on_error) on_error(a.reply.error());
-    assembler_.forget(got.sample.request_id());
-    send(got, a);
+    waiting_.push_back({std::move(got), std::chrono::steady_clock::now() + blocks_timeout_, client, std::move(refusal)});
+  }
+
+  std::size_t waiting_count(std::uint64_t client) const {
+    std::size_t n = 0;
+    for (const auto& w : waiting_) n += w.client == client;
+    return n;
+  }
+  // The newest waiting request of the client with the most waiting.
+  typename std::list<Waiting>::iterator busiest_client_newest() {
+    std::map<std::uint64_t, std::size_t> per_client;
+    for (const auto& w : waiting_) ++per_client[w.client];
+    if (per_client.empty()) return waiting_.end();
+    const auto busiest = std::max_element(per_client.begin(), per_client.end(), [](const auto& a, const auto& b) { return a.second < b.second; });
+    for (auto it = waiting_.end(); it != waiting_.begin();)
+      if ((--it)->client == busiest->first) return it;
+    return waiting_.end();
+  }
+  void drop(typename std::list<Waiting>::iterator it, const std::string& why) {
+    ++dropped_;
+    assembler_.forget(it->got.sample.request_id(), it->client);
+    report("dropped unanswered: " + why);
+    waiting_.erase(it);
   }
 
   // The next request to serve: one whose answer is cached, whose blocks are all here or whose
@@ -291,7 +347,8 @@ class ServiceServer {
     auto rank = [&](std::uint64_t client) { return client > last_client_ ? client - last_client_ : client + (~std::uint64_t{0} - last_client_); };
     for (auto it = waiting_.begin(); it != waiting_.end(); ++it) {
       const Request& rq = it->got.sample;
-      const bool ready = find(key(it->got)) || now >= it->blocks_due || assembler_.ready(rq.request_id(), rq.kv_blocks());
+      const bool ready = !it->refusal.empty() || find(key(it->got)) || now >= it->blocks_due ||
+                         assembler_.ready(rq.request_id(), rq.kv_blocks(), it->client);
       if (ready && (best == waiting_.end() || rank(it->client) < rank(best->client))) best = it;
     }
     if (best == waiting_.end()) return std::nullopt;
@@ -301,29 +358,34 @@ class ServiceServer {
     return w;
   }
 
-  void serve(Received got) {
+  void serve(Received got, const std::string& refusal) {
     const Request& rq = got.sample;
+    const std::uint64_t client = client_of(got.info);
     Answer a;
     if (const Answer* cached = find(key(got))) {
       a = *cached;  // a re-issued request: the same answer again
     } else {
       try {
-        auto kv = assembler_.take(rq.request_id(), rq.kv_blocks(), std::chrono::milliseconds(0));
+        if (!refusal.empty()) throw Error(service_ + ": " + refusal);
+        auto kv = assembler_.take(rq.request_id(), rq.kv_blocks(), std::chrono::milliseconds(0), client);
         a = handler_(rq, std::move(kv));
         a.reply.status(uniwm::msg::STATUS_OK);
       } catch (const std::exception& e) {
+        assembler_.forget(rq.request_id(), client);
         a = Answer{};
         a.reply.status(status_of(e));
         a.reply.error(e.what());
-        if (on_error) on_error(e.what());
+        ++failed_;
+        report(e.what());
       }
       a.reply.request_id(rq.request_id());
       a.reply.server(server_);
       a.reply.kv_blocks(static_cast<std::uint32_t>(count_blocks(a.blocks)));
       for (auto& b : a.blocks) b.request_id(rq.request_id());
       // Missing blocks are not the request's answer: its re-issue, with them, is served afresh.
-      if (a.reply.status() != uniwm::msg::STATUS_INCOMPLETE) remember(key(got), a);
+      if (a.reply.status() != uniwm::msg::STATUS_INCOMPLETE) remember(key(got), client, a);
     }
+    ++served_;
     send(got, a);
   }
 
@@ -337,8 +399,25 @@ class ServiceServer {
       replies_.write(a.reply, &wp);
     } catch (const std::exception& e) {
       // The client re-issues the request and gets the cached answer; keep serving.
-      if (on_error) on_error(std::string("reply not sent: ") + e.what());
+      report(std::string("reply not sent: ") + e.what());
     }
+  }
+
+  // A line for on_error, unless kErrorLinesPerSecond were logged in the last second: a client
+  // sending bad requests as fast as it can must not turn into a log growing as fast.
+  void report(const std::string& message) {
+    if (!on_error) return;
+    const auto now = std::chrono::steady_clock::now();
+    if (now - log_window_ >= std::chrono::seconds(1)) log_window_ = now, lines_in_window_ = 0;
+    if (lines_in_window_ >= kErrorLinesPerSecond) {
+      ++unlogged_;
+      return;
+    }
+    ++lines_in_window_;
+    std::string line = message;
+    if (unlogged_) line += " (and " + std::to_string(unlogged_) + " failures not logged before this one)";
+    unlogged_ = 0;
+    on_error(line);
   }
 
   // Answers are remembered per request id and the writer that sent it: another participant
@@ -355,23 +434,40 @@ class ServiceServer {
   static std::size_t count_blocks(const std::vector<uniwm::msg::KvBlock>& blocks) {
     return blocks.empty() ? 0 : blocks.front().block_count();
   }
+  struct Cached {
+    AnswerKey key;
+    std::uint64_t client;
+    Answer answer;
+  };
   const Answer* find(const AnswerKey& id) const {
-    for (const auto& [k, a] : cache_)
-      if (k == id) return &a;
+    for (const auto& c : cache_)
+      if (c.key == id) return &c.answer;
     return nullptr;
   }
-  void remember(const AnswerKey& id, const Answer& a) {
-    cache_.emplace_back(id, a);
-    if (cache_.size() > 16) cache_.pop_front();
+  // Oldest first out, of the same client when it has kCachedPerClient: a client flooding the
+  // server cannot push another's answers out of the cache.
+  void remember(const AnswerKey& id, std::uint64_t client, const Answer& a) {
+    std::size_t mine = 0;
+    for (const auto& c : cache_) mine += c.client == client;
+    if (mine >= kCachedPerClient) {
+      cache_.erase(std::find_if(cache_.begin(), cache_.end(), [&](const Cached& c) { return c.client == client; }));
+    } else if (cache_.size() >= kCached) {
+      cache_.pop_front();
+    }
+    cache_.push_back({id, client, a});
   }
 
   std::string service_, server_;
   Handler handler_;
   std::chrono::milliseconds blocks_timeout_;
   KvAssembler assembler_;
-  std::list<std::pair<AnswerKey, Answer>> cache_;
+  std::list<Cached> cache_;      // oldest first
   std::list<Waiting> waiting_;  // in arrival order
   std::uint64_t last_client_ = 0;
+  std::atomic<std::uint64_t> served_{0}, failed_{0}, dropped_{0};
+  std::chrono::steady_clock::time_point log_window_{};
+  int lines_in_window_ = 0;
+  std::uint64_t unlogged_ = 0;
   // The K/V reader first, so that clients mostly match it before the request reader.
   Reader<uniwm::msg::KvBlockPubSubType> kv_in_;
   Reader<ReqType> requests_;

@@ -107,6 +107,9 @@ void Recorder::on_sample(std::uint16_t channel, const std::string& topic, std::v
   m.publish_time = pub;
   m.data.assign(bytes.begin(), bytes.end());
   mcap_.write(m);
+  // Each message reaches the kernel before the next is taken: a killed logger loses at most the
+  // record it was writing (read_mcap with McapEnd::MayBeCut reads the rest).
+  mcap_.flush();
   if (!line.empty()) text_ << line << "\n" << std::flush;
 }
 

@@ -13,7 +13,8 @@ namespace uniwm::components {
 
 ReplayStats replay_mcap(Participant& p, const std::filesystem::path& file, const ReplayOptions& o) {
   if (o.rate < 0) throw UsageError("replay: --rate must be >= 0");
-  const recording::McapFile f = recording::read_mcap(file);  // validated before anything is sent
+  // Validated before anything is sent; a recording cut by a killed recorder is replayed up to the cut.
+  const recording::McapFile f = recording::read_mcap(file, recording::McapEnd::MayBeCut);
   std::map<std::uint16_t, eprosima::fastdds::dds::DataWriter*> writers;
   for (const auto& [id, ch] : f.channels) {
     if (!o.topics.empty() && !o.topics.count(ch.topic)) continue;
@@ -38,6 +39,7 @@ ReplayStats replay_mcap(Participant& p, const std::filesystem::path& file, const
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
   ReplayStats s;
+  s.cut = f.cut;
   s.channels = writers.size();
   const auto t0 = std::chrono::steady_clock::now();
   const std::uint64_t first = f.messages.empty() ? 0 : f.messages.front().log_time;

@@ -19,6 +19,7 @@ struct ReplayStats {
   std::size_t messages = 0;
   std::size_t channels = 0;
   double seconds = 0;
+  std::string cut;  // a recording its recorder was killed in: where its intact records end (replayed up to there)
 };
 
 ReplayStats replay_mcap(Participant& p, const std::filesystem::path& file, const ReplayOptions& options);

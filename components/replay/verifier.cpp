@@ -94,7 +94,7 @@ bool verify_one(Client& client, const typename ReqType::type& rq, std::uint32_t 
 }  // namespace
 
 VerifyReport verify_recording(Participant& p, const std::filesystem::path& file, double timeout_s) {
-  const recording::McapFile f = recording::read_mcap(file);
+  const recording::McapFile f = recording::read_mcap(file, recording::McapEnd::MayBeCut);
   std::map<std::uint16_t, std::string> topic;
   for (const auto& [id, ch] : f.channels) topic[id] = ch.topic;
   Recorded rec;
@@ -120,6 +120,7 @@ VerifyReport verify_recording(Participant& p, const std::filesystem::path& file,
   if (!backbone.wait_for_server(wait)) throw Error("replay --verify: no uniwm-backbone answered");
   if (!memory.wait_for_server(wait)) throw Error("replay --verify: no uniwm-memory answered");
   VerifyReport r;
+  r.cut = f.cut;
   std::map<std::uint64_t, bool> seen;
   std::set<std::uint64_t> broken, reset;  // a request re-issued during the recording appears twice
   std::set<std::uint64_t> issued;

@@ -15,6 +15,7 @@ struct VerifyReport {
   std::size_t identical = 0;
   std::size_t skipped = 0;     // the recording lacks the request's K/V or reply (bulk topics are recorded best effort)
   std::vector<std::string> differences;  // one line each
+  std::string cut;  // a recording its recorder was killed in: where its intact records end (verified up to there)
 };
 
 VerifyReport verify_recording(Participant& p, const std::filesystem::path& file, double timeout_s);

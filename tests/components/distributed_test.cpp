@@ -196,8 +196,11 @@ TEST_F(Distributed, RolloutIsBitIdenticalToInProcessRecordedToMcapAndReplayed) {
     write_bytes(work_->path() / "cut.mcap", bytes.substr(0, bytes.size() / 2));
     const auto bad = run_command(std::string(UNIWM_CLI) + " replay " + (work_->path() / "cut.mcap").string() + " --domain " +
                                  std::to_string(domain_) + " --profiles " + kProfiles + " 2>&1");
-    EXPECT_EQ(bad.exit_code, 1) << bad.out;
+    // A recording cut in half (as a killed logger leaves it) replays up to the cut, and says so.
+    EXPECT_EQ(bad.exit_code, 0) << bad.out;
+    EXPECT_NE(bad.out.find("the recording was cut"), std::string::npos) << bad.out;
     EXPECT_NE(bad.out.find("cut.mcap"), std::string::npos) << bad.out;
+    EXPECT_EQ(bad.out.find("replayed " + std::to_string(mcap.messages.size()) + " "), std::string::npos) << bad.out;
   }
 
   // --verify: the recorded requests into fresh backbone and memory nodes give the recorded replies.
@@ -462,6 +465,79 @@ TEST_F(Distributed, ARequestThatMissedSomeBlocksIsServedAfreshWhenReissuedWithAl
   EXPECT_EQ(whole.reply.error(), "layers 3");
 }
 
+// One participant floods a server with requests (some naming a billion blocks), reuses another
+// client's request id for requests and for NaN K/V blocks: the other client's request, with its
+// blocks, is still answered from its own blocks; the flood beyond the waiting limits is dropped
+// unanswered and counted, the rest is answered with errors in its turn.
+TEST_F(Distributed, AFloodFromOneParticipantIsDroppedOrRefusedWhileAnothersRequestIsServed) {
+  components::Participant participant(in_process_options(domain_, "test"));
+  MemoryServer server(participant, "uniwm/test", [](const uniwm::msg::MemoryRequest&, std::vector<worldmodel::LayerKv>&& kv) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    MemoryServer::Answer a;
+    a.reply.error("layers " + std::to_string(kv.size()) + ", first value " + std::to_string(kv.empty() ? 0.f : kv[1].k(0, 0)));
+    return a;
+  });
+  std::vector<std::string> errors;
+  server.on_error = [&](const std::string& e) { errors.push_back(e); };  // the serving thread only
+  std::atomic<bool> stop{false};
+  std::thread serving([&] { server.run(stop); });
+  components::Participant valid_participant(in_process_options(domain_, "valid"));
+  MemoryClient client(valid_participant, "uniwm/test");
+  ASSERT_TRUE(client.wait_for_server(std::chrono::seconds(20)));
+  uniwm::msg::MemoryRequest rq;
+  rq.request_id(client.next_request_id());
+  rq.kv_blocks(3);
+
+  std::atomic<bool> flooding{true};
+  std::atomic<long> sent{0};
+  std::thread rogue([&] {
+    components::Participant p(in_process_options(domain_, "rogue"));
+    components::Writer<uniwm::msg::MemoryRequestPubSubType> requests(p, "rq/uniwm/testRequest", components::Channel::Control);
+    components::Writer<uniwm::msg::KvBlockPubSubType> kv(p, "rq/uniwm/testKv", components::Channel::Bulk);
+    requests.wait_for_readers(1, std::chrono::seconds(10));
+    auto nan_blocks = small_blocks(rq.request_id(), 3);
+    for (auto& b : nan_blocks) std::fill_n(reinterpret_cast<float*>(b.payload().data()), 4, std::numeric_limits<float>::quiet_NaN());
+    for (const auto& b : nan_blocks) kv.write(b);
+    for (long i = 0; flooding; ++i) {
+      uniwm::msg::MemoryRequest r;
+      r.request_id(i % 3 == 0 ? rq.request_id() : (std::uint64_t{0xBAD} << 32) + i);
+      r.kv_blocks(i % 2 ? 1000000000u : 0u);
+      try {
+        requests.write(r, nullptr, std::chrono::milliseconds(100));
+        ++sent;
+      } catch (const std::exception&) {  // a full history: keep flooding
+      }
+    }
+  });
+  const auto began = std::chrono::steady_clock::now();
+  while (sent < 2000) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  components::CallOptions o;
+  o.timeout = std::chrono::seconds(30);
+  o.resend_after = std::chrono::seconds(2);
+  const auto got = client.call(rq, small_blocks(rq.request_id(), 3), o);
+  flooding = false;
+  rogue.join();
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - began).count();
+  uniwm::msg::MemoryRequest too_many;
+  too_many.request_id(client.next_request_id());
+  too_many.kv_blocks(1000000000u);
+  const auto refused = client.call(too_many, {}, o);
+  stop = true;
+  serving.join();
+  EXPECT_EQ(refused.reply.status(), uniwm::msg::STATUS_BAD_REQUEST);
+  EXPECT_NE(refused.reply.error().find("kv_blocks 1000000000 is more than a request may carry"), std::string::npos) << refused.reply.error();
+  EXPECT_EQ(got.reply.status(), uniwm::msg::STATUS_OK) << got.reply.error();
+  EXPECT_EQ(got.reply.error(), "layers 3, first value 0.500000");  // its own blocks, not the NaN ones
+  const auto counts = server.counts();
+  std::cout << "rogue requests sent " << sent << "; answered " << counts.served << " (" << counts.failed << " errors), dropped " << counts.dropped
+            << "; lines logged " << errors.size() << "\n";
+  EXPECT_GT(counts.dropped, 0u) << "the flood never passed the waiting limits: the test did not test them";
+  EXPECT_GT(counts.failed, 0u);
+  EXPECT_LE(counts.served + counts.dropped, static_cast<std::uint64_t>(sent) + 20);  // and the valid requests, re-issued or not
+  // A few lines a second, however many failed.
+  EXPECT_LE(errors.size(), static_cast<std::size_t>(MemoryServer::kErrorLinesPerSecond * (seconds + 3)));
+}
+
 // A logger killed and restarted into the same folder keeps what its predecessor recorded (a
 // file of its own per start) and says so.
 TEST_F(Distributed, ARestartedLoggerKeepsItsPredecessorsRecording) {
@@ -478,6 +554,129 @@ TEST_F(Distributed, ARestartedLoggerKeepsItsPredecessorsRecording) {
   EXPECT_EQ(fs::file_size(rec / "uniwm.mcap"), size) << "the first recording was touched";
   EXPECT_EQ(recording::read_mcap(rec / "uniwm-1.mcap").channels.size(), recording::read_mcap(rec / "uniwm-1.mcap").channels.size());
   EXPECT_FALSE(recording::read_mcap(rec / "uniwm-1.mcap").channels.empty());
+}
+
+// Seventeen participants each keep 16 requests waiting for blocks that never come, more than
+// the server's room for all: a client with none waiting still gets in (the busiest one's newest
+// request makes room) and is answered long before the others' waits run out.
+TEST_F(Distributed, ManyFloodingParticipantsCannotLockAnotherClientOut) {
+  components::Participant participant(in_process_options(domain_, "test"));
+  MemoryServer server(participant, "uniwm/test", [](const uniwm::msg::MemoryRequest&, std::vector<worldmodel::LayerKv>&& kv) {
+    MemoryServer::Answer a;
+    a.reply.error("layers " + std::to_string(kv.size()));
+    return a;
+  }, std::chrono::seconds(60));
+  std::atomic<bool> stop{false};
+  std::thread serving([&] { server.run(stop); });
+  struct Joiner {
+    std::atomic<bool>& stop;
+    std::thread& thread;
+    ~Joiner() {
+      stop = true;
+      thread.join();
+    }
+  } joiner{stop, serving};
+  std::vector<std::unique_ptr<components::Participant>> rogues;
+  std::vector<std::unique_ptr<components::Writer<uniwm::msg::MemoryRequestPubSubType>>> writers;
+  const std::size_t participants = 17;
+  for (std::size_t r = 0; r < participants; ++r) {
+    rogues.push_back(std::make_unique<components::Participant>(in_process_options(domain_, "rogue" + std::to_string(r))));
+    writers.push_back(std::make_unique<components::Writer<uniwm::msg::MemoryRequestPubSubType>>(*rogues.back(), "rq/uniwm/testRequest",
+                                                                                                components::Channel::Control));
+  }
+  for (auto& w : writers) ASSERT_TRUE(w->wait_for_readers(1, std::chrono::seconds(20)));
+  for (std::size_t r = 0; r < participants; ++r)
+    for (std::uint64_t i = 0; i < MemoryServer::kMaxWaitingPerClient; ++i) {
+      uniwm::msg::MemoryRequest rq;
+      rq.request_id(((0xBAD0 + r) << 32) + i);
+      rq.kv_blocks(1);  // never sent
+      writers[r]->write(rq);
+    }
+  const std::uint64_t flood = participants * MemoryServer::kMaxWaitingPerClient;
+  ASSERT_GT(flood, MemoryServer::kMaxWaiting);
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  while (server.counts().dropped < flood - MemoryServer::kMaxWaiting && std::chrono::steady_clock::now() < until)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  ASSERT_EQ(server.counts().dropped, flood - MemoryServer::kMaxWaiting) << "the room for waiting requests is not full";
+
+  components::Participant valid_participant(in_process_options(domain_, "valid"));
+  MemoryClient client(valid_participant, "uniwm/test");
+  ASSERT_TRUE(client.wait_for_server(std::chrono::seconds(20)));
+  uniwm::msg::MemoryRequest rq;
+  rq.request_id(client.next_request_id());
+  rq.kv_blocks(3);
+  components::CallOptions o;
+  o.timeout = std::chrono::seconds(30);
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto got = client.call(rq, small_blocks(rq.request_id(), 3), o);
+  EXPECT_EQ(got.reply.status(), uniwm::msg::STATUS_OK) << got.reply.error();
+  EXPECT_EQ(got.reply.error(), "layers 3");
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(30));  // the flood waits 60 s
+  EXPECT_EQ(server.counts().dropped, flood - MemoryServer::kMaxWaiting + 1);  // one of the busiest made room
+}
+
+// `uniwm replay FILE --summary`: messages per topic, the total, and the cut of a cut file.
+std::map<std::string, std::size_t> recording_summary(const fs::path& file, std::string* cut = nullptr) {
+  const auto r = run_command(std::string(UNIWM_CLI) + " replay " + file.string() + " --summary 2>&1");
+  EXPECT_EQ(r.exit_code, 0) << r.out;
+  std::map<std::string, std::size_t> counts;
+  std::istringstream lines(r.out);
+  for (std::string line; std::getline(lines, line);) {
+    if (line.rfind("cut ", 0) == 0) {
+      if (cut) *cut = line;
+      continue;
+    }
+    const auto space = line.rfind(' ');
+    if (space == std::string::npos || space + 1 == line.size()) continue;
+    const std::string n = line.substr(space + 1);
+    if (std::all_of(n.begin(), n.end(), [](char c) { return c >= '0' && c <= '9'; })) counts[line.substr(0, space)] = std::stoul(n);
+  }
+  return counts;
+}
+
+// A logger SIGKILLed mid-episode leaves a recording that reads up to the kill (flushed message
+// by message), and one restarted into the same folder records on in a file of its own, with
+// every trajectory record and episode event so far (transient local): what the killed one
+// loses is what was published on the volatile topics while none ran. A logger that ran the
+// whole time is the measure.
+TEST_F(Distributed, ALoggerKilledMidEpisodeLeavesARecordingReadableUpToTheKillAndARestartedOneContinues) {
+  const fs::path all = work_->path() / "whole", rec = work_->path() / "killed";
+  NodeProcess& whole = start("logger", {"--out", all.string()}, "whole.log");
+  NodeProcess& first = start("logger", {"--out", rec.string()}, "logger.log");
+  start("backbone", {"--threads", "1"}, "backbone.log");
+  const fs::path log = work_->path() / "memory.log";
+  start("memory", {"--log", log.string()}, "memory.log.txt");
+  start("tokenizer", {}, "tokenizer.log");
+  NodeProcess& nav = navigate(work_->path() / "remote");
+  ASSERT_TRUE(wait_for_appends(log, 3, std::chrono::seconds(60))) << nav.output();
+  first.kill_hard();
+  std::this_thread::sleep_for(std::chrono::seconds(1));
+  NodeProcess& second = start("logger", {"--out", rec.string()}, "logger2.log");
+  ASSERT_TRUE(nav.wait_exit(std::chrono::seconds(90))) << nav.output();
+  ASSERT_EQ(nav.exit_code(), 0) << nav.output();
+  expect_same_as_reference(work_->path() / "remote");
+  std::this_thread::sleep_for(std::chrono::seconds(1));  // the last samples reach the loggers
+  second.stop();
+  whole.stop();
+
+  std::string cut, cut_second, cut_whole;
+  const auto killed = recording_summary(rec / "uniwm.mcap", &cut);
+  const auto after = recording_summary(rec / "uniwm-1.mcap", &cut_second);
+  const auto measure = recording_summary(all / "uniwm.mcap", &cut_whole);
+  EXPECT_NE(cut.find("truncated"), std::string::npos) << cut;  // no Footer: it was killed
+  EXPECT_TRUE(cut_second.empty()) << cut_second;
+  EXPECT_TRUE(cut_whole.empty()) << cut_whole;
+  EXPECT_GT(killed.at("messages"), 0u);
+  EXPECT_GT(killed.count("rq/uniwm/backboneRequest"), 0u) << "nothing of the episode was recorded before the kill";
+  // The restarted logger has every trajectory record and episode event, as the whole one does.
+  for (const char* topic : {"uniwm/trajectory", "uniwm/episode"}) {
+    ASSERT_TRUE(measure.count(topic)) << topic;
+    EXPECT_EQ(after.count(topic) ? after.at(topic) : 0u, measure.at(topic)) << topic;
+  }
+  // What the killed logger lost: the volatile samples published while no logger ran.
+  const std::size_t lost = measure.at("messages") - std::min(measure.at("messages"), killed.at("messages") + after.at("messages"));
+  std::cout << "whole recording " << measure.at("messages") << " messages; killed logger " << killed.at("messages")
+            << ", restarted " << after.at("messages") << "; at least " << lost << " published while none ran\n";
 }
 
 // Decoding and memory settings other than the model folder's travel with the requests: the
@@ -626,10 +825,8 @@ double peak_rss_mb(pid_t pid) {
 // (unknown ops, episodes and references, tokens outside the vocabulary, NaN and oversized K/V,
 // huge block counts, blocks that never come, duplicate request ids) while a valid client
 // navigates: the valid episodes are still the in-process ones, every node is still up, and
-// their memory stays bounded.
-// Disabled: in session 14 the valid client's tokenizer request went unanswered for 120 s under
-// the flood (the servers' fairness and bounds are in; the cause is not found yet).
-TEST_F(Distributed, DISABLED_ARogueClientFloodingEveryRequestTopicLeavesAValidClientServed) {
+// their memory stays bounded. Stopped, each server says how many requests it answered.
+TEST_F(Distributed, ARogueClientFloodingEveryRequestTopicLeavesAValidClientServed) {
   NodeProcess& backbone = start("backbone", {"--threads", "1"}, "backbone.log");
   NodeProcess& store = start("memory", {"--log", (work_->path() / "memory.log").string()}, "memory.log.txt");
   NodeProcess& tokenizer = start("tokenizer", {}, "tokenizer.log");
@@ -709,12 +906,20 @@ TEST_F(Distributed, DISABLED_ARogueClientFloodingEveryRequestTopicLeavesAValidCl
   ASSERT_TRUE(done) << nav.output();
   ASSERT_EQ(nav.exit_code(), 0) << nav.output();
   expect_same_as_reference(out);
-  for (NodeProcess* node : {&backbone, &store, &tokenizer}) {
-    EXPECT_FALSE(node->wait_exit(std::chrono::milliseconds(10))) << "a node died:\n" << node->output();
-    EXPECT_LT(peak_rss_mb(node->pid()), 2048.0) << node->output();
+  std::cout << "rogue requests sent " << sent << "\n";
+  const std::vector<std::pair<const char*, NodeProcess*>> servers{{"backbone", &backbone}, {"memory", &store}, {"tokenizer", &tokenizer}};
+  for (auto [name, node] : servers) {
+    ASSERT_FALSE(node->wait_exit(std::chrono::milliseconds(10))) << "a node died:\n" << node->output();
+    const double peak = peak_rss_mb(node->pid());
+    EXPECT_LT(peak, 2048.0) << node->output();
+    node->stop();
+    const std::string out = node->output();
+    const auto at = out.find("requests answered ");
+    ASSERT_NE(at, std::string::npos) << out;
+    std::cout << name << ": peak RSS " << peak << " MB; " << out.substr(at, out.find('\n', at) - at) << "\n";
+    // The rogue's requests were read and answered (with errors), not just left unread.
+    EXPECT_EQ(out.find("requests answered 0 "), std::string::npos) << out;
   }
-  std::cout << "rogue requests sent " << sent << "; peak RSS backbone " << peak_rss_mb(backbone.pid()) << " MB, memory "
-            << peak_rss_mb(store.pid()) << " MB, tokenizer " << peak_rss_mb(tokenizer.pid()) << " MB\n";
 }
 
 TEST_F(Distributed, GatewayRunsANavigationRequestFromAnOutsideClientLikeTheInProcessRollout) {

@@ -127,5 +127,43 @@ TEST(KvBlocks, ABudgetFullOfOneClientsBlocksMakesRoomForAnothersRequest) {
   EXPECT_THROW(a.take(flood, 4, std::chrono::milliseconds(10)), uniwm::Error);  // the oldest of the flood went first
 }
 
+// Requests are told apart by sender and id: another participant's blocks under the same id
+// (NaN here) neither spoil a request nor complete it.
+TEST(KvBlocks, AnotherSendersBlocksUnderTheSameIdDoNotTouchARequest) {
+  const std::uint64_t id = (std::uint64_t{3} << 32) + 1, mine = 11, rogue = 12;
+  auto nan = to_blocks(layers(2, 4), {id, 0, 0, 0, 1});
+  for (auto& b : nan) std::fill_n(reinterpret_cast<float*>(b.payload().data()), 2, std::numeric_limits<float>::quiet_NaN());
+  KvAssembler a;
+  for (const auto& b : nan) a.add(b, rogue);
+  const auto good = to_blocks(layers(2, 4), {id, 0, 0, 0, 1});
+  for (std::size_t i = 0; i + 1 < good.size(); ++i) a.add(good[i], mine);
+  EXPECT_FALSE(a.ready(id, 3, mine));
+  a.add(good.back(), mine);
+  ASSERT_TRUE(a.ready(id, 3, mine));
+  const auto out = a.take(id, 3, std::chrono::milliseconds(10), mine);
+  EXPECT_TRUE(same_kv(out, layers(2, 4)));
+  test::expect_error_containing([&] { a.take(id, 3, std::chrono::milliseconds(10), rogue); }, {"NaN"});
+}
+
+// Past max_pending, the oldest request of the sender with the most pending goes: a flood of
+// requests whose blocks never complete cannot push out another client's older request.
+TEST(KvBlocks, TooManyPendingRequestsCostTheBusiestSenderNotAnOlderClient) {
+  KvAssembler a(8);
+  const auto one = to_blocks(layers(2, 4), {1, 0, 0, 0, 1});
+  const std::uint64_t valid = std::uint64_t{9} << 32, flood = std::uint64_t{7} << 32;
+  for (std::size_t i = 0; i + 1 < one.size(); ++i) {
+    auto b = one[i];
+    b.request_id(valid);
+    a.add(b, 1);
+  }
+  for (std::uint64_t r = 0; r < 100; ++r)
+    for (auto b : one) b.request_id(flood + r), b.block_count(4), a.add(b, 2);  // 4 blocks named, 3 sent
+  EXPECT_LE(a.pending(), 8u);
+  auto last = one.back();
+  last.request_id(valid);
+  a.add(last, 1);
+  EXPECT_EQ(a.take(valid, 3, std::chrono::milliseconds(10), 1).size(), 3u);
+}
+
 }  // namespace
 }  // namespace uniwm::components

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "../test_util.h"
+#include "worldmodel/error.h"
 
 namespace uniwm::recording {
 namespace {
@@ -45,6 +46,37 @@ TEST(Mcap, TruncatedOrForeignFilesAreErrorsNamingTheOffset) {
   test::expect_error_containing([&] { read_mcap(dir / "mid.mcap"); }, {"mid.mcap", "offset"});
   test::write_bytes(dir / "x.mcap", "not an mcap file at all, just text");
   test::expect_error_containing([&] { read_mcap(dir / "x.mcap"); }, {"x.mcap", "magic"});
+}
+
+// A recorder killed mid-write leaves the file cut anywhere: read as MayBeCut, every cut point
+// after the Header gives exactly the messages whose records are whole, and says where it stopped.
+TEST(Mcap, ACutRecordingReadsUpToItsLastWholeRecordAtEveryCutPoint) {
+  test::TempDir dir;
+  const auto p = dir / "a.mcap";
+  write_sample(p);
+  const std::string bytes = test::read_bytes(p);
+  const McapFile whole = read_mcap(p, McapEnd::MayBeCut);
+  EXPECT_TRUE(whole.cut.empty()) << whole.cut;
+  std::size_t header_end = 0, seen = 0;
+  for (std::size_t size = 8; size < bytes.size(); ++size) {
+    test::write_bytes(dir / "cut.mcap", bytes.substr(0, size));
+    McapFile f;
+    try {
+      f = read_mcap(dir / "cut.mcap", McapEnd::MayBeCut);
+    } catch (const uniwm::Error& e) {
+      EXPECT_EQ(header_end, 0u) << "cut at " << size << " after the Header was readable: " << e.what();
+      continue;
+    }
+    if (!header_end) header_end = size;
+    EXPECT_FALSE(f.cut.empty()) << size;
+    EXPECT_LE(f.cut_at, size);
+    EXPECT_NE(f.cut.find("cut.mcap"), std::string::npos) << f.cut;
+    EXPECT_GE(f.messages.size(), seen) << "fewer messages at a later cut " << size;
+    seen = f.messages.size();
+    for (std::size_t i = 0; i < f.messages.size(); ++i) EXPECT_EQ(f.messages[i].data, whole.messages[i].data);
+  }
+  EXPECT_GT(header_end, 0u);
+  EXPECT_EQ(seen, whole.messages.size());  // cut only in DataEnd/Footer: every message is there
 }
 
 // A restarted logger records into the same folder: what its predecessor wrote must stay.
