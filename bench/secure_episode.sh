@@ -66,7 +66,7 @@ run_once() {  # mode -> seconds
   awk -v a="$t0" -v b="$t1" 'BEGIN { printf "%.2f", b - a }'
 }
 
-echo "machine peak: $(openssl speed -evp aes-256-gcm -seconds 1 -bytes 16384 2>/dev/null | awk '/^AES-256-GCM/ { print $2 "B/s AES-256-GCM (openssl speed, 1 core, 16 KiB blocks)" }')"
+echo "machine peak: $(openssl speed -evp aes-256-gcm -seconds 1 -bytes 16384 2>/dev/null | awk '/^AES-256-GCM/ { v = $2; sub(/k$/, "", v); printf "%.2f GB/s AES-256-GCM (openssl speed, 1 core, 16 KiB blocks)", v * 1000 / 1e9 }')"
 plain=() secure=()
 for r in $(seq "$rounds"); do
   p=$(run_once plain); s=$(run_once secure)

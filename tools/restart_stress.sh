@@ -121,7 +121,23 @@ cleanup() {
 trap cleanup EXIT
 # The memory entries (episodes and their steps) a round leaves in the store's log, as
 # `uniwm memory-log` lists them: after kills they must be those of a round without any.
-entries_of() { "$cli" memory-log "$1" 2>&1 | grep '^episode '; }
+# Through the gateway an episode's id comes from its request's id, which differs from round to
+# round: there the entries are compared without the ids ("8 entries, steps 0 1 ..." per episode).
+entries_of() {
+  if [ "$via_gateway" = 0 ]; then "$cli" memory-log "$1" 2>&1 | grep '^episode '; return; fi
+  "$cli" memory-log "$1" 2>&1 | grep '^episode ' | sed 's/^episode [0-9]*: //' | sort
+}
+# Whether every episode of a round without kills is in this round's log ($1: its entries). Through
+# the gateway, an episode whose gateway was killed is run again under a new id: the abandoned
+# attempt stays in the log beside it, which loses nothing.
+entries_kept() {
+  [ "$via_gateway" = 0 ] && { [ "$1" = "$want_entries" ]; return; }
+  python3 - "$want_entries" "$1" <<'PY'
+import collections, sys
+want, got = (collections.Counter(s.splitlines()) for s in sys.argv[1:3])
+sys.exit(0 if all(got[k] >= n for k, n in want.items()) else 1)
+PY
+}
 # The recordings of a round: "files F, cut C, unreadable U, trajectory records of the last T".
 recordings_of() {
   local files=0 cut=0 bad=0 last=0 f="$out/round/recording/uniwm.mcap"
@@ -157,7 +173,7 @@ run_episodes() {
   local t
   for t in $(python3 -c 'import json,sys
 for l in open(sys.argv[1]): print(json.loads(l)["trajectory"])' "$out/reference-$episodes/trajectories.jsonl"); do
-    "${planner_host[@]}" "$cli" request --json --timeout "$round_timeout" --resend-after 3 --data "$data" --trajectory "$t" \
+    "${planner_host[@]}" "$cli" request --timeout "$round_timeout" --resend-after 3 --data "$data" --trajectory "$t" \
       --max-steps 8 --memory intra+cross --domain "$domain" --profiles "$profiles" > "$out/round/nav/$t.json" 2>> "$out/round/navigate.log" || return 1
   done
 }
@@ -222,8 +238,11 @@ for round in $(seq "$rounds"); do
     stalled=$((stalled + 1)); verdict="STALLED ($(grep -o 'no reply to request.*' "$out/round/navigate.log" | head -1))"
     cp -r "$out/round" "$out/stalled-round-$round"
   elif [ $rc = 0 ] && same_as_reference; then
-    if [ "$(entries_of "$out/round/memory-bank.log")" = "$want_entries" ]; then
+    got_entries="$(entries_of "$out/round/memory-bank.log")"
+    if entries_kept "$got_entries"; then
       passed=$((passed + 1)); verdict="passed"
+      extra=$(( $(printf '%s\n' "$got_entries" | grep -c .) - $(printf '%s\n' "$want_entries" | grep -c .) ))
+      [ "$extra" -gt 0 ] && verdict="passed ($extra abandoned attempt(s) kept in the log)"
     else
       wrong=$((wrong + 1)); verdict="FAILED (the memory log's entries differ from a round without kills)"
       cp -r "$out/round" "$out/failed-round-$round"
