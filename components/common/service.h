@@ -203,6 +203,15 @@ class ServiceClient {
   Reader<uniwm::msg::KvBlockPubSubType> kv_in_;
 };
 
+// What a server lets clients hold: requests waiting (per client, a participant, and in all),
+// requests queued unread per client, requests read per serving pass, answers cached (per client
+// and in all), failure lines logged a second.
+struct ServerLimits {
+  std::size_t waiting_per_client = 16, waiting = 256, queued_per_client = 64, admitted_per_pass = 64;
+  std::size_t cached_per_client = 4, cached = 16;
+  int error_lines_per_second = 5;
+};
+
 template <class ReqType, class RepType>
 class ServiceServer {
  public:
@@ -218,8 +227,9 @@ class ServiceServer {
   // blocks_timeout: how long a request waits for its K/V blocks before the reply says
   // STATUS_INCOMPLETE (and the client re-issues it).
   ServiceServer(Participant& p, const std::string& service, Handler handler,
-                std::chrono::milliseconds blocks_timeout = std::chrono::seconds(10))
-      : service_(service),
+                std::chrono::milliseconds blocks_timeout = std::chrono::seconds(10), ServerLimits limits = {})
+      : limits_(limits),
+        service_(service),
         server_(p.name()),
         handler_(std::move(handler)),
         blocks_timeout_(blocks_timeout),
@@ -227,7 +237,7 @@ class ServiceServer {
         requests_(p, "rq/" + service + "Request", Channel::Control),
         replies_(p, "rr/" + service + "Reply", Channel::Control),
         kv_out_(p, "rr/" + service + "Kv", Channel::Bulk) {
-    requests_.limit_queued_per_sender(kMaxQueuedPerClient);
+    requests_.limit_queued_per_sender(limits_.queued_per_client);
   }
 
   // Serves one request if one is ready within `wait`; returns whether one was served. Requests
@@ -239,7 +249,7 @@ class ServiceServer {
     for (;;) {
       // Bounded, so that requests arriving as fast as they are admitted cannot keep the
       // waiting ones from being served.
-      for (std::size_t n = 0; n < kMaxAdmittedPerPass; ++n) {
+      for (std::size_t n = 0; n < limits_.admitted_per_pass; ++n) {
         auto got = requests_.take(std::chrono::milliseconds(0));
         if (!got) break;
         admit(std::move(*got));
@@ -256,13 +266,7 @@ class ServiceServer {
     }
   }
 
-  // Requests from one client (one participant) that may wait here at once, and from all clients;
-  // requests one client may have queued unread; requests read per serving pass.
-  static constexpr std::size_t kMaxWaitingPerClient = 16, kMaxWaiting = 256, kMaxQueuedPerClient = 64, kMaxAdmittedPerPass = 64;
-  // Answers kept for re-issued requests, per client and in all.
-  static constexpr std::size_t kCachedPerClient = 4, kCached = 16;
-  // Failures logged per second; the rest are counted in the next line logged.
-  static constexpr int kErrorLinesPerSecond = 5;
+  const ServerLimits& limits() const { return limits_; }
 
   void run(const std::atomic<bool>& stop) {
     while (!stop) serve_one(std::chrono::milliseconds(100));
@@ -276,7 +280,7 @@ class ServiceServer {
   // May be read from any thread.
   Counts counts() const { return {served_.load(), failed_.load(), dropped_.load() + requests_.dropped()}; }
 
-  std::function<void(const std::string&)> on_error;  // failed requests, at most kErrorLinesPerSecond lines a second
+  std::function<void(const std::string&)> on_error;  // failed requests, at most limits().error_lines_per_second lines a second
 
  private:
   using Received = typename Reader<ReqType>::Received;
@@ -300,11 +304,11 @@ class ServiceServer {
     const std::size_t mine = waiting_count(client);
     // All the room taken by many clients: the busiest one's newest request makes room for a
     // client with fewer waiting, so that many flooding participants cannot lock another out.
-    if (mine < kMaxWaitingPerClient && waiting_.size() >= kMaxWaiting) {
+    if (mine < limits_.waiting_per_client && waiting_.size() >= limits_.waiting) {
       auto busiest = busiest_client_newest();
       if (busiest != waiting_.end() && waiting_count(busiest->client) > mine + 1) drop(busiest, "making room for a less busy client");
     }
-    if (mine >= kMaxWaitingPerClient || waiting_.size() >= kMaxWaiting) {
+    if (mine >= limits_.waiting_per_client || waiting_.size() >= limits_.waiting) {
       ++dropped_;
       assembler_.forget(got.sample.request_id(), client);
       report("dropped unanswered: too many requests waiting (" + std::to_string(mine) + " from this client, " +
@@ -403,13 +407,13 @@ class ServiceServer {
     }
   }
 
-  // A line for on_error, unless kErrorLinesPerSecond were logged in the last second: a client
+  // A line for on_error, unless error_lines_per_second were logged in the last second: a client
   // sending bad requests as fast as it can must not turn into a log growing as fast.
   void report(const std::string& message) {
     if (!on_error) return;
     const auto now = std::chrono::steady_clock::now();
     if (now - log_window_ >= std::chrono::seconds(1)) log_window_ = now, lines_in_window_ = 0;
-    if (lines_in_window_ >= kErrorLinesPerSecond) {
+    if (lines_in_window_ >= limits_.error_lines_per_second) {
       ++unlogged_;
       return;
     }
@@ -444,19 +448,20 @@ class ServiceServer {
       if (c.key == id) return &c.answer;
     return nullptr;
   }
-  // Oldest first out, of the same client when it has kCachedPerClient: a client flooding the
+  // Oldest first out, of the same client when it has cached_per_client: a client flooding the
   // server cannot push another's answers out of the cache.
   void remember(const AnswerKey& id, std::uint64_t client, const Answer& a) {
     std::size_t mine = 0;
     for (const auto& c : cache_) mine += c.client == client;
-    if (mine >= kCachedPerClient) {
+    if (mine >= limits_.cached_per_client) {
       cache_.erase(std::find_if(cache_.begin(), cache_.end(), [&](const Cached& c) { return c.client == client; }));
-    } else if (cache_.size() >= kCached) {
+    } else if (cache_.size() >= limits_.cached) {
       cache_.pop_front();
     }
     cache_.push_back({id, client, a});
   }
 
+  ServerLimits limits_;
   std::string service_, server_;
   Handler handler_;
   std::chrono::milliseconds blocks_timeout_;

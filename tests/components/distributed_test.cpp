@@ -373,6 +373,22 @@ components::ParticipantOptions in_process_options(int domain, const std::string&
   return o;
 }
 
+// Runs a server's loop on a thread of its own while it is in scope.
+class Serving {
+ public:
+  explicit Serving(MemoryServer& server) : thread_([this, &server] { server.run(stop_); }) {}
+  ~Serving() {
+    stop_ = true;
+    thread_.join();
+  }
+  Serving(const Serving&) = delete;
+  Serving& operator=(const Serving&) = delete;
+
+ private:
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
+};
+
 // `layers` small layers of K/V as the blocks of request `id`.
 std::vector<uniwm::msg::KvBlock> small_blocks(std::uint64_t id, int layers) {
   std::vector<worldmodel::LayerKv> kv;
@@ -437,16 +453,7 @@ TEST_F(Distributed, ARequestThatMissedSomeBlocksIsServedAfreshWhenReissuedWithAl
     a.reply.error("layers " + std::to_string(kv.size()));
     return a;
   }, std::chrono::milliseconds(300));
-  std::atomic<bool> stop{false};
-  std::thread serving([&] { server.run(stop); });
-  struct Joiner {
-    std::atomic<bool>& stop;
-    std::thread& thread;
-    ~Joiner() {
-      stop = true;
-      thread.join();
-    }
-  } joiner{stop, serving};
+  const Serving serving(server);
   MemoryClient client(participant, "uniwm/test");
   ASSERT_TRUE(client.wait_for_server(std::chrono::seconds(20)));
   uniwm::msg::MemoryRequest rq;
@@ -535,7 +542,7 @@ TEST_F(Distributed, AFloodFromOneParticipantIsDroppedOrRefusedWhileAnothersReque
   EXPECT_GT(counts.failed, 0u);
   EXPECT_LE(counts.served + counts.dropped, static_cast<std::uint64_t>(sent) + 20);  // and the valid requests, re-issued or not
   // A few lines a second, however many failed.
-  EXPECT_LE(errors.size(), static_cast<std::size_t>(MemoryServer::kErrorLinesPerSecond * (seconds + 3)));
+  EXPECT_LE(errors.size(), static_cast<std::size_t>(server.limits().error_lines_per_second * (seconds + 3)));
 }
 
 // A logger killed and restarted into the same folder keeps what its predecessor recorded (a
@@ -556,29 +563,24 @@ TEST_F(Distributed, ARestartedLoggerKeepsItsPredecessorsRecording) {
   EXPECT_FALSE(recording::read_mcap(rec / "uniwm-1.mcap").channels.empty());
 }
 
-// Seventeen participants each keep 16 requests waiting for blocks that never come, more than
-// the server's room for all: a client with none waiting still gets in (the busiest one's newest
-// request makes room) and is answered long before the others' waits run out.
+// Three participants each keep as many requests waiting as a client may (4 here), for blocks
+// that never come: more than the server's room for all (8). A client with none waiting still
+// gets in (the busiest one's newest request makes room) and is answered long before the others'
+// waits run out.
 TEST_F(Distributed, ManyFloodingParticipantsCannotLockAnotherClientOut) {
   components::Participant participant(in_process_options(domain_, "test"));
+  components::ServerLimits limits;
+  limits.waiting_per_client = 4;
+  limits.waiting = 8;
   MemoryServer server(participant, "uniwm/test", [](const uniwm::msg::MemoryRequest&, std::vector<worldmodel::LayerKv>&& kv) {
     MemoryServer::Answer a;
     a.reply.error("layers " + std::to_string(kv.size()));
     return a;
-  }, std::chrono::seconds(60));
-  std::atomic<bool> stop{false};
-  std::thread serving([&] { server.run(stop); });
-  struct Joiner {
-    std::atomic<bool>& stop;
-    std::thread& thread;
-    ~Joiner() {
-      stop = true;
-      thread.join();
-    }
-  } joiner{stop, serving};
+  }, std::chrono::seconds(60), limits);
+  const Serving serving(server);
   std::vector<std::unique_ptr<components::Participant>> rogues;
   std::vector<std::unique_ptr<components::Writer<uniwm::msg::MemoryRequestPubSubType>>> writers;
-  const std::size_t participants = 17;
+  const std::size_t participants = 3;
   for (std::size_t r = 0; r < participants; ++r) {
     rogues.push_back(std::make_unique<components::Participant>(in_process_options(domain_, "rogue" + std::to_string(r))));
     writers.push_back(std::make_unique<components::Writer<uniwm::msg::MemoryRequestPubSubType>>(*rogues.back(), "rq/uniwm/testRequest",
@@ -586,18 +588,18 @@ TEST_F(Distributed, ManyFloodingParticipantsCannotLockAnotherClientOut) {
   }
   for (auto& w : writers) ASSERT_TRUE(w->wait_for_readers(1, std::chrono::seconds(20)));
   for (std::size_t r = 0; r < participants; ++r)
-    for (std::uint64_t i = 0; i < MemoryServer::kMaxWaitingPerClient; ++i) {
+    for (std::uint64_t i = 0; i < limits.waiting_per_client; ++i) {
       uniwm::msg::MemoryRequest rq;
       rq.request_id(((0xBAD0 + r) << 32) + i);
       rq.kv_blocks(1);  // never sent
       writers[r]->write(rq);
     }
-  const std::uint64_t flood = participants * MemoryServer::kMaxWaitingPerClient;
-  ASSERT_GT(flood, MemoryServer::kMaxWaiting);
+  const std::uint64_t flood = participants * limits.waiting_per_client;
+  ASSERT_GT(flood, limits.waiting);
   const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(20);
-  while (server.counts().dropped < flood - MemoryServer::kMaxWaiting && std::chrono::steady_clock::now() < until)
+  while (server.counts().dropped < flood - limits.waiting && std::chrono::steady_clock::now() < until)
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  ASSERT_EQ(server.counts().dropped, flood - MemoryServer::kMaxWaiting) << "the room for waiting requests is not full";
+  ASSERT_EQ(server.counts().dropped, flood - limits.waiting) << "the room for waiting requests is not full";
 
   components::Participant valid_participant(in_process_options(domain_, "valid"));
   MemoryClient client(valid_participant, "uniwm/test");
@@ -612,7 +614,7 @@ TEST_F(Distributed, ManyFloodingParticipantsCannotLockAnotherClientOut) {
   EXPECT_EQ(got.reply.status(), uniwm::msg::STATUS_OK) << got.reply.error();
   EXPECT_EQ(got.reply.error(), "layers 3");
   EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(30));  // the flood waits 60 s
-  EXPECT_EQ(server.counts().dropped, flood - MemoryServer::kMaxWaiting + 1);  // one of the busiest made room
+  EXPECT_EQ(server.counts().dropped, flood - limits.waiting + 1);  // one of the busiest made room
 }
 
 // `uniwm replay FILE --summary`: messages per topic, the total, and the cut of a cut file.
