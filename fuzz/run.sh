@@ -18,9 +18,25 @@ done
 build="$root/build-fuzz"
 CC=clang CXX=clang++ cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DUNIWM_FUZZ=ON \
   -DUNIWM_BUILD_TESTS=OFF -DUNIWM_BUILD_BENCH=OFF > /dev/null
-ninja -C "$build" -j "$jobs" $(for t in $targets; do echo "${t}_fuzzer"; done) > "$build/fuzz-build.log"
+ninja -C "$build" -j "$jobs" uniwm $(for t in $targets; do echo "${t}_fuzzer"; done) > "$build/fuzz-build.log"
 campaign="$build/campaign"
 mkdir -p "$campaign"
+# The service harnesses run over a model of the default's vocabulary, layers and settings but a
+# width of 16: what they exercise is the handlers' checks, and a request that passes them then
+# costs microseconds, not the default model's milliseconds.
+fuzz_model="$campaign/model"
+if [ ! -f "$fuzz_model/model.safetensors" ]; then
+  mkdir -p "$fuzz_model"
+  python3 - "$root/models/default/config.json" "$fuzz_model/config.json" <<'PY'
+import json, sys
+c = json.load(open(sys.argv[1]))
+c.update(hidden_size=16, intermediate_size=32, num_attention_heads=2, num_key_value_heads=2)
+json.dump(c, open(sys.argv[2], "w"), indent=2)
+PY
+  for f in tokenizer.json uniwm.json uniwm_vocabulary.json image_tokenizer.safetensors; do cp "$root/models/default/$f" "$fuzz_model/"; done
+  "$build/cli/uniwm" model init --config "$fuzz_model/config.json" --out "$fuzz_model" --seed 1 > /dev/null
+fi
+export UNIWM_FUZZ_MODEL="$fuzz_model"
 failed=0
 for t in $targets; do
   corpus="$campaign/$t-corpus"
