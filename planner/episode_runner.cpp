@@ -62,7 +62,7 @@ json EpisodeRecord::to_json() const {
     actions.push_back(s.stop ? json("Stop") : json{s.action[0] * step_length, s.action[1] * step_length, s.action[2]});
     imagined.push_back(s.imagined);
   }
-  json j = {{"dataset", dataset},   {"trajectory", trajectory}, {"variant", variant},     {"episode", episode},
+  json j = {{"dataset", dataset},   {"trajectory", trajectory}, {"first_frame", first_frame}, {"variant", variant},     {"episode", episode},
             {"success", success},   {"ate", ate},               {"ground_truth", pose_list(ground_truth)},
             {"predicted", pose_list(predicted)}, {"actions", actions}, {"imagined", imagined},
             {"step_seconds", seconds}, {"stopped", stopped}};
@@ -76,8 +76,9 @@ EpisodeRecord run_episode(const Variant& v, const EpisodeTask& task, Backbone& b
   EpisodeRecord rec;
   rec.dataset = task.dataset;
   rec.trajectory = e.trajectory;
+  rec.first_frame = e.first_frame;
   rec.variant = v.name;
-  rec.episode = episode_id(task.dataset, e.trajectory, v.name);
+  rec.episode = episode_id(task.dataset, e.trajectory, v.name, e.first_frame);
   rec.step_length = e.step_length;
   rec.ground_truth = in_metres(e.poses, e.step_length);
   rec.start = rec.ground_truth.front();
@@ -114,9 +115,11 @@ EpisodeRecord run_episode(const Variant& v, const EpisodeTask& task, Backbone& b
   return rec;
 }
 
-std::uint64_t episode_id(const std::string& dataset, const std::string& trajectory, const std::string& variant) {
+std::uint64_t episode_id(const std::string& dataset, const std::string& trajectory, const std::string& variant, int first_frame) {
   std::uint64_t h = 1469598103934665603ull;  // FNV-1a: stable across runs and machines
-  for (char ch : dataset + "\n" + trajectory + "\n" + variant) h = (h ^ static_cast<unsigned char>(ch)) * 1099511628211ull;
+  // Episodes that start at a trajectory's first frame keep the ids they always had.
+  const std::string start = first_frame == 0 ? "" : "@" + std::to_string(first_frame);
+  for (char ch : dataset + "\n" + trajectory + start + "\n" + variant) h = (h ^ static_cast<unsigned char>(ch)) * 1099511628211ull;
   return h;
 }
 

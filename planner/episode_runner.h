@@ -21,6 +21,7 @@ namespace uniwm::planner {
 struct EpisodeRecord {
   // Known when the episode starts.
   std::string dataset, trajectory, variant;
+  int first_frame = 0;            // where in the trajectory it starts (benchmark v2 cuts several tasks from one)
   std::uint64_t episode = 0;      // the memory-store key (episode_id)
   double step_length = 1.0;       // metres per normalised unit
   dataset::Pose2 start;           // metres
@@ -35,7 +36,7 @@ struct EpisodeRecord {
   int collisions = 0;  // closed loop
   std::vector<int> collision_steps;  // closed loop: the steps (1-based, into predicted) that ended in contact
 
-  // The trajectories.jsonl line: dataset, trajectory, variant, episode, success, ate,
+  // The trajectories.jsonl line: dataset, trajectory, first_frame, variant, episode, success, ate,
   // ground_truth, predicted, actions (metres or "Stop"), imagined, step_seconds, stopped, and view_failed when it is true.
   nlohmann::json to_json() const;
 };
@@ -59,6 +60,6 @@ EpisodeRecord run_episode(const Variant& v, const EpisodeTask& task, Backbone& b
                           const worldmodel::ImageTokenizer& images, const EpisodeHooks& hooks = {});
 
 // A stable id for an episode of a variant on a dataset's trajectory (memory-store key, logs).
-std::uint64_t episode_id(const std::string& dataset, const std::string& trajectory, const std::string& variant);
+std::uint64_t episode_id(const std::string& dataset, const std::string& trajectory, const std::string& variant, int first_frame = 0);
 
 }  // namespace uniwm::planner

@@ -51,7 +51,7 @@ std::vector<dataset::Episode> eval_episodes(const std::string& dir, const EvalCo
 }
 
 // The first `n` episodes of a variant on a generated dataset, each over its world's map:
-// maps/<dataset>_<variant>_<trajectory>.png.
+// maps/<dataset>_<variant>_<trajectory>_f<first frame>.png.
 void write_episode_maps(const fs::path& dir, const sim::GenerateConfig& g, const std::vector<EpisodeRecord>& records,
                         const std::string& dataset, const std::string& variant, int n) {
   if (n <= 0) return;
@@ -60,7 +60,7 @@ void write_episode_maps(const fs::path& dir, const sim::GenerateConfig& g, const
   for (int i = 0; i < std::min<int>(n, static_cast<int>(records.size())); ++i) {
     const auto& r = records[static_cast<std::size_t>(i)];
     const sim::World world = sim::world_for(g, trajectory_index(r.trajectory));
-    const fs::path png = dir / (dataset + "_" + safe + "_" + r.trajectory + ".png");
+    const fs::path png = dir / (dataset + "_" + safe + "_" + r.trajectory + "_f" + std::to_string(r.first_frame) + ".png");
     if (!cv::imwrite(png.string(), draw_episode_map(world, r))) throw Error(png.string() + ": cannot write");
   }
 }

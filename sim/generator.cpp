@@ -39,7 +39,10 @@ void generate_dataset(const GenerateConfig& c, const std::filesystem::path& out,
   if (c.trajectories < 1) throw UsageError("--trajectories must be at least 1");
   if (c.trajectories_per_world < 1) throw UsageError("trajectories per world must be at least 1");
   if (c.benchmark < 1 || c.benchmark > kBenchmarkVersions) throw UsageError("--benchmark must be v1 or v2, not v" + std::to_string(c.benchmark));
-  if (c.first_world < 0) throw UsageError("--first-world must be 0 or more");
+  const int worlds = (c.trajectories + c.trajectories_per_world - 1) / c.trajectories_per_world;
+  if (c.first_world < 0 || c.first_world > kWorldsPerStyle - worlds)
+    throw UsageError("--first-world " + std::to_string(c.first_world) + " with " + std::to_string(worlds) + " world(s) runs past the " +
+                     std::to_string(kWorldsPerStyle) + " worlds of a style (0 to " + std::to_string(kWorldsPerStyle - 1) + ")");
   if (c.benchmark == 2 && (c.task_steps < 1 || c.task_steps >= c.driving.max_steps))
     throw UsageError("v2: the task length (" + std::to_string(c.task_steps) + " steps) must be at least 1 and shorter than a trajectory's " +
                      std::to_string(c.driving.max_steps) + " steps at most");
@@ -81,7 +84,7 @@ void generate_dataset(const GenerateConfig& c, const std::filesystem::path& out,
                                {"image_height", c.render.height},
                                {"fov_deg", c.render.fov_deg},
                                {"first_world", c.first_world},
-                               {"worlds", (c.trajectories + c.trajectories_per_world - 1) / c.trajectories_per_world}};
+                               {"worlds", worlds}};
   if (c.benchmark == 2) meta["task_steps"] = c.task_steps;
   worldmodel::write_json_file(out / "dataset.json", meta);
 }

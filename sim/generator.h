@@ -15,6 +15,9 @@ namespace uniwm::sim {
 // is). 2: trajectories are driven along free space as an operator records them (sim/driving.h),
 // evaluated as tasks of at most task_steps steps.
 inline constexpr int kBenchmarkVersions = 2;
+// Worlds a style has (world_for numbers them 0 .. kWorldsPerStyle - 1; past that its seeds would
+// run into the next style's worlds).
+inline constexpr int kWorldsPerStyle = 1000003;
 
 struct GenerateConfig {
   Style style = Style::Corridor;

@@ -174,6 +174,9 @@ TEST(Sim, AV2DatasetSaysSoAndCutsIntoTasksOfItsLength) {
   bad = c;
   bad.first_world = -1;
   EXPECT_THROW_WITH(generate_dataset(bad, dir / "bad"), UsageError, "--first-world");
+  bad.first_world = kWorldsPerStyle;  // past the style's worlds
+  EXPECT_THROW_WITH(generate_dataset(bad, dir / "bad"), UsageError, "runs past the 1000003 worlds");
+  EXPECT_FALSE(std::filesystem::exists(dir / "bad" / "dataset.json"));
   bad = c;
   bad.task_steps = 60;
   EXPECT_THROW_WITH(generate_dataset(bad, dir / "bad"), UsageError, "task length");
