@@ -213,6 +213,19 @@ void train_head(TrainingState& s, Model& model, const AdamWConfig& optimizer) {
   s.head_optimizer.emplace(*s.head, optimizer);
 }
 
+// A resumed run continues the checkpoint in `out`: a config asking for another architecture
+// is refused at once, naming the field, instead of silently training the old one.
+void check_same_architecture(const TrainConfig& c, const fs::path& out) {
+  const json saved = read_json_file(out / "config.json", "resumed model config");
+  for (const auto& [field, wanted] : c.model.items()) {
+    if (field == "vocab_size") continue;  // filled in from the data
+    if (!saved.contains(field) || saved.at(field) != wanted)
+      throw Error("train: resuming " + out.string() + ": its checkpoint has model." + field + " = " +
+                  (saved.contains(field) ? saved.at(field).dump() : std::string("(none)")) + ", the config asks for " + wanted.dump() +
+                  " (another architecture: train into a new 'out')");
+  }
+}
+
 TrainingState training_state(const TrainConfig& c, ModelBundle& bundle, bool resume, const fs::path& out, bool anole) {
   TrainingState s;
   if (c.lora) s.lora.emplace(bundle.model->config(), *c.lora);
@@ -298,6 +311,7 @@ TrainProgress train(const TrainConfig& c, const std::function<void(const TrainPr
                        : resume ? ModelBundle::load(out)
                        : !c.init_from.empty() ? ModelBundle::load(c.init_from)
                                               : new_model(c, train_eps);
+  if (resume && !anole) check_same_architecture(c, out);
   bundle.step_length = train_eps.front().step_length;
   bundle.step_strategy = c.step_strategy;
   TrainingState st = training_state(c, bundle, resume, out, anole);

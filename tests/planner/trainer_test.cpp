@@ -37,6 +37,12 @@ TEST_F(TrainerTest, SameSeedSameModelAndResumeContinuesExactly) {
                        if (p.step == 3) throw Killed{};
                      }),
                Killed);
+  // A resume with another architecture is refused at once, and the checkpoint is left alone.
+  auto wider = config("c", 4);
+  wider["model"]["hidden_size"] = wider["model"]["hidden_size"].get<int>() * 2;
+  const auto before = test::read_bytes(dir_->path() / "c" / "model.safetensors");
+  test::expect_error_containing([&] { train(TrainConfig::from_json(wider, "c")); }, {"resuming", "model.hidden_size", "another architecture"});
+  EXPECT_EQ(test::read_bytes(dir_->path() / "c" / "model.safetensors"), before);
   train(TrainConfig::from_json(config("c", 4), "c"));
   EXPECT_TRUE(same_bytes(dir_->path() / "a" / "model.safetensors", dir_->path() / "c" / "model.safetensors"));
   EXPECT_TRUE(same_bytes(dir_->path() / "a" / "optimizer.safetensors", dir_->path() / "c" / "optimizer.safetensors"));
