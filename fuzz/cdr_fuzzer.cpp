@@ -1,7 +1,7 @@
 // libFuzzer target for the CDR decoding of every IDL type (idl/Uniwm.idl, idl/Ros2Msgs.idl), as a
 // node decodes what arrives on a topic: the first byte picks the type, the rest is the
 // serialized payload (encapsulation header included). Any bytes must decode or be refused,
-// never crash or read out of bounds; what decodes must encode again and decode to the same bytes.
+// never crash or read out of bounds (the type order is fuzz/idl_types.h's); what decodes must encode again and decode to the same bytes.
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
@@ -10,6 +10,7 @@
 
 #include "Ros2MsgsPubSubTypes.h"
 #include "UniwmPubSubTypes.h"
+#include "fuzz/idl_types.h"
 
 namespace {
 
@@ -25,7 +26,7 @@ struct TypedCodec : Codec {
   void round_trip(const std::uint8_t* data, std::size_t size) override {
     PubSub type;
     SerializedPayload_t in(static_cast<std::uint32_t>(size));
-    std::memcpy(in.data, data, size);
+    if (size > 0) std::memcpy(in.data, data, size);  // an empty payload has no buffer
     in.length = static_cast<std::uint32_t>(size);
     typename PubSub::type value;
     bool decoded = false;
@@ -75,6 +76,7 @@ const std::vector<std::unique_ptr<Codec>>& codecs() {
     c.push_back(std::make_unique<TypedCodec<geometry_msgs::msg::PosePubSubType>>());
     c.push_back(std::make_unique<TypedCodec<geometry_msgs::msg::PoseStampedPubSubType>>());
     c.push_back(std::make_unique<TypedCodec<sensor_msgs::msg::ImagePubSubType>>());
+    if (c.size() != uniwm::fuzz::kIdlTypes.size()) __builtin_trap();  // the seeds' type bytes would be wrong
     return c;
   }();
   return all;

@@ -42,7 +42,7 @@ bool next(const std::uint8_t*& data, const std::uint8_t* end, typename PubSub::t
   const std::size_t size = std::min<std::size_t>(data[0] | (data[1] << 8), static_cast<std::size_t>(end - data - 2));
   data += 2;
   SerializedPayload_t payload(static_cast<std::uint32_t>(size));
-  std::memcpy(payload.data, data, size);
+  if (size > 0) std::memcpy(payload.data, data, size);  // an empty payload has no buffer
   payload.length = static_cast<std::uint32_t>(size);
   data += size;
   try {

@@ -30,7 +30,7 @@ std::optional<std::vector<Point>> plan_path(const World& w, Point start, Point g
   using Item = std::pair<double, int>;
   std::priority_queue<Item, std::vector<Item>, std::greater<>> open;
   auto idx = [&](int x, int y) { return y * W + x; };
-  auto h = [&](int x, int y) { return std::hypot(x - gx, y - gy); };
+  auto h = [gx = gx, gy = gy](int x, int y) { return std::hypot(x - gx, y - gy); };  // clang 14 cannot capture a structured binding
   g[idx(sx, sy)] = 0;
   open.push({h(sx, sy), idx(sx, sy)});
   while (!open.empty()) {

@@ -116,6 +116,12 @@ BackboneServer::Answer BackboneService::handle(const uniwm::msg::BackboneRequest
 }
 
 AttentionMemory BackboneService::compose(const uniwm::msg::BackboneRequest& rq) const {
+  // Each memory layer index holds one model layer's memory, so there are at most as many as layers
+  // (a count past that is refused before anything is allocated for it).
+  const int model_layers = bundle_.model->config().num_hidden_layers;
+  if (rq.memory_layers() > static_cast<std::uint32_t>(model_layers))
+    throw Error("backbone request: field 'memory_layers' is " + std::to_string(rq.memory_layers()) + ", the model has " +
+                std::to_string(model_layers) + " layers");
   AttentionMemory mem;
   mem.layers.resize(rq.memory_layers());
   std::vector<int> blocks(rq.memory_layers(), 0);

@@ -34,6 +34,7 @@ void for_each_part(std::size_t first, std::size_t n, std::size_t half_elements, 
 }
 
 void encode(const float* in, std::size_t n, std::uint8_t dtype, std::uint8_t* out) {
+  if (n == 0) return;
   if (dtype == uniwm::msg::DTYPE_F32) {
     std::memcpy(out, in, sizeof(float) * n);
     return;
@@ -46,6 +47,7 @@ void encode(const float* in, std::size_t n, std::uint8_t dtype, std::uint8_t* ou
 
 // Decodes and reports whether every value is finite (checked while the range is in cache).
 bool decode(const std::uint8_t* in, std::size_t n, std::uint8_t dtype, float* out) {
+  if (n == 0) return true;  // an empty chunk may have no buffer at all
   if (dtype == uniwm::msg::DTYPE_F32) {
     std::memcpy(out, in, sizeof(float) * n);
   } else {
@@ -170,6 +172,10 @@ void KvAssembler::add(const uniwm::msg::KvBlock& b, std::uint64_t sender) {
       fail("total_bytes " + std::to_string(b.total_bytes()) + " does not match 2 x tokens x heads x head_dim x " + std::to_string(eb));
     } else if (b.chunks() == 0 || b.chunk() >= b.chunks()) {
       fail("chunk " + std::to_string(b.chunk()) + " of " + std::to_string(b.chunks()));
+    } else if (b.chunks() > b.total_bytes() / eb) {
+      // Every chunk holds at least one element; a larger count would only make the server keep a
+      // large record of chunks that can never come (found by the fuzzer: one small message, 4e9).
+      fail("chunks " + std::to_string(b.chunks()) + " exceed the block's " + std::to_string(b.total_bytes() / eb) + " elements");
     } else if (b.chunk_offset() + b.payload().size() > b.total_bytes()) {
       fail("chunk payload runs past total_bytes");
     } else if (b.chunk_offset() % eb != 0 || b.payload().size() % eb != 0) {

@@ -389,6 +389,13 @@ class Serving {
   std::thread thread_;
 };
 
+// A memory handler that answers each request with how many layers of K/V came with it.
+MemoryServer::Answer answer_with_layer_count(const uniwm::msg::MemoryRequest&, std::vector<worldmodel::LayerKv>&& kv) {
+  MemoryServer::Answer a;
+  a.reply.error("layers " + std::to_string(kv.size()));
+  return a;
+}
+
 // `layers` small layers of K/V as the blocks of request `id`.
 std::vector<uniwm::msg::KvBlock> small_blocks(std::uint64_t id, int layers) {
   std::vector<worldmodel::LayerKv> kv;
@@ -448,11 +455,7 @@ TEST_F(Distributed, ASendHeldUpByADeadReadersHistoryIsTriedAgainUntilItDrains) {
 // answer: the same request re-issued with every block is served afresh, not from the cache.
 TEST_F(Distributed, ARequestThatMissedSomeBlocksIsServedAfreshWhenReissuedWithAll) {
   components::Participant participant(in_process_options(domain_, "test"));
-  MemoryServer server(participant, "uniwm/test", [](const uniwm::msg::MemoryRequest&, std::vector<worldmodel::LayerKv>&& kv) {
-    MemoryServer::Answer a;
-    a.reply.error("layers " + std::to_string(kv.size()));
-    return a;
-  }, std::chrono::milliseconds(300));
+  MemoryServer server(participant, "uniwm/test", answer_with_layer_count, std::chrono::milliseconds(300));
   const Serving serving(server);
   MemoryClient client(participant, "uniwm/test");
   ASSERT_TRUE(client.wait_for_server(std::chrono::seconds(20)));
@@ -572,11 +575,7 @@ TEST_F(Distributed, ManyFloodingParticipantsCannotLockAnotherClientOut) {
   components::ServerLimits limits;
   limits.waiting_per_client = 4;
   limits.waiting = 8;
-  MemoryServer server(participant, "uniwm/test", [](const uniwm::msg::MemoryRequest&, std::vector<worldmodel::LayerKv>&& kv) {
-    MemoryServer::Answer a;
-    a.reply.error("layers " + std::to_string(kv.size()));
-    return a;
-  }, std::chrono::seconds(60), limits);
+  MemoryServer server(participant, "uniwm/test", answer_with_layer_count, std::chrono::seconds(60), limits);
   const Serving serving(server);
   std::vector<std::unique_ptr<components::Participant>> rogues;
   std::vector<std::unique_ptr<components::Writer<uniwm::msg::MemoryRequestPubSubType>>> writers;

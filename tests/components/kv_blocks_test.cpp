@@ -110,6 +110,12 @@ TEST(KvBlocks, BlocksPastTheBoundsAreRefusedWithoutAllocating) {
   many.block_count(0xFFFFFFFFu);
   a.add(many);
   test::expect_error_containing([&] { a.take(6, 0xFFFFFFFFu, std::chrono::milliseconds(10)); }, {"request 6", "block_count"});
+  // A chunk count past the block's elements (the fuzzer's 4e9 chunks of an 8-element block).
+  auto chunky = to_blocks(layers(2, 4), {7, 0, 0, 0, 1})[0];
+  chunky.chunks(0xFFFFFFFFu);
+  a.add(chunky);
+  EXPECT_EQ(a.held_bytes(), 0u);
+  test::expect_error_containing([&] { a.take(7, 3, std::chrono::milliseconds(10)); }, {"request 7", "chunks 4294967295 exceed"});
 }
 
 // Past its byte budget the assembler drops the pending blocks of the client holding the most,

@@ -187,6 +187,10 @@ TEST(BackboneService, MemoryComposedOfItsOwnExtractsActsLikeTheTensorsAndEvictio
   EXPECT_THROW(small.handle(gone, {}), MissingReference);
   gone.memory_parts()[0].origin(302);
   EXPECT_FALSE(small.handle(gone, {}).reply.tokens().empty());
+  // More memory layers than the model has is refused before anything is sized for them (the
+  // fuzzer's request asked for 2^32 - 1 and made the backbone allocate 86 GB).
+  gone.memory_layers(0xFFFFFFFFu);
+  test::expect_error_containing([&] { small.handle(gone, {}); }, {"memory_layers", "4294967295", "layers"});
 }
 
 }  // namespace

@@ -90,6 +90,9 @@ class MultiHost : public NodeSuite {
     for (auto& a : dds_args()) argv.push_back(a);
     return spawn(kPlanner, argv, out.filename().string() + ".log");
   }
+  static double seconds_since(std::chrono::steady_clock::time_point t0) {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  }
   // Runs the episodes on the planner's host and expects the in-process ones; returns seconds.
   double navigate_and_compare(const std::string& name) {
     const auto t0 = std::chrono::steady_clock::now();
@@ -98,7 +101,7 @@ class MultiHost : public NodeSuite {
     EXPECT_TRUE(nav.wait_exit(std::chrono::seconds(200))) << nav.output();
     EXPECT_EQ(nav.exit_code(), 0) << nav.output();
     expect_same_as_reference(out);
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return seconds_since(t0);
   }
   bool wait_for_appends(int records, std::chrono::seconds timeout) const {
     const auto end = std::chrono::steady_clock::now() + timeout;
@@ -162,6 +165,8 @@ TEST_F(MultiHost, SixNodesOnSixHostsServeTheInProcessEpisodesAndAGatewayClient) 
 
 TEST_F(MultiHost, PacketLossOfOneAndFivePercentOnEveryLinkLeavesTheEpisodesUnchanged) {
   start_services();
+  // The same nodes without loss first: the time each fault costs is measured against it.
+  std::cout << "no fault: " << navigate_and_compare("loss0") << " s\n";
   for (int percent : {1, 5}) {
     for (int host = kBackbone; host <= kPlanner; ++host) ASSERT_TRUE(net_->loss(host, percent));
     const double seconds = navigate_and_compare("loss" + std::to_string(percent));
@@ -181,6 +186,7 @@ TEST_F(MultiHost, BandwidthLimitsOnTheBackboneAndMemoryLinksLeaveTheEpisodesUnch
 TEST_F(MultiHost, AMemoryHostCutOffForSixSecondsMidEpisodeRejoinsAndTheEpisodesAreUnchanged) {
   start_services();
   const fs::path out = work_->path() / "partition";
+  const auto t0 = std::chrono::steady_clock::now();
   NodeProcess& nav = navigate(out);
   ASSERT_TRUE(wait_for_appends(2, std::chrono::seconds(90))) << nav.output();
   ASSERT_TRUE(net_->link(kMemory, false));
@@ -188,6 +194,7 @@ TEST_F(MultiHost, AMemoryHostCutOffForSixSecondsMidEpisodeRejoinsAndTheEpisodesA
   ASSERT_TRUE(net_->link(kMemory, true));
   ASSERT_TRUE(nav.wait_exit(std::chrono::seconds(200))) << nav.output();
   ASSERT_EQ(nav.exit_code(), 0) << nav.output();
+  std::cout << "memory host cut off for 6 s: " << seconds_since(t0) << " s\n";
   expect_same_as_reference(out);
 }
 
@@ -196,6 +203,7 @@ TEST_F(MultiHost, ABackboneHostKilledMidEpisodeIsReplacedOnAnotherHost) {
   start(kMemory, "memory", {"--log", memory_log().string()}, "memory.txt");
   start(kTokenizer, "tokenizer", {}, "tokenizer.log");
   const fs::path out = work_->path() / "failover";
+  const auto t0 = std::chrono::steady_clock::now();
   NodeProcess& nav = navigate(out);
   ASSERT_TRUE(wait_for_appends(2, std::chrono::seconds(90))) << nav.output();
   // The whole host goes: every process in its namespace.
@@ -204,6 +212,7 @@ TEST_F(MultiHost, ABackboneHostKilledMidEpisodeIsReplacedOnAnotherHost) {
   start(kSpare, "backbone", {"--threads", "1"}, "backbone2.log");
   ASSERT_TRUE(nav.wait_exit(std::chrono::seconds(200))) << nav.output();
   ASSERT_EQ(nav.exit_code(), 0) << nav.output();
+  std::cout << "backbone host killed, replaced on another: " << seconds_since(t0) << " s\n";
   expect_same_as_reference(out);
 }
 
