@@ -176,7 +176,9 @@ void KvAssembler::add(const uniwm::msg::KvBlock& b, std::uint64_t sender) {
       // Every chunk holds at least one element; a larger count would only make the server keep a
       // large record of chunks that can never come (found by the fuzzer: one small message, 4e9).
       fail("chunks " + std::to_string(b.chunks()) + " exceed the block's " + std::to_string(b.total_bytes() / eb) + " elements");
-    } else if (b.chunk_offset() + b.payload().size() > b.total_bytes()) {
+    } else if (b.chunk_offset() > b.total_bytes() || b.payload().size() > b.total_bytes() - b.chunk_offset()) {
+      // (Not offset + size > total: an offset near 2^64 wraps that sum, and the chunk would be
+      // written far outside the block; found by the fuzzer.)
       fail("chunk payload runs past total_bytes");
     } else if (b.chunk_offset() % eb != 0 || b.payload().size() % eb != 0) {
       fail("chunk does not hold whole elements");

@@ -83,6 +83,15 @@ TEST(KvBlocks, InconsistentOrMissingBlocksAreErrorsNamingTheBlock) {
     for (const auto& b : nan) a.add(b);
     test::expect_error_containing([&] { a.take(8, 3, std::chrono::milliseconds(100)); }, {"layer 5", "NaN"});
   }
+  {
+    // A chunk offset near 2^64, where offset + size wraps past the block's end to a small number
+    // (the fuzzer's find): refused, nothing written outside the block.
+    KvAssembler a;
+    auto wrapped = blocks;
+    wrapped[1].chunk_offset(std::numeric_limits<std::uint64_t>::max() - wrapped[1].payload().size() + 5);
+    for (const auto& b : wrapped) a.add(b);
+    test::expect_error_containing([&] { a.take(7, 3, std::chrono::milliseconds(100)); }, {"KV block 0", "request 7", "runs past total_bytes"});
+  }
   test::expect_error_containing([&] { to_blocks(layers(4, 8), {9, 0, 0, 0, 3}); }, {"layer 0", "not a multiple of 3 heads"});
 }
 
