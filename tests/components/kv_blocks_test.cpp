@@ -83,6 +83,15 @@ TEST(KvBlocks, InconsistentOrMissingBlocksAreErrorsNamingTheBlock) {
     for (const auto& b : nan) a.add(b);
     test::expect_error_containing([&] { a.take(8, 3, std::chrono::milliseconds(100)); }, {"layer 5", "NaN"});
   }
+  {
+    // A chunk offset near 2^64, where offset + size wraps past the block's end to a small number
+    // (the fuzzer's find): refused, nothing written outside the block.
+    KvAssembler a;
+    auto wrapped = blocks;
+    wrapped[1].chunk_offset(std::numeric_limits<std::uint64_t>::max() - wrapped[1].payload().size() + 5);
+    for (const auto& b : wrapped) a.add(b);
+    test::expect_error_containing([&] { a.take(7, 3, std::chrono::milliseconds(100)); }, {"KV block 0", "request 7", "runs past total_bytes"});
+  }
   test::expect_error_containing([&] { to_blocks(layers(4, 8), {9, 0, 0, 0, 3}); }, {"layer 0", "not a multiple of 3 heads"});
 }
 
@@ -110,6 +119,12 @@ TEST(KvBlocks, BlocksPastTheBoundsAreRefusedWithoutAllocating) {
   many.block_count(0xFFFFFFFFu);
   a.add(many);
   test::expect_error_containing([&] { a.take(6, 0xFFFFFFFFu, std::chrono::milliseconds(10)); }, {"request 6", "block_count"});
+  // A chunk count past the block's elements (the fuzzer's 4e9 chunks of an 8-element block).
+  auto chunky = to_blocks(layers(2, 4), {7, 0, 0, 0, 1})[0];
+  chunky.chunks(0xFFFFFFFFu);
+  a.add(chunky);
+  EXPECT_EQ(a.held_bytes(), 0u);
+  test::expect_error_containing([&] { a.take(7, 3, std::chrono::milliseconds(10)); }, {"request 7", "chunks 4294967295 exceed"});
 }
 
 // Past its byte budget the assembler drops the pending blocks of the client holding the most,
