@@ -57,7 +57,7 @@ BackboneServer::Answer BackboneService::handle(const uniwm::msg::BackboneRequest
   // The prefix cache's key: the client's handle, made distinct per client (0 stays none).
   backbone_.use_prefix_handle(rq.prefix_handle() == 0 ? 0 : (std::hash<std::string>{}(rq.client()) * 0x9E3779B97F4A7C15ull) ^ rq.prefix_handle());
   if (rq.op() == uniwm::msg::BACKBONE_EXTRACT) {
-    if (rq.span_offset() < 0 || rq.span_size() <= 0 || rq.span_offset() + rq.span_size() > static_cast<int>(prompt.size()))
+    if (rq.span_offset() < 0 || rq.span_size() <= 0 || rq.span_size() > static_cast<int>(prompt.size()) - rq.span_offset())
       throw Error("backbone request: span [" + std::to_string(rq.span_offset()) + ", +" + std::to_string(rq.span_size()) +
                   ") is not inside the prompt of " + std::to_string(prompt.size()) + " tokens");
     if (rq.layers().empty()) throw Error("backbone request: field 'layers' is empty");

@@ -174,6 +174,12 @@ TEST(BackboneService, MemoryComposedOfItsOwnExtractsActsLikeTheTensorsAndEvictio
   small.handle(x, {});
   x.request_id(302);
   small.handle(x, {});
+  // A span whose offset + size overflows an int (the fuzzer's) is outside the prompt, not inside.
+  auto overflowing = x;
+  overflowing.request_id(399);
+  overflowing.span_offset(1543502437);
+  overflowing.span_size(1632434269);
+  test::expect_error_containing([&] { small.handle(overflowing, {}); }, {"span [1543502437", "not inside the prompt"});
   uniwm::msg::BackboneRequest gone;
   gone.request_id(303);
   gone.op(uniwm::msg::BACKBONE_GENERATE_ACTION);
