@@ -22,7 +22,7 @@ struct DrivingConfig {
   double turn_cost = 0.8;         // metres of lookahead a radian of turning is worth
   double smoothness_cost = 0.5;   // metres per radian of change from the last turn
   double revisit_cost = 1.5;      // metres, for heading into cells already driven through
-  double preference_noise = 0.15; // radians per step of the operator's drifting preference (junctions)
+  double preference_noise = 0.04; // radians per step of the operator's drifting preference (junctions)
   double position_noise = 0.02;   // metres (std)
   double heading_noise = 0.02;    // radians (std)
 };

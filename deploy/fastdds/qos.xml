@@ -6,7 +6,13 @@
 
      Every endpoint asserts liveliness automatically with a 1 s lease (offered = requested, so
      every pair stays compatible): a client learns within about a second that a server's process
-     is gone. Writers block at most 10 s on a full reliable history. -->
+     is gone. Writers block at most 10 s on a full reliable history.
+
+     Reliable writers heartbeat every 100 ms while a sample is unacknowledged (bulk: 50 ms), not
+     Fast DDS's default 3 s: a sample lost on the network is asked for again and resent at the
+     next heartbeat, so each loss cost up to 3 s. Measured on the multi-host tests (docs/
+     RELIABILITY.md, session 16): the same episodes took 4.4 s without loss, 7.4 s at 1 % and 43 s
+     at 5 % before, 2.4 s, 2.5 s and 3.7 s after. -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
     <!-- Control: requests, replies, views. Reliable, volatile, keep all. -->
@@ -18,6 +24,7 @@
         <liveliness><kind>AUTOMATIC</kind><lease_duration><sec>1</sec></lease_duration>
           <announcement_period><sec>0</sec><nanosec>250000000</nanosec></announcement_period></liveliness>
       </qos>
+      <times><heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod></times>
     </data_writer>
     <data_reader profile_name="uniwm_control_reader">
       <topic><historyQos><kind>KEEP_ALL</kind></historyQos></topic>
@@ -89,6 +96,7 @@
         <liveliness><kind>AUTOMATIC</kind><lease_duration><sec>1</sec></lease_duration>
           <announcement_period><sec>0</sec><nanosec>250000000</nanosec></announcement_period></liveliness>
       </qos>
+      <times><heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod></times>
     </data_writer>
     <data_reader profile_name="uniwm_state_reader">
       <topic><historyQos><kind>KEEP_LAST</kind><depth>1</depth></historyQos></topic>
@@ -110,6 +118,7 @@
         <liveliness><kind>AUTOMATIC</kind><lease_duration><sec>1</sec></lease_duration>
           <announcement_period><sec>0</sec><nanosec>250000000</nanosec></announcement_period></liveliness>
       </qos>
+      <times><heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod></times>
     </data_writer>
     <data_reader profile_name="uniwm_record_reader">
       <topic><historyQos><kind>KEEP_LAST</kind><depth>1000</depth></historyQos></topic>
