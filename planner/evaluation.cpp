@@ -31,11 +31,9 @@ std::vector<dataset::Episode> eval_episodes(const std::string& dir, const EvalCo
     if (generator && dataset::in_test_split(e.trajectory, c.test_fraction, c.split_seed) == c.training_split) continue;
     // Benchmark v2: every trajectory gives consecutive tasks of the dataset's task length (or --task-steps).
     if (generator && generator->benchmark == 2) {
-      const int steps = c.task_steps > 0 ? c.task_steps : generator->task_steps;
-      if (e.steps() < steps)
-        throw Error(dir + ": trajectory " + e.trajectory + " has " + std::to_string(e.steps()) + " steps, fewer than the task length of " +
-                    std::to_string(steps) + " (benchmark v2)");
-      for (auto& t : dataset::tasks_of(e, steps)) out.push_back(std::move(t));
+      std::vector<dataset::Episode> one;
+      one.push_back(std::move(e));
+      for (auto& t : episodes_as_tasks(dir, std::move(one), c.task_steps)) out.push_back(std::move(t));
       continue;
     }
     if (c.task_steps > 0 && e.steps() > c.task_steps) {

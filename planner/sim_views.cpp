@@ -30,6 +30,20 @@ std::optional<sim::GenerateConfig> generator_of(const fs::path& dataset_dir) {
   return g;
 }
 
+std::vector<dataset::Episode> episodes_as_tasks(const fs::path& dir, std::vector<dataset::Episode>&& episodes, int task_steps) {
+  const auto generator = generator_of(dir);
+  if (!generator || generator->benchmark != 2) return std::move(episodes);
+  const int steps = task_steps > 0 ? task_steps : generator->task_steps;
+  std::vector<dataset::Episode> out;
+  for (const auto& e : episodes) {
+    if (e.steps() < steps)
+      throw Error(dir.string() + ": trajectory " + e.trajectory + " has " + std::to_string(e.steps()) + " steps, fewer than the task length of " +
+                  std::to_string(steps) + " (benchmark v2)");
+    for (auto& t : dataset::tasks_of(e, steps)) out.push_back(std::move(t));
+  }
+  return out;
+}
+
 int trajectory_index(const std::string& name) {
   const auto pos = name.rfind('_');
   try {

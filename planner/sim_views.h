@@ -21,6 +21,11 @@ namespace uniwm::planner {
 std::optional<sim::GenerateConfig> generator_of(const std::filesystem::path& dataset_dir);
 // The index in a generated trajectory's name (<style>_s<seed>_<index>).
 int trajectory_index(const std::string& name);
+// A dataset's episodes as they are evaluated and trained on: benchmark v2's trajectories cut
+// into their tasks (dataset::tasks_of, of `task_steps` steps, 0 = the dataset's own), every
+// other episode as it is. A v2 trajectory shorter than the task is an error naming it.
+std::vector<dataset::Episode> episodes_as_tasks(const std::filesystem::path& dataset_dir, std::vector<dataset::Episode>&& episodes,
+                                                int task_steps = 0);
 
 class SimViews {
  public:

@@ -9,6 +9,7 @@
 #include <random>
 
 #include "planner/sample_stream.h"
+#include "planner/sim_views.h"
 #include "worldmodel/peft_adapter.h"
 #include "worldmodel/atomic_write.h"
 #include "worldmodel/backprop.h"
@@ -129,8 +130,11 @@ std::vector<dataset::Episode> split_episodes(const std::vector<std::string>& dat
                                              bool test) {
   std::vector<dataset::Episode> out;
   for (const auto& d : data) {
+    // Split by trajectory, then cut into tasks (benchmark v2): a trajectory's tasks stay on its side.
+    std::vector<dataset::Episode> side;
     for (auto& e : dataset::load_episodes(d))
-      if (dataset::in_test_split(e.trajectory, test_fraction, seed) == test) out.push_back(std::move(e));
+      if (dataset::in_test_split(e.trajectory, test_fraction, seed) == test) side.push_back(std::move(e));
+    for (auto& e : episodes_as_tasks(d, std::move(side))) out.push_back(std::move(e));
   }
   return out;
 }

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <set>
 
 #include "../test_util.h"
 #include "planner_data.h"
@@ -382,6 +383,42 @@ TEST_F(TrainerTest, LoraFineTuningExportsAMergedModel) {
                           tw.tensor("model.layers.0.self_attn.q_proj.weight").begin()));
   EXPECT_TRUE(std::equal(bw.tensor("model.layers.0.mlp.up_proj.weight").begin(), bw.tensor("model.layers.0.mlp.up_proj.weight").end(),
                          tw.tensor("model.layers.0.mlp.up_proj.weight").begin()));
+}
+
+}  // namespace
+}  // namespace uniwm::planner
+
+namespace uniwm::planner {
+namespace {
+
+// Benchmark v2 trains on the tasks it is evaluated on: each trajectory cut into tasks of the
+// dataset's length, a trajectory's tasks all on one side of the split.
+TEST(TrainerSplit, AV2DatasetIsCutIntoItsTasksAndSplitByTrajectory) {
+  test::TempDir dir;
+  sim::GenerateConfig g;
+  g.benchmark = 2;
+  g.style = sim::Style::Office;
+  g.trajectories = 6;
+  g.seed = 4;
+  sim::generate_dataset(g, dir / "office");
+  const std::vector<std::string> data = {(dir / "office").string()};
+  const auto train = split_episodes(data, 0.5, 0, false), test = split_episodes(data, 0.5, 0, true);
+  std::set<std::string> train_names, test_names;
+  int steps = 0;
+  for (const auto* side : {&train, &test})
+    for (const auto& e : *side) {
+      EXPECT_LE(e.steps(), 10) << e.trajectory;
+      (side == &train ? train_names : test_names).insert(e.trajectory);
+      steps += e.steps();
+    }
+  ASSERT_FALSE(train_names.empty());
+  ASSERT_FALSE(test_names.empty());
+  for (const auto& n : train_names) EXPECT_EQ(test_names.count(n), 0u) << n;
+  int whole = 0;
+  for (const auto& e : dataset::load_episodes(dir / "office")) whole += e.steps();
+  EXPECT_GT(train.size() + test.size(), 6u);
+  EXPECT_LE(steps, whole);
+  EXPECT_GE(steps, whole - 6 * 2);  // only a last stretch under 3 steps per trajectory is no task
 }
 
 }  // namespace
