@@ -6,18 +6,14 @@
 #include <set>
 #include <utility>
 
+#include "dataset/preprocess.h"
 #include "worldmodel/error.h"
 
 namespace uniwm::sim {
 
 namespace {
 
-double wrap(double a) {
-  a = std::fmod(a, 2 * M_PI);
-  if (a <= -M_PI) a += 2 * M_PI;
-  if (a > M_PI) a -= 2 * M_PI;
-  return a;
-}
+using dataset::wrap_angle;
 
 using Cell = std::pair<int, int>;
 Cell cell_of(const World& w, double x, double y) {
@@ -68,7 +64,7 @@ std::optional<std::vector<CameraPose>> drive_trajectory(const World& w, std::mt1
     double open = 0;
     double heading = most_open_heading(w, x, y, c.radius, c.lookahead, &open);
     if (open < 2 * c.step_length) continue;
-    std::vector<CameraPose> poses{{x, y, wrap(heading + yaw_noise(rng))}};
+    std::vector<CameraPose> poses{{x, y, wrap_angle(heading + yaw_noise(rng))}};
     std::set<Cell> driven{cell_of(w, x, y)};
     double last_turn = 0, preference = 0;
     while (static_cast<int>(poses.size()) - 1 < c.max_steps) {
@@ -92,10 +88,10 @@ std::optional<std::vector<CameraPose>> drive_trajectory(const World& w, std::mt1
       const double nx = x + c.step_length * std::cos(chord) + pos_noise(rng), ny = y + c.step_length * std::sin(chord) + pos_noise(rng);
       if (!w.segment_free(x, y, nx, ny, c.radius)) break;
       x = nx, y = ny;
-      heading = wrap(heading + best.angle);
+      heading = wrap_angle(heading + best.angle);
       last_turn = best.angle;
       driven.insert(cell_of(w, x, y));
-      poses.push_back({x, y, wrap(heading + yaw_noise(rng))});
+      poses.push_back({x, y, wrap_angle(heading + yaw_noise(rng))});
     }
     if (static_cast<int>(poses.size()) - 1 >= c.min_steps) return poses;
   }

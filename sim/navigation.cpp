@@ -4,18 +4,12 @@
 #include <cmath>
 #include <queue>
 
+#include "dataset/preprocess.h"
 #include "worldmodel/error.h"
 
 namespace uniwm::sim {
 
-namespace {
-double wrap(double a) {
-  a = std::fmod(a, 2 * M_PI);
-  if (a <= -M_PI) a += 2 * M_PI;
-  if (a > M_PI) a -= 2 * M_PI;
-  return a;
-}
-}  // namespace
+using dataset::wrap_angle;
 
 std::optional<std::vector<Point>> plan_path(const World& w, Point start, Point goal, double radius) {
   const double cs = w.cell_size();
@@ -160,7 +154,7 @@ std::optional<std::vector<CameraPose>> sample_trajectory(const World& w, std::mt
     for (int k = 0; k <= n; ++k) {
       const int j = std::min(k, n - 1);
       const double heading = std::atan2(pts[j + 1].y - pts[j].y, pts[j + 1].x - pts[j].x);
-      poses.push_back({pts[k].x, pts[k].y, wrap(heading + yaw_noise(rng))});
+      poses.push_back({pts[k].x, pts[k].y, wrap_angle(heading + yaw_noise(rng))});
     }
     return poses;
   }
@@ -176,7 +170,7 @@ StepResult Simulator::step(const Eigen::Vector3d& a) {
   const double tx = pose_.x + c * a[0] - s * a[1], ty = pose_.y + s * a[0] + c * a[1];
   StepResult r;
   if (world_.segment_free(pose_.x, pose_.y, tx, ty, radius_)) {
-    pose_ = {tx, ty, wrap(pose_.yaw + a[2])};
+    pose_ = {tx, ty, wrap_angle(pose_.yaw + a[2])};
     r.pose = pose_;
     return r;
   }
@@ -187,7 +181,7 @@ StepResult Simulator::step(const Eigen::Vector3d& a) {
     if (world_.segment_free(pose_.x, pose_.y, pose_.x + mid * (tx - pose_.x), pose_.y + mid * (ty - pose_.y), radius_)) lo = mid;
     else hi = mid;
   }
-  pose_ = {pose_.x + lo * (tx - pose_.x), pose_.y + lo * (ty - pose_.y), wrap(pose_.yaw + a[2])};
+  pose_ = {pose_.x + lo * (tx - pose_.x), pose_.y + lo * (ty - pose_.y), wrap_angle(pose_.yaw + a[2])};
   r.pose = pose_;
   r.collided = true;
   return r;
