@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs every Debian package the build, the tests and the demo use. Idempotent: when all
 # packages are already present it does nothing (no apt-get update, no network).
+#   deploy/setup.sh [--fuzz]   (--fuzz adds clang and its libFuzzer and OpenMP runtimes, for fuzz/run.sh)
 set -euo pipefail
 
 packages=(
@@ -12,6 +13,7 @@ packages=(
   python3 python3-numpy python3-torch python3-skimage python3-pil
   iproute2 nftables iputils-ping openssl
 )
+if [ "${1:-}" = --fuzz ]; then packages+=(clang libclang-rt-14-dev libomp-dev); fi
 
 missing=()
 for p in "${packages[@]}"; do

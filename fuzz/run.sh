@@ -17,6 +17,7 @@ while [ $# -gt 0 ]; do
   esac
 done
 build="$root/build-fuzz"
+"$root/deploy/setup.sh" --fuzz > /dev/null
 CC=clang CXX=clang++ cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DUNIWM_FUZZ=ON \
   -DUNIWM_BUILD_TESTS=OFF -DUNIWM_BUILD_BENCH=OFF > /dev/null
 ninja -C "$build" -j "$jobs" uniwm fuzz_seed_corpus $(for t in $targets; do echo "${t}_fuzzer"; done) > "$build/fuzz-build.log"
