@@ -656,7 +656,19 @@ TEST_F(Distributed, ALoggerKilledMidEpisodeLeavesARecordingReadableUpToTheKillAn
   ASSERT_TRUE(nav.wait_exit(std::chrono::seconds(90))) << nav.output();
   ASSERT_EQ(nav.exit_code(), 0) << nav.output();
   expect_same_as_reference(work_->path() / "remote");
-  std::this_thread::sleep_for(std::chrono::seconds(1));  // the last samples reach the loggers
+  // The last samples reach the loggers. On a loaded machine the restarted one may take seconds
+  // to match and receive the transient-local records, so wait until it holds what the whole
+  // one holds (it was once stopped after a fixed second with none).
+  const auto caught_up = [&] {
+    if (!fs::exists(rec / "uniwm-1.mcap")) return false;
+    auto got = recording_summary(rec / "uniwm-1.mcap"), want = recording_summary(all / "uniwm.mcap");
+    for (const char* topic : {"uniwm/trajectory", "uniwm/episode"})
+      if (!want.count(topic) || got[topic] < want[topic]) return false;
+    return true;
+  };
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  std::this_thread::sleep_for(std::chrono::seconds(1));
+  while (!caught_up() && std::chrono::steady_clock::now() < deadline) std::this_thread::sleep_for(std::chrono::milliseconds(250));
   second.stop();
   whole.stop();
 
