@@ -1,14 +1,15 @@
 #pragma once
 // Typed writer and reader over a Participant. The reader queues every sample it takes with its
 // SampleInfo (which carries the DDS sample identities request/reply needs), optionally at most so
-// many per sending participant; the writer counts matched readers and can notify when a new one
-// appears (a replacement server).
+// many per sending participant; the writer and the reader count matched endpoints and can notify, with the
+// other side's participant, each time one matches or goes (a replacement server).
 #include <chrono>
 #include <condition_variable>
 #include <deque>
 #include <fastdds/dds/publisher/DataWriterListener.hpp>
 #include <fastdds/dds/subscriber/DataReaderListener.hpp>
 #include <fastdds/dds/subscriber/SampleInfo.hpp>
+#include <fastdds/rtps/common/InstanceHandle.h>
 #include <fastrtps/rtps/common/WriteParams.h>
 #include <functional>
 #include <map>
@@ -21,6 +22,33 @@
 #include "worldmodel/error.h"
 
 namespace uniwm::components {
+
+// The participants of the endpoints matched on the other side, and who wants to hear of each
+// change. A subscriber first hears of every participant already matched (an endpoint in the
+// same participant matches while it is still being created, before anyone could subscribe).
+class MatchedPeers {
+ public:
+  using Prefix = eprosima::fastrtps::rtps::GuidPrefix_t;
+  using Listener = std::function<void(const Prefix&, bool matched)>;
+  void update(const Prefix& p, bool matched) {
+    std::lock_guard lock(mutex_);
+    int& n = peers_[p];
+    n += matched ? 1 : -1;
+    if (n <= 0) peers_.erase(p);
+    if (listener_) listener_(p, matched);  // under the lock: changes reach it in order
+  }
+  void subscribe(Listener f) {
+    std::lock_guard lock(mutex_);
+    listener_ = std::move(f);
+    for (const auto& [p, n] : peers_)
+      for (int i = 0; i < n; ++i) listener_(p, true);
+  }
+
+ private:
+  std::mutex mutex_;
+  std::map<Prefix, int> peers_;
+  Listener listener_;
+};
 
 template <class PubSubType>
 class Writer : private eprosima::fastdds::dds::DataWriterListener {
@@ -62,32 +90,21 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
     std::unique_lock lock(mutex_);
     return cv_.wait_for(lock, timeout, [&] { return matched_ >= n; });
   }
-  // Called (from a DDS thread) each time a reader matches.
-  void on_new_reader(std::function<void()> f) {
-    std::lock_guard lock(mutex_);
-    on_new_reader_ = std::move(f);
-  }
-  // Called (from a DDS thread) with the readers left each time one is unmatched.
-  void on_reader_gone(std::function<void(int left)> f) {
-    std::lock_guard lock(mutex_);
-    on_reader_gone_ = std::move(f);
-  }
+  // Called (from a DDS thread) each time a reader matches (true) or is unmatched (false), with
+  // the reader's participant.
+  void on_reader_matched(MatchedPeers::Listener f) { peers_.subscribe(std::move(f)); }
   eprosima::fastdds::dds::DataWriter* get() const { return writer_; }
 
  private:
   void on_publication_matched(eprosima::fastdds::dds::DataWriter*,
                               const eprosima::fastdds::dds::PublicationMatchedStatus& s) override {
-    std::function<void()> notify;
-    std::function<void(int)> gone;
     {
       std::lock_guard lock(mutex_);
       matched_ = s.current_count;
-      if (s.current_count_change > 0) notify = on_new_reader_;
-      if (s.current_count_change < 0) gone = on_reader_gone_;
     }
     cv_.notify_all();
-    if (notify) notify();
-    if (gone) gone(s.current_count);
+    if (s.current_count_change != 0)
+      peers_.update(eprosima::fastrtps::rtps::iHandle2GUID(s.last_subscription_handle).guidPrefix, s.current_count_change > 0);
   }
 
   Participant& participant_;
@@ -95,8 +112,7 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
   mutable std::mutex mutex_;
   std::condition_variable cv_;
   int matched_ = 0;
-  std::function<void()> on_new_reader_;
-  std::function<void(int)> on_reader_gone_;
+  MatchedPeers peers_;
 };
 
 template <class PubSubType>
@@ -161,6 +177,9 @@ class Reader : private eprosima::fastdds::dds::DataReaderListener {
     std::lock_guard lock(mutex_);
     keep_ = std::move(keep);
   }
+  // Called (from a DDS thread) each time a writer matches (true) or is unmatched (false), with
+  // the writer's participant.
+  void on_writer_matched(MatchedPeers::Listener f) { peers_.subscribe(std::move(f)); }
   // Called (from a DDS thread) with the number of live writers each time it changes.
   void on_liveliness(std::function<void(int alive)> f) {
     std::lock_guard lock(mutex_);
@@ -209,6 +228,8 @@ class Reader : private eprosima::fastdds::dds::DataReaderListener {
       matched_ = s.current_count;
     }
     cv_.notify_all();
+    if (s.current_count_change != 0)
+      peers_.update(eprosima::fastrtps::rtps::iHandle2GUID(s.last_publication_handle).guidPrefix, s.current_count_change > 0);
   }
 
   Participant& participant_;
@@ -224,6 +245,7 @@ class Reader : private eprosima::fastdds::dds::DataReaderListener {
   bool closed_ = false;
   int matched_ = 0;
   std::function<void(int)> on_liveliness_;
+  MatchedPeers peers_;
 };
 
 }  // namespace uniwm::components

@@ -7,7 +7,8 @@
 //
 // Failover: writers assert liveliness (1 s lease), so a client learns within about a second that
 // its server died. It re-issues an outstanding request (same request_id, same blocks) when a
-// new server matches or becomes alive, or no reply came within `resend_after`; servers answer a
+// new server matches (a participant with a request reader and a reply writer: a recorder that
+// only reads the requests is none) or becomes alive again, or no reply came within `resend_after`; servers answer a
 // request id they have already answered from a cache, so re-issuing is idempotent. A send that
 // fails (a full history) and a reply saying STATUS_INCOMPLETE (blocks missed) are re-issues too.
 #include <algorithm>
@@ -25,6 +26,7 @@
 
 #include "components/common/endpoints.h"
 #include "components/common/kv_blocks.h"
+#include "components/common/server_presence.h"
 
 namespace uniwm::components {
 
@@ -82,9 +84,12 @@ class ServiceClient {
     replies_.accept_only([guid = requests_.get()->guid()](const eprosima::fastdds::dds::SampleInfo& info) {
       return info.related_sample_identity.writer_guid() == guid;
     });
-    requests_.on_new_reader([this] { new_server_ = true; });
+    // A new server (request reader and reply writer in one participant: not a recorder, which
+    // only reads) gets the outstanding request re-issued; the last one's endpoints gone, say so.
+    requests_.on_reader_matched([this](const auto& p, bool matched) { on_presence(presence_.request_reader(p, matched)); });
+    replies_.on_writer_matched([this](const auto& p, bool matched) { on_presence(presence_.reply_writer(p, matched)); });
     // A server whose replies stop being alive has died (or stalled): say so; one that becomes
-    // alive again, or a replacement, gets the outstanding request re-issued.
+    // alive again gets the outstanding request re-issued.
     replies_.on_liveliness([this](int alive) {
       const int before = alive_.exchange(alive);
       if (alive < before && alive == 0) {
@@ -92,11 +97,6 @@ class ServiceClient {
       } else if (alive > before && lost_.exchange(false)) {
         new_server_ = true;
       }
-    });
-    // Under load the participant's lease can expire before the writer's liveliness is seen
-    // lost: its endpoints are then unmatched without a liveliness change.
-    requests_.on_reader_gone([this](int left) {
-      if (left == 0) server_lost("its endpoints are gone");
     });
   }
 
@@ -111,7 +111,7 @@ class ServiceClient {
     std::lock_guard lock(event_mutex_);
     if (event_log_) event_log_(message);
   }
-  bool wait_for_server(std::chrono::milliseconds t) { return requests_.wait_for_readers(1, t) && replies_.wait_for_writers(1, t); }
+  bool wait_for_server(std::chrono::milliseconds t) { return presence_.wait_for_servers(1, t); }
 
   // Sends `request` (its request_id set by the caller) with `blocks` and waits for the reply.
   Response call(const Request& request, const std::vector<uniwm::msg::KvBlock>& blocks, const CallOptions& o = {}) {
@@ -138,7 +138,7 @@ class ServiceClient {
       }
     };
     // Wait for a server before the first send (a request written with none matched is lost).
-    while (!requests_.wait_for_readers(1, std::chrono::milliseconds(100)))
+    while (!presence_.wait_for_servers(1, std::chrono::milliseconds(100)))
       if (clock::now() > deadline) throw Error("service " + service_ + ": no server found");
     send("first");
     auto last_send = clock::now();
@@ -168,7 +168,7 @@ class ServiceClient {
         throw Error("service " + service_ + ": no reply to request " + std::to_string(id) + " within " +
                     std::to_string(o.timeout.count() / 1000) + " s");
       const bool stale = clock::now() - last_send > o.resend_after;
-      if ((new_server_ || stale || unsent) && requests_.matched() > 0) {
+      if ((new_server_ || stale || unsent) && presence_.servers() > 0) {
         send(new_server_ ? "a new server appeared" : unsent ? "the last send failed" : "no reply yet");
         last_send = clock::now();
       }
@@ -176,6 +176,12 @@ class ServiceClient {
   }
 
  private:
+  void on_presence(ServerPresence::Change c) {
+    if (c.appeared) new_server_ = true;
+    // Under load the participant's lease can expire before the writer's liveliness is seen
+    // lost: its endpoints are then unmatched without a liveliness change.
+    if (c.all_gone) server_lost("its endpoints are gone");
+  }
   void server_lost(const char* why) {
     if (!lost_.exchange(true)) event(std::string("no live server any more (") + why + ")");
   }
@@ -197,6 +203,7 @@ class ServiceClient {
   std::atomic<int> alive_{0};
   std::atomic<std::uint64_t> awaiting_{0};
   KvAssembler assembler_;
+  ServerPresence presence_;  // before the endpoints, whose first matches it hears of
   Writer<ReqType> requests_;
   Writer<uniwm::msg::KvBlockPubSubType> kv_out_;
   Reader<RepType> replies_;

@@ -451,6 +451,50 @@ TEST_F(Distributed, ASendHeldUpByADeadReadersHistoryIsTriedAgainUntilItDrains) {
   EXPECT_TRUE(held_up) << "the dead reader never held the history up: the test did not test the retry";
 }
 
+// A recorder (a logger or gateway: it reads the request topic but writes no replies) that joins
+// while a call waits for its answer is not a new server: the call is not re-issued, K/V blocks
+// and all, at each logger restart. A real replacement still is (the failover tests above).
+TEST_F(Distributed, ARecorderJoiningMidCallIsNotANewServer) {
+  components::Participant serving_side(in_process_options(domain_, "test-server"));
+  std::atomic<int> handled{0};
+  MemoryServer server(serving_side, "uniwm/test", [&](const uniwm::msg::MemoryRequest& rq, std::vector<worldmodel::LayerKv>&& kv) {
+    ++handled;
+    std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // the recorder joins meanwhile
+    return answer_with_layer_count(rq, std::move(kv));
+  });
+  const Serving serving(server);
+  components::Participant client_side(in_process_options(domain_, "test-client"));
+  MemoryClient client(client_side, "uniwm/test");
+  std::vector<std::string> events;
+  std::mutex events_mutex;
+  client.set_event_log([&](const std::string& e) {
+    std::lock_guard lock(events_mutex);
+    events.push_back(e);
+  });
+  ASSERT_TRUE(client.wait_for_server(std::chrono::seconds(20)));
+  std::unique_ptr<components::Participant> recorder;
+  std::unique_ptr<components::Reader<uniwm::msg::MemoryRequestPubSubType>> recorded;
+  std::thread joins([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    recorder = std::make_unique<components::Participant>(in_process_options(domain_, "test-recorder"));
+    recorded = std::make_unique<components::Reader<uniwm::msg::MemoryRequestPubSubType>>(*recorder, "rq/uniwm/testRequest",
+                                                                                          components::Channel::Control);
+  });
+  uniwm::msg::MemoryRequest rq;
+  rq.request_id(client.next_request_id());
+  const auto blocks = small_blocks(rq.request_id(), 3);
+  rq.kv_blocks(3);
+  components::CallOptions o;
+  o.timeout = std::chrono::seconds(20);
+  const auto got = client.call(rq, blocks, o);
+  joins.join();
+  EXPECT_EQ(got.reply.error(), "layers 3");
+  EXPECT_EQ(recorded->matched(), 1) << "the recorder never matched the client: the test did not test it";
+  EXPECT_EQ(handled.load(), 1);
+  std::lock_guard lock(events_mutex);
+  for (const auto& e : events) EXPECT_EQ(e.find("re-issuing"), std::string::npos) << e;
+}
+
 // A request whose K/V blocks did not all arrive gets STATUS_INCOMPLETE, and that is not its
 // answer: the same request re-issued with every block is served afresh, not from the cache.
 TEST_F(Distributed, ARequestThatMissedSomeBlocksIsServedAfreshWhenReissuedWithAll) {
@@ -690,6 +734,31 @@ TEST_F(Distributed, ALoggerKilledMidEpisodeLeavesARecordingReadableUpToTheKillAn
   const std::size_t lost = measure.at("messages") - std::min(measure.at("messages"), killed.at("messages") + after.at("messages"));
   std::cout << "whole recording " << measure.at("messages") << " messages; killed logger " << killed.at("messages")
             << ", restarted " << after.at("messages") << "; at least " << lost << " published while none ran\n";
+}
+
+// A logger that stops reading (frozen: alive to the OS, dead to DDS) must not hold the episode
+// back: its K/V readers are best effort (Fast DDS 2.9 acknowledges a best-effort data-sharing
+// reader's samples on delivery), so the episodes finish while it is frozen. Only the planner's
+// exit waits, for its reliable control readers' lease (docs/RELIABILITY.md, session 17).
+TEST_F(Distributed, AFrozenLoggerDoesNotHoldTheEpisodeBack) {
+  NodeProcess& logger = start("logger", {"--out", (work_->path() / "rec").string()}, "logger.log");
+  start("backbone", {"--threads", "1"}, "backbone.log");
+  const fs::path log = work_->path() / "memory.log";
+  start("memory", {"--log", log.string()}, "memory.log.txt");
+  start("tokenizer", {}, "tokenizer.log");
+  const fs::path out = work_->path() / "remote";
+  NodeProcess& nav = navigate(out);
+  ASSERT_TRUE(wait_for_appends(log, 2, std::chrono::seconds(60))) << nav.output();
+  logger.freeze();
+  const auto frozen_at = std::chrono::steady_clock::now();
+  const bool done_while_frozen = nav.wait_exit(std::chrono::seconds(30));
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - frozen_at).count();
+  logger.kill_hard();
+  std::cout << "the planner exited " << seconds << " s after the logger froze\n";
+  ASSERT_TRUE(done_while_frozen) << nav.output();
+  ASSERT_EQ(nav.exit_code(), 0) << nav.output();
+  EXPECT_EQ(nav.output().find("not sent"), std::string::npos) << nav.output();
+  expect_same_as_reference(out);
 }
 
 // Decoding and memory settings other than the model folder's travel with the requests: the

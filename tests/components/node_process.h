@@ -39,6 +39,9 @@ class NodeProcess {
   bool started() const { return pid_ > 0; }
   pid_t pid() const { return pid_; }
   void kill_hard() { signal_and_reap(SIGKILL); }
+  // SIGSTOP / SIGCONT: a process that is alive but runs no thread (a hung or swapped-out node).
+  void freeze() { if (pid_ > 0) ::kill(pid_, SIGSTOP); }
+  void thaw() { if (pid_ > 0) ::kill(pid_, SIGCONT); }
   // SIGTERM, then SIGKILL if it has not exited within 5 s.
   void stop() {
     if (pid_ <= 0) return;
