@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 
 #include "../test_util.h"
@@ -171,6 +172,44 @@ TEST_F(RolloutTest, TaskStepsCutTrajectoriesAndSettingsAreRecorded) {
   EXPECT_DOUBLE_EQ(settings["stop_threshold"].get<double>(), bundle_->decoding.stop_threshold);
   c.task_steps = -1;
   EXPECT_THROW_WITH(evaluate(c), UsageError, "--task-steps");
+}
+
+// tools/eval_v2.sh, the benchmark's evaluation as RESULTS reports it: one table per split
+// (in-domain with every memory variant, unseen worlds, offroad), each with its closed loop.
+// Without a model or with a split missing, it stops at once and names what is missing.
+TEST_F(RolloutTest, TheV2EvaluationScriptWritesEverySplitsTable) {
+  const auto data = dir_->path() / "v2";
+  for (const char* name : {"corridor", "office", "campus", "park", "offroad"})
+    for (const std::string suffix : {"", "-unseen"}) {
+      if (std::string(name) == "offroad" && !suffix.empty()) continue;
+      sim::GenerateConfig g;
+      g.style = sim::parse_style(name);
+      g.benchmark = 2;
+      g.trajectories = 1;
+      g.seed = 3;
+      sim::generate_dataset(g, data / (name + suffix));
+    }
+  const std::string script = std::string(UNIWM_SOURCE_DIR) + "/tools/eval_v2.sh";
+  const std::string env = std::string("UNIWM_CLI=") + UNIWM_CLI + " ";
+  const auto out = dir_->path() / "eval-v2";
+  const auto ok = test::run_command(env + script + " --model " + (dir_->path() / "m").string() + " --data " + data.string() +
+                                    " --out " + out.string() + " --tasks 1 --threads 1 --test-fraction 1 2>&1");
+  ASSERT_EQ(ok.exit_code, 0) << ok.out;
+  const std::map<std::string, std::vector<std::string>> variants = {
+      {"in-domain", {"uniwm/none", "uniwm/intra", "uniwm/intra+cross", "uniwm/intra+cross/closed-loop"}},
+      {"unseen", {"uniwm/intra+cross", "uniwm/intra+cross/closed-loop"}},
+      {"offroad", {"uniwm/intra+cross", "uniwm/intra+cross/closed-loop"}}};
+  for (const auto& [split, names] : variants) {
+    const std::string table = test::read_bytes(out / split / "table.md");
+    for (const auto& v : names) EXPECT_NE(table.find("| " + v + " |"), std::string::npos) << split << ": " << v << "\n" << table;
+  }
+  const auto no_model = test::run_command(env + script + " --data " + data.string() + " 2>&1");
+  EXPECT_EQ(no_model.exit_code, 2);
+  EXPECT_NE(no_model.out.find("--model"), std::string::npos) << no_model.out;
+  std::filesystem::remove_all(data / "park-unseen");
+  const auto missing = test::run_command(env + script + " --model " + (dir_->path() / "m").string() + " --data " + data.string() + " 2>&1");
+  EXPECT_EQ(missing.exit_code, 2);
+  EXPECT_NE(missing.out.find("park-unseen"), std::string::npos) << missing.out;
 }
 
 }  // namespace
