@@ -373,6 +373,31 @@ components::ParticipantOptions in_process_options(int domain, const std::string&
   return o;
 }
 
+// The events a client logs (re-issues, lost servers), kept for a test to look at.
+class ClientEvents {
+ public:
+  explicit ClientEvents(MemoryClient& client) {
+    client.set_event_log([this](const std::string& e) {
+      std::lock_guard lock(mutex_);
+      events_.push_back(e);
+    });
+  }
+  bool any(const std::string& text) const {
+    std::lock_guard lock(mutex_);
+    return std::any_of(events_.begin(), events_.end(), [&](const std::string& e) { return e.find(text) != std::string::npos; });
+  }
+  std::string lines() const {
+    std::lock_guard lock(mutex_);
+    std::string all;
+    for (const auto& e : events_) all += e + "\n";
+    return all;
+  }
+
+ private:
+  mutable std::mutex mutex_;
+  std::vector<std::string> events_;
+};
+
 // Runs a server's loop on a thread of its own while it is in scope.
 class Serving {
  public:
@@ -425,12 +450,7 @@ TEST_F(Distributed, ASendHeldUpByADeadReadersHistoryIsTriedAgainUntilItDrains) {
   ASSERT_TRUE(dead.wait_for_output("serving", std::chrono::seconds(20))) << dead.output();
   components::Participant participant(in_process_options(domain_, "test-client"));
   MemoryClient client(participant, "uniwm/memory");
-  std::vector<std::string> events;
-  std::mutex events_mutex;
-  client.set_event_log([&](const std::string& e) {
-    std::lock_guard lock(events_mutex);
-    events.push_back(e);
-  });
+  const ClientEvents events(client);
   ASSERT_TRUE(client.wait_for_server(std::chrono::seconds(20)));
   dead.kill_hard();
   start("memory", {}, "live.log");
@@ -446,9 +466,7 @@ TEST_F(Distributed, ASendHeldUpByADeadReadersHistoryIsTriedAgainUntilItDrains) {
   const auto got = client.call(rq, blocks, o);
   EXPECT_EQ(got.reply.request_id(), rq.request_id());
   EXPECT_EQ(got.reply.status(), uniwm::msg::STATUS_UNKNOWN_EPISODE) << got.reply.error();
-  std::lock_guard lock(events_mutex);
-  const bool held_up = std::any_of(events.begin(), events.end(), [](const std::string& e) { return e.find("not sent") != std::string::npos; });
-  EXPECT_TRUE(held_up) << "the dead reader never held the history up: the test did not test the retry";
+  EXPECT_TRUE(events.any("not sent")) << "the dead reader never held the history up: the test did not test the retry";
 }
 
 // A recorder (a logger or gateway: it reads the request topic but writes no replies) that joins
@@ -465,12 +483,7 @@ TEST_F(Distributed, ARecorderJoiningMidCallIsNotANewServer) {
   const Serving serving(server);
   components::Participant client_side(in_process_options(domain_, "test-client"));
   MemoryClient client(client_side, "uniwm/test");
-  std::vector<std::string> events;
-  std::mutex events_mutex;
-  client.set_event_log([&](const std::string& e) {
-    std::lock_guard lock(events_mutex);
-    events.push_back(e);
-  });
+  const ClientEvents events(client);
   ASSERT_TRUE(client.wait_for_server(std::chrono::seconds(20)));
   std::unique_ptr<components::Participant> recorder;
   std::unique_ptr<components::Reader<uniwm::msg::MemoryRequestPubSubType>> recorded;
@@ -491,8 +504,7 @@ TEST_F(Distributed, ARecorderJoiningMidCallIsNotANewServer) {
   EXPECT_EQ(got.reply.error(), "layers 3");
   EXPECT_EQ(recorded->matched(), 1) << "the recorder never matched the client: the test did not test it";
   EXPECT_EQ(handled.load(), 1);
-  std::lock_guard lock(events_mutex);
-  for (const auto& e : events) EXPECT_EQ(e.find("re-issuing"), std::string::npos) << e;
+  EXPECT_FALSE(events.any("re-issuing")) << events.lines();
 }
 
 // A request whose K/V blocks did not all arrive gets STATUS_INCOMPLETE, and that is not its
