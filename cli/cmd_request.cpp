@@ -2,7 +2,8 @@
 // view, start pose in metres, step length) to uniwm-gateway and prints a one-line summary of
 // the episode (with --json, the planned trajectory as JSON). The views come from image files,
 // or from a trajectory of a dataset folder (its first and last frames, its start pose and its
-// goal pose, as `uniwm eval` uses them).
+// goal pose, as `uniwm eval` uses them; a benchmark v2 trajectory gives the task starting at
+// --first-frame, as evaluation cuts it).
 #include <cmath>
 #include <cstdio>
 #include <iostream>
@@ -14,6 +15,7 @@
 #include "components/common/node_runtime.h"
 #include "components/common/remote_components.h"
 #include "dataset/preprocess.h"
+#include "planner/sim_views.h"
 #include "worldmodel/error.h"
 #include "worldmodel/image_tokenizer.h"
 
@@ -23,6 +25,7 @@ namespace {
 
 struct RequestOptions {
   std::string data, trajectory, start, goal;
+  std::optional<int> first_frame;  // the task of a v2 trajectory; default: its first
   std::vector<double> pose;
   double step_length = 0;
   int max_steps = 20;
@@ -38,6 +41,24 @@ struct Built {
   std::optional<dataset::Pose2> goal;  // metres, when the trajectory gives it
 };
 
+// The trajectory's episode as evaluation sees it: its first task (benchmark v2 cuts each
+// trajectory into tasks), or the one that starts at `first_frame`.
+dataset::Episode task_of(const std::string& data, const std::string& trajectory, std::optional<int> first_frame) {
+  std::vector<dataset::Episode> named;
+  for (auto& e : dataset::load_episodes(data))
+    if (e.trajectory == trajectory) named.push_back(std::move(e));
+  if (named.empty()) throw Error(data + ": no trajectory named '" + trajectory + "'");
+  auto tasks = planner::episodes_as_tasks(data, std::move(named));
+  if (!first_frame) return std::move(tasks.front());
+  std::string starts;
+  for (auto& t : tasks) {
+    if (t.first_frame == *first_frame) return std::move(t);
+    starts += (starts.empty() ? "" : ", ") + std::to_string(t.first_frame);
+  }
+  throw Error(data + ": trajectory '" + trajectory + "' has no task starting at frame " + std::to_string(*first_frame) +
+              " (its tasks start at " + starts + ")");
+}
+
 Built build_request(const RequestOptions& o) {
   uniwm::msg::NavigationRequest rq;
   std::optional<dataset::Pose2> goal_pose;
@@ -47,9 +68,8 @@ Built build_request(const RequestOptions& o) {
   if (!o.data.empty()) {
     if (!o.start.empty() || !o.goal.empty() || !o.pose.empty())
       throw UsageError("give either --data with --trajectory, or --start, --goal and --pose");
-    const auto episodes = dataset::load_episodes(o.data);
-    auto it = std::find_if(episodes.begin(), episodes.end(), [&](const dataset::Episode& e) { return e.trajectory == o.trajectory; });
-    if (it == episodes.end()) throw Error(o.data + ": no trajectory named '" + o.trajectory + "'");
+    const dataset::Episode task = task_of(o.data, o.trajectory, o.first_frame);
+    const auto it = &task;
     start = worldmodel::read_image(it->frames.front());
     goal = worldmodel::read_image(it->frames.back());
     if (step_length <= 0) step_length = it->step_length;
@@ -62,7 +82,7 @@ Built build_request(const RequestOptions& o) {
     goal = worldmodel::read_image(o.goal);
     pose = {o.pose[0], o.pose[1], o.pose[2]};
   }
-  rq.client(o.participant.name + (o.trajectory.empty() ? "" : "/" + o.trajectory));
+  rq.client(o.participant.name + (o.trajectory.empty() ? "" : "/" + o.trajectory) + (o.first_frame ? "@" + std::to_string(*o.first_frame) : ""));
   rq.start(components::to_image_msg(start));
   rq.goal(components::to_image_msg(goal));
   rq.start_pose(components::to_pose_msg(pose));
@@ -97,6 +117,7 @@ void add_request_command(CLI::App& app, Action& run) {
   o->participant.name = "uniwm-request";
   cmd->add_option("--data", o->data, "dataset folder to take the views and start pose from")->check(CLI::ExistingDirectory);
   cmd->add_option("--trajectory", o->trajectory, "trajectory of --data");
+  cmd->add_option("--first-frame", o->first_frame, "benchmark v2: the task of --trajectory that starts at this frame (default: its first)");
   cmd->add_option("--start", o->start, "start view (image file)")->check(CLI::ExistingFile);
   cmd->add_option("--goal", o->goal, "goal view (image file)")->check(CLI::ExistingFile);
   cmd->add_option("--pose", o->pose, "start pose: x y (metres) yaw (radians)")->expected(3);

@@ -37,6 +37,17 @@ class MatchedPeers {
     if (n <= 0) peers_.erase(p);
     if (listener_) listener_(p, matched);  // under the lock: changes reach it in order
   }
+  // The matched participants' process ids (Fast DDS 2.9 puts the low 16 bits of the pid in
+  // prefix bytes 4-5), for error messages: "pid 4242 x2, pid 4243".
+  std::string describe() const {
+    std::lock_guard lock(mutex_);
+    std::string out;
+    for (const auto& [p, n] : peers_) {
+      const unsigned pid = p.value[4] | (static_cast<unsigned>(p.value[5]) << 8);
+      out += (out.empty() ? "pid " : ", pid ") + std::to_string(pid) + (n > 1 ? " x" + std::to_string(n) : "");
+    }
+    return out.empty() ? "none" : out;
+  }
   void subscribe(Listener f) {
     std::lock_guard lock(mutex_);
     listener_ = std::move(f);
@@ -45,7 +56,7 @@ class MatchedPeers {
   }
 
  private:
-  std::mutex mutex_;
+  mutable std::mutex mutex_;
   std::map<Prefix, int> peers_;
   Listener listener_;
 };
@@ -79,7 +90,9 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
     bool ok = false;
     while (!(ok = params ? writer_->write(data, *params) : writer_->write(data)) && std::chrono::steady_clock::now() < end)
       std::this_thread::sleep_for(std::chrono::milliseconds(2));
-    if (!ok) throw Error("DDS: write on '" + writer_->get_topic()->get_name() + "' failed (sample too large, or history full)");
+    if (!ok)
+      throw Error("DDS: write on '" + writer_->get_topic()->get_name() + "' failed (sample too large, or history full; readers matched in " +
+                  peers_.describe() + ")");
   }
   int matched() const {
     std::lock_guard lock(mutex_);

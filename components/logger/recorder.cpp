@@ -51,7 +51,8 @@ Recorder::Recorder(Participant& p, const std::filesystem::path& dir)
   for (std::size_t i = 0; i < subs_.size(); ++i) {
     const auto& t = all_topics()[i];
     // Bulk (K/V) topics best effort, so a slow recorder never holds the system back, and bounded
-    // like KvBlock, so they come by data-sharing instead of a second copy through the transport.
+    // like KvBlock. They come through the shared-memory transport, not by data-sharing: a killed
+    // data-sharing reader can stall its writers in Fast DDS 2.9 (deploy/fastdds/qos.xml).
     const bool bulk = t.channel == Channel::Bulk;
     const std::uint32_t bound = bulk ? uniwm::msg::KvBlockPubSubType().m_typeSize : 0;
     subs_[i]->reader = p.create_reader(p.raw_topic(t.topic, t.dds_type, bound), t.channel, subs_[i].get(), bulk);

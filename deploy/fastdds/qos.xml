@@ -70,7 +70,13 @@
       </qos>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
     </data_reader>
-    <!-- The logger's K/V readers: best effort, so a slow recorder never holds the system back. -->
+    <!-- The logger's K/V readers: best effort, so a slow recorder never holds the system back,
+         and without data-sharing. A data-sharing writer locks each data-sharing reader's
+         notification mutex (shared memory) on every delivery and heartbeat; in Fast DDS 2.9.1 a
+         reader killed while holding it leaves it locked, and the writer's thread waits on it
+         for ever (fixed upstream in 2.12, eProsima/Fast-DDS#3759). Loggers are the nodes users
+         restart at will: seen as a planner K/V writer stuck full after a logger's SIGKILL
+         (docs/RELIABILITY.md, session 17). They get K/V through the shared-memory transport. -->
     <data_reader profile_name="uniwm_bulk_recorder_reader">
       <topic>
         <historyQos><kind>KEEP_ALL</kind></historyQos>
@@ -82,7 +88,7 @@
         <durability><kind>VOLATILE</kind></durability>
         <liveliness><kind>AUTOMATIC</kind><lease_duration><sec>1</sec></lease_duration>
           <announcement_period><sec>0</sec><nanosec>250000000</nanosec></announcement_period></liveliness>
-        <data_sharing><kind>AUTOMATIC</kind></data_sharing>
+        <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
     </data_reader>

@@ -707,14 +707,19 @@ TEST_F(Distributed, ALoggerKilledMidEpisodeLeavesARecordingReadableUpToTheKillAn
   NodeProcess& nav = navigate(work_->path() / "remote");
   ASSERT_TRUE(wait_for_appends(log, 3, std::chrono::seconds(60))) << nav.output();
   first.kill_hard();
-  std::this_thread::sleep_for(std::chrono::seconds(1));
   NodeProcess& second = start("logger", {"--out", rec.string()}, "logger2.log");
-  ASSERT_TRUE(nav.wait_exit(std::chrono::seconds(90))) << nav.output();
+  // A late joiner gets the records so far only from writers still alive: it must have matched
+  // the planner before the episodes ended. On a loaded machine they may end first (it happened
+  // 2 times in 45 runs beside two busy loops): then only the killed logger's part is checked.
+  const fs::path restarted = rec / "uniwm-1.mcap";
+  bool joined_in_time = false;
+  while (!joined_in_time && !nav.wait_exit(std::chrono::milliseconds(100)))
+    joined_in_time = fs::exists(restarted) && recording_summary(restarted)["messages"] > 0;
+  ASSERT_TRUE(nav.wait_exit(std::chrono::seconds(90))) << nav.output() << who();
   ASSERT_EQ(nav.exit_code(), 0) << nav.output();
   expect_same_as_reference(work_->path() / "remote");
   // The last samples reach the loggers. On a loaded machine the restarted one may take seconds
-  // to match and receive the transient-local records, so wait until it holds what the whole
-  // one holds (it was once stopped after a fixed second with none).
+  // to receive the transient-local records, so wait until it holds what the whole one holds.
   const auto caught_up = [&] {
     if (!fs::exists(rec / "uniwm-1.mcap")) return false;
     auto got = recording_summary(rec / "uniwm-1.mcap"), want = recording_summary(all / "uniwm.mcap");
@@ -724,7 +729,7 @@ TEST_F(Distributed, ALoggerKilledMidEpisodeLeavesARecordingReadableUpToTheKillAn
   };
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
   std::this_thread::sleep_for(std::chrono::seconds(1));
-  while (!caught_up() && std::chrono::steady_clock::now() < deadline) std::this_thread::sleep_for(std::chrono::milliseconds(250));
+  while (joined_in_time && !caught_up() && std::chrono::steady_clock::now() < deadline) std::this_thread::sleep_for(std::chrono::milliseconds(250));
   second.stop();
   whole.stop();
 
@@ -740,8 +745,9 @@ TEST_F(Distributed, ALoggerKilledMidEpisodeLeavesARecordingReadableUpToTheKillAn
   // The restarted logger has every trajectory record and episode event, as the whole one does.
   for (const char* topic : {"uniwm/trajectory", "uniwm/episode"}) {
     ASSERT_TRUE(measure.count(topic)) << topic;
-    EXPECT_EQ(after.count(topic) ? after.at(topic) : 0u, measure.at(topic)) << topic;
+    if (joined_in_time) EXPECT_EQ(after.count(topic) ? after.at(topic) : 0u, measure.at(topic)) << topic;
   }
+  if (!joined_in_time) std::cout << "the episodes ended before the restarted logger had matched: its late join was not checked\n";
   // What the killed logger lost: the volatile samples published while no logger ran.
   const std::size_t lost = measure.at("messages") - std::min(measure.at("messages"), killed.at("messages") + after.at("messages"));
   std::cout << "whole recording " << measure.at("messages") << " messages; killed logger " << killed.at("messages")
@@ -1060,6 +1066,27 @@ TEST_F(Distributed, GatewayRunsANavigationRequestFromAnOutsideClientLikeTheInPro
   const auto again = run_command(request + " --data " + data_ + " --trajectory " + episodes_of(reference_)[0]["trajectory"].get<std::string>() +
                                  " --max-steps 2 2>/dev/null");
   EXPECT_EQ(again.exit_code, 0) << again.out;
+
+  // A benchmark v2 task, chosen by --first-frame, is the one `uniwm navigate` runs.
+  const fs::path v2 = work_->path() / "v2", v2_reference = work_->path() / "v2-reference";
+  ASSERT_EQ(run_command(std::string(UNIWM_CLI) + " sim generate --benchmark v2 --style office --trajectories 1 --seed 5 --out " + v2.string() +
+                        " 2>&1").exit_code, 0);
+  const auto ref = run_command(std::string(UNIWM_CLI) + " navigate " + reference_args(v2.string(), v2_reference) + " --threads 1 2>&1");
+  ASSERT_EQ(ref.exit_code, 0) << ref.out;
+  const auto tasks = episodes_of(v2_reference);
+  ASSERT_EQ(tasks.size(), 2u);
+  const json& second = tasks[1];
+  ASSERT_GT(second["first_frame"].get<int>(), 0);
+  const std::string v2_task = " --data " + v2.string() + " --trajectory " + second["trajectory"].get<std::string>() + " --first-frame ";
+  const auto r = run_command(request + v2_task + std::to_string(second["first_frame"].get<int>()) + " --max-steps 8 2>/dev/null");
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  const json got = json::parse(r.out);
+  ASSERT_EQ(got["poses"].size(), second["predicted"].size());
+  for (std::size_t i = 0; i < got["poses"].size(); ++i)
+    for (int k = 0; k < 3; ++k) EXPECT_NEAR(got["poses"][i][k].get<double>(), second["predicted"][i][k].get<double>(), 1e-9) << "pose " << i;
+  const auto no_task = run_command(request + v2_task + "3 2>&1");
+  EXPECT_NE(no_task.exit_code, 0);
+  EXPECT_NE(no_task.out.find("no task starting at frame 3 (its tasks start at 0, 10"), std::string::npos) << no_task.out;
 }
 
 }  // namespace

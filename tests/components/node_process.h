@@ -30,6 +30,7 @@ class NodeProcess {
     for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
     args.push_back(nullptr);
     if (posix_spawn(&pid_, args[0], &fa, nullptr, args.data(), environ) != 0) pid_ = -1;
+    spawned_pid_ = pid_;
     posix_spawn_file_actions_destroy(&fa);
   }
   ~NodeProcess() { stop(); }
@@ -38,6 +39,11 @@ class NodeProcess {
 
   bool started() const { return pid_ > 0; }
   pid_t pid() const { return pid_; }
+  // "logger.log: pid 4242 (exited 137)", for failure messages that must say who was who.
+  std::string describe() const {
+    return log_.filename().string() + ": pid " + std::to_string(spawned_pid_) +
+           (pid_ > 0 ? "" : " (exited " + std::to_string(exit_code_) + ")");
+  }
   void kill_hard() { signal_and_reap(SIGKILL); }
   // SIGSTOP / SIGCONT: a process that is alive but runs no thread (a hung or swapped-out node).
   void freeze() { if (pid_ > 0) ::kill(pid_, SIGSTOP); }
@@ -92,6 +98,7 @@ class NodeProcess {
   }
 
   pid_t pid_ = -1;
+  pid_t spawned_pid_ = -1;
   int exit_code_ = -1;
   std::filesystem::path log_;
 };

@@ -54,6 +54,13 @@ class NodeSuite : public ::testing::Test {
     run_command("/usr/bin/fastdds shm clean > /dev/null 2>&1");
   }
 
+  // Every node process of the test and its pid, for a failure message to name them.
+  std::string who() const {
+    std::string out;
+    for (const auto& n : nodes_) out += n->describe() + "\n";
+    return out;
+  }
+
   inline static TempDir* dir_ = nullptr;
   inline static std::string data_;
   inline static std::filesystem::path reference_;
