@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
+#include <string>
+#include <vector>
 
 namespace uniwm::planner {
 
@@ -10,7 +12,6 @@ namespace {
 
 const cv::Scalar kWall{70, 70, 70}, kFree{250, 250, 250}, kTruth{40, 160, 40}, kPredicted{40, 40, 210}, kGoal{200, 120, 0},
     kCollision{0, 140, 255}, kText{20, 20, 20};
-constexpr int kLegend = 22;  // pixels of legend above the map
 
 // The area shown, in metres: every pose of both paths and the goal, plus the margin.
 struct Area {
@@ -28,6 +29,19 @@ Area area_of(const EpisodeRecord& r, double margin) {
   return {a.x0 - margin, a.y0 - margin, a.x1 + margin, a.y1 + margin};
 }
 
+// The image with lines of text above it, widened to fit the longest line.
+cv::Mat with_legend(const cv::Mat& img, const std::vector<std::string>& lines) {
+  constexpr double kScale = 0.45;
+  constexpr int kLine = 18;
+  int width = img.cols;
+  for (const auto& l : lines) width = std::max(width, cv::getTextSize(l, cv::FONT_HERSHEY_SIMPLEX, kScale, 1, nullptr).width + 8);
+  cv::Mat out(img.rows + kLine * static_cast<int>(lines.size()) + 4, width, CV_8UC3, cv::Scalar(255, 255, 255));
+  for (std::size_t i = 0; i < lines.size(); ++i)
+    cv::putText(out, lines[i], {4, 14 + kLine * static_cast<int>(i)}, cv::FONT_HERSHEY_SIMPLEX, kScale, kText, 1, cv::LINE_AA);
+  img.copyTo(out(cv::Rect(0, out.rows - img.rows, img.cols, img.rows)));
+  return out;
+}
+
 }  // namespace
 
 cv::Mat draw_episode_map(const sim::World& world, const EpisodeRecord& r, const EpisodeMapStyle& s) {
@@ -41,9 +55,9 @@ cv::Mat draw_episode_map(const sim::World& world, const EpisodeRecord& r, const 
     }
   const double ppm = s.pixels_per_metre;
   const int w = static_cast<int>(std::ceil((a.x1 - a.x0) * ppm)), h = static_cast<int>(std::ceil((a.y1 - a.y0) * ppm));
-  cv::Mat img(h + kLegend, w, CV_8UC3, kFree);
+  cv::Mat img(h, w, CV_8UC3, kFree);
   // World y grows upwards, image rows downwards.
-  auto px = [&](double x, double y) { return cv::Point(static_cast<int>((x - a.x0) * ppm), kLegend + static_cast<int>((a.y1 - y) * ppm)); };
+  auto px = [&](double x, double y) { return cv::Point(static_cast<int>((x - a.x0) * ppm), static_cast<int>((a.y1 - y) * ppm)); };
   const double cs = world.cell_size();
   for (int cy = static_cast<int>(std::floor(a.y0 / cs)); cy <= static_cast<int>(std::floor(a.y1 / cs)); ++cy)
     for (int cx = static_cast<int>(std::floor(a.x0 / cs)); cx <= static_cast<int>(std::floor(a.x1 / cs)); ++cx)
@@ -75,8 +89,33 @@ cv::Mat draw_episode_map(const sim::World& world, const EpisodeRecord& r, const 
   const std::string verdict = std::string(r.success ? "reached" : "missed") + (r.stopped ? ", stopped" : ", did not stop") + ", " +
                               std::to_string(r.steps.size()) + " steps, " + cv::format("%.2f m from the goal", r.final_distance) +
                               (r.collisions ? cv::format(", %d collisions", r.collisions) : std::string());
-  cv::putText(img, r.trajectory + ": " + verdict, {4, 15}, cv::FONT_HERSHEY_SIMPLEX, 0.42, kText, 1, cv::LINE_AA);
-  return img;
+  return with_legend(img, {r.trajectory + (r.first_frame ? cv::format(" from frame %d", r.first_frame) : std::string()) + " (" + r.variant + ")",
+                           verdict});
+}
+
+cv::Mat draw_episode_sheet(const sim::World& world, const sim::RenderConfig& camera, const EpisodeRecord& r,
+                           const worldmodel::ImageTokenizer& images, const EpisodeMapStyle& style) {
+  const sim::Renderer renderer(world, camera);
+  std::vector<cv::Mat> seen, imagined;
+  for (std::size_t k = 0; k < r.steps.size(); ++k) {
+    cv::Mat view;
+    if (k + 1 < r.predicted.size()) renderer.render({r.predicted[k + 1].x, r.predicted[k + 1].y, r.predicted[k + 1].yaw}, view);
+    seen.push_back(view);
+    imagined.push_back(r.steps[k].imagined.empty() ? cv::Mat() : images.decode(r.steps[k].imagined));
+  }
+  cv::Mat goal;
+  if (r.goal) renderer.render({r.goal->x, r.goal->y, r.goal->yaw}, goal);
+  const cv::Mat strip = view_strip({{"goal", {goal}}, {"seen", seen}, {"imagined", imagined}}, 96);
+  const cv::Mat map = draw_episode_map(world, r, style);
+  const int width = std::max(map.cols, strip.cols);
+  auto padded = [&](const cv::Mat& m) {
+    cv::Mat out;
+    cv::copyMakeBorder(m, out, 0, 0, 0, width - m.cols, cv::BORDER_CONSTANT, cv::Scalar(255, 255, 255));
+    return out;
+  };
+  cv::Mat sheet;
+  cv::vconcat(std::vector<cv::Mat>{padded(map), padded(strip)}, sheet);
+  return sheet;
 }
 
 cv::Mat view_strip(const std::vector<std::pair<std::string, std::vector<cv::Mat>>>& rows, int side) {

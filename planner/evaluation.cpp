@@ -48,10 +48,10 @@ std::vector<dataset::Episode> eval_episodes(const std::string& dir, const EvalCo
   return out;
 }
 
-// The first `n` episodes of a variant on a generated dataset, each over its world's map:
-// maps/<dataset>_<variant>_<trajectory>_f<first frame>.png.
+// The first `n` episodes of a variant on a generated dataset, each over its world's map with
+// its seen and imagined views below: maps/<dataset>_<variant>_<trajectory>_f<first frame>.png.
 void write_episode_maps(const fs::path& dir, const sim::GenerateConfig& g, const std::vector<EpisodeRecord>& records,
-                        const std::string& dataset, const std::string& variant, int n) {
+                        const std::string& dataset, const std::string& variant, int n, const ImageTokenizer& images) {
   if (n <= 0) return;
   fs::create_directories(dir);
   const std::string safe = file_safe(variant);
@@ -59,7 +59,7 @@ void write_episode_maps(const fs::path& dir, const sim::GenerateConfig& g, const
     const auto& r = records[static_cast<std::size_t>(i)];
     const sim::World world = sim::world_for(g, trajectory_index(r.trajectory));
     const fs::path png = dir / (dataset + "_" + safe + "_" + r.trajectory + "_f" + std::to_string(r.first_frame) + ".png");
-    if (!cv::imwrite(png.string(), draw_episode_map(world, r))) throw Error(png.string() + ": cannot write");
+    if (!cv::imwrite(png.string(), draw_episode_sheet(world, g.render, r, images))) throw Error(png.string() + ": cannot write");
   }
 }
 
@@ -157,7 +157,8 @@ json evaluate(const EvalConfig& c, const EvalModels& models, const EvalComponent
       auto& all = by_variant[v.name];
       all.insert(all.end(), records.begin(), records.end());
       plot_overlays(fs::path(c.out) / overlay_file_name(d.name, v.name), records, d.name + " " + v.name);
-      if (d.generator) write_episode_maps(fs::path(c.out) / "maps", *d.generator, records, d.name, v.name, c.map_episodes);
+      if (d.generator)
+        write_episode_maps(fs::path(c.out) / "maps", *d.generator, records, d.name, v.name, c.map_episodes, tokenizer_of(*v.bundle));
     }
     if (c.image_episodes > 0) {
       LocalBackbone local(models.main);

@@ -3,6 +3,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "planner/episode_map.h"
 #include "planner/metrics.h"
 #include "planner/rollout.h"
 
@@ -70,16 +71,8 @@ json imagination(const ModelBundle& m, const ImageTokenizer& images, Backbone& b
       }
     }
   }
-  if (!strip_real.empty()) {
-    // Rows: real next frames, one-step imagination, open-loop imagination.
-    cv::Mat a, b, d, sheet;
-    cv::hconcat(strip_real, a);
-    cv::hconcat(strip_one, b);
-    cv::hconcat(strip_open, d);
-    cv::vconcat(std::vector<cv::Mat>{a, b, d}, sheet);
-    cv::resize(sheet, sheet, {}, 2.0, 2.0, cv::INTER_NEAREST);
-    cv::imwrite(strip_png.string(), sheet);
-  }
+  if (!strip_real.empty())
+    cv::imwrite(strip_png.string(), view_strip({{"real", strip_real}, {"one step", strip_one}, {"open loop", strip_open}}, 128));
   json j = {{"frames", n1}, {"ssim_1", n1 ? s1 / n1 : 0}, {"psnr_1", n1 ? p1 / n1 : 0},
             {"tokenizer_ssim", n1 ? st / n1 : 0}, {"tokenizer_psnr", n1 ? pt / n1 : 0}, {"episodes_at_5", n5},
             {"episodes_without_view", failed}};

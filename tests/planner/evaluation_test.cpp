@@ -8,6 +8,9 @@
 
 #include "../test_util.h"
 #include "planner/eval_report.h"
+#include <opencv2/imgproc.hpp>
+#include "planner/sim_views.h"
+#include "planner/episode_map.h"
 #include "rollout_fixture.h"
 #include "worldmodel/error.h"
 
@@ -202,6 +205,7 @@ TEST_F(RolloutTest, TheV2EvaluationScriptWritesEverySplitsTable) {
   for (const auto& [split, names] : variants) {
     const std::string table = test::read_bytes(out / split / "table.md");
     for (const auto& v : names) EXPECT_NE(table.find("| " + v + " |"), std::string::npos) << split << ": " << v << "\n" << table;
+    EXPECT_TRUE(std::filesystem::exists(out / split / "maps") && !std::filesystem::is_empty(out / split / "maps")) << split << ": no episode maps";
   }
   const auto no_model = test::run_command(env + script + " --data " + data.string() + " 2>&1");
   EXPECT_EQ(no_model.exit_code, 2);
@@ -210,6 +214,55 @@ TEST_F(RolloutTest, TheV2EvaluationScriptWritesEverySplitsTable) {
   const auto missing = test::run_command(env + script + " --model " + (dir_->path() / "m").string() + " --data " + data.string() + " 2>&1");
   EXPECT_EQ(missing.exit_code, 2);
   EXPECT_NE(missing.out.find("park-unseen"), std::string::npos) << missing.out;
+}
+
+// An episode's sheet: its map (legend lines wide enough to read whole) over the views along the
+// way: the goal view, then per step what the robot sees at its predicted pose (rendered in its
+// world) over what it imagined for that step; a step without a view (a Stop) leaves a grey cell.
+TEST_F(RolloutTest, AnEpisodeSheetShowsTheSeenAndImaginedViewsOfEachStep) {
+  const auto g = planner::generator_of(dir_->path() / "campus");
+  ASSERT_TRUE(g);
+  const sim::World world = sim::world_for(*g, 0);
+  const auto eps = dataset::load_episodes(dir_->path() / "campus");
+  CodeCache codes(*bundle_->images);
+  EpisodeRecord r;
+  r.dataset = "campus";
+  r.trajectory = eps[0].trajectory;
+  r.variant = "uniwm/intra+cross/closed-loop";
+  r.step_length = eps[0].step_length;
+  auto metres = [&](const dataset::Pose2& p) { return dataset::Pose2{p.x * r.step_length, p.y * r.step_length, p.yaw}; };
+  r.start = metres(eps[0].poses[0]);
+  r.goal = metres(eps[0].poses[2]);
+  r.predicted = {r.start, metres(eps[0].poses[1]), metres(eps[0].poses[2])};
+  r.ground_truth = r.predicted;
+  r.steps.resize(2);
+  r.steps[0].imagined = codes.codes(eps[0].frames[1]);
+  r.steps[1].stop = true;  // no view
+  r.stopped = r.success = true;
+  const cv::Mat map = draw_episode_map(world, r);
+  const cv::Mat sheet = draw_episode_sheet(world, g->render, r, *bundle_->images);
+  constexpr int side = 96, gap = 4, label = 96;
+  ASSERT_EQ(sheet.rows, map.rows + 3 * (side + gap) + gap);
+  ASSERT_GE(sheet.cols, map.cols);
+  const std::string first_line = r.trajectory + " (" + r.variant + ")";
+  EXPECT_GE(map.cols, cv::getTextSize(first_line, cv::FONT_HERSHEY_SIMPLEX, 0.45, 1, nullptr).width);
+  auto cell = [&](int row, int col) {
+    return sheet(cv::Rect(label + gap + col * (side + gap), map.rows + gap + row * (side + gap), side, side));
+  };
+  auto enlarged = [&](const cv::Mat& v) {
+    cv::Mat out;
+    cv::resize(v, out, {side, side}, 0, 0, cv::INTER_NEAREST);
+    return out;
+  };
+  const sim::Renderer renderer(world, g->render);
+  cv::Mat seen;
+  renderer.render({r.predicted[1].x, r.predicted[1].y, r.predicted[1].yaw}, seen);
+  EXPECT_EQ(cv::norm(cell(1, 0), enlarged(seen), cv::NORM_INF), 0.0) << "the first step's seen view is not the view at its predicted pose";
+  EXPECT_EQ(cv::norm(cell(2, 0), enlarged(bundle_->images->decode(r.steps[0].imagined)), cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::mean(cell(2, 1)), cv::Scalar(200, 200, 200, 0)) << "a Stop imagines no view: its cell stays grey";
+  cv::Mat goal;
+  renderer.render({r.goal->x, r.goal->y, r.goal->yaw}, goal);
+  EXPECT_EQ(cv::norm(cell(0, 0), enlarged(goal), cv::NORM_INF), 0.0);
 }
 
 }  // namespace
