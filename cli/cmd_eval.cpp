@@ -45,7 +45,7 @@ void add_task_options(CLI::App& cmd, planner::ProbeConfig& c) {
 
 void add_probe_options(CLI::App& cmd, ProbeModel& model, planner::ProbeConfig& c) {
   cmd.add_option("--model", model.dir, "model folder")->required();
-  cmd.add_option("--bin-choice", model.bin_choice, "mode or median (default: the model's decoding.bin_choice)");
+  cmd.add_option("--bin-choice", model.bin_choice, "mode, median or mean (default: the model's decoding.bin_choice)");
   add_task_options(cmd, c);
 }
 }  // namespace

@@ -8,7 +8,7 @@ void add_decoding_options(CLI::App& cmd, worldmodel::DecodingOverrides& o) {
       ->check(CLI::Range(0.0, 1.0));
   cmd.add_option_function<std::string>(
       "--bin-choice", [&o](const std::string& name) { o.bins = worldmodel::bin_choice_from(name, "--bin-choice"); },
-      "how a bin is picked inside an action dimension: mode or median (default: the model's decoding.bin_choice)");
+      "how a bin is picked inside an action dimension: mode, median or mean (default: the model's decoding.bin_choice)");
   cmd.add_option("--temperature", o.temperature, "sampling temperature (default 0: greedy)")->check(CLI::Range(0.0, 100.0));
   cmd.add_option("--top-k", o.top_k, "sample among the k most likely ids (default 0: off)")->check(CLI::NonNegativeNumber);
   cmd.add_option("--top-p", o.top_p, "sample within this probability mass (default 1: off)")->check(CLI::Range(0.0, 1.0));

@@ -44,10 +44,13 @@ double AllowedIds::group_weight(int group) const {
 BinChoice bin_choice_from(const std::string& name, const std::string& where) {
   if (name == "mode") return BinChoice::Mode;
   if (name == "median") return BinChoice::Median;
-  throw Error(where + ": bin choice '" + name + "' is neither 'mode' nor 'median'");
+  if (name == "mean") return BinChoice::Mean;
+  throw Error(where + ": bin choice '" + name + "' is not 'mode', 'median' or 'mean'");
 }
 
-std::string to_string(BinChoice choice) { return choice == BinChoice::Median ? "median" : "mode"; }
+std::string to_string(BinChoice choice) {
+  return choice == BinChoice::Median ? "median" : choice == BinChoice::Mean ? "mean" : "mode";
+}
 
 void DecodingOverrides::apply(DecodingSettings& d) const {
   if (stop_threshold) d.stop_threshold = *stop_threshold;
@@ -109,8 +112,17 @@ std::optional<int> ActionConstraint::choose(std::span<const float> logits, std::
   for (int id = s.offset; id < s.offset + s.size; ++id) mx = std::max(mx, static_cast<double>(logits[id]));
   double move = 0;
   for (int id = s.offset; id < s.offset + s.size; ++id) move += std::exp(logits[id] - mx);
-  // Walk the bins in value order (most negative first) until half the mass is behind.
   const int n = vocab_.actions().bins_per_sign(dim);
+  if (bins_ == BinChoice::Mean) {
+    double sum = 0;
+    for (const bool negative : {true, false})
+      for (int k = 0; k < n; ++k) {
+        const ActionBin bin{dim, negative, k};
+        sum += std::exp(logits[vocab_.action_token(bin)] - mx) * vocab_.actions().value_of(bin);
+      }
+    return vocab_.action_token(vocab_.actions().bin_of(dim, sum / move));
+  }
+  // Walk the bins in value order (most negative first) until half the mass is behind.
   double behind = 0;
   auto walk = [&](bool negative, int index) -> std::optional<int> {
     const int id = vocab_.action_token({dim, negative, index});

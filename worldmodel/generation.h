@@ -64,10 +64,13 @@ class DecodingConstraint {
 
 // How greedy decoding picks a bin inside an action dimension. Mode: the most likely bin (the
 // paper's argmax). Median: the bin at the median of the dimension's predicted value
-// distribution. With 0.01-wide bins a turn spreads its mass over many bins while going straight
-// piles it on a few, so the mode says "straight" even when most of the mass says "turn".
-enum class BinChoice { Mode, Median };
-BinChoice bin_choice_from(const std::string& name, const std::string& where);  // "mode" | "median"
+// distribution. Mean: the bin of the distribution's expected value. With 0.01-wide bins a turn
+// spreads its mass over many bins while going straight piles it on a few, so the mode says
+// "straight" even when more of the mass says "turn" one way than the other; when the straight
+// bins still hold the middle of the mass, so does the median, and only the mean leans the way
+// the mass does.
+enum class BinChoice { Mode, Median, Mean };
+BinChoice bin_choice_from(const std::string& name, const std::string& where);  // "mode" | "median" | "mean"
 std::string to_string(BinChoice choice);
 
 // Everything that decides how a role's output is decoded. It travels with every generate

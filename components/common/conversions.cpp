@@ -78,7 +78,9 @@ uniwm::msg::DecodingSettings to_msg(const worldmodel::DecodingSettings& d) {
   m.sampling().top_p(d.sampling.top_p);
   m.sampling().seed(d.sampling.seed);
   m.stop_threshold(d.stop_threshold);
-  m.bin_choice(d.bins == worldmodel::BinChoice::Median ? uniwm::msg::BIN_CHOICE_MEDIAN : uniwm::msg::BIN_CHOICE_MODE);
+  m.bin_choice(d.bins == worldmodel::BinChoice::Median ? uniwm::msg::BIN_CHOICE_MEDIAN
+               : d.bins == worldmodel::BinChoice::Mean ? uniwm::msg::BIN_CHOICE_MEAN
+                                                       : uniwm::msg::BIN_CHOICE_MODE);
   return m;
 }
 
@@ -87,9 +89,13 @@ worldmodel::DecodingSettings from_msg(const uniwm::msg::DecodingSettings& m) {
   const auto& s = m.sampling();
   d.sampling = {s.temperature(), s.top_k(), s.top_p(), s.seed()};
   d.stop_threshold = m.stop_threshold();
-  if (m.bin_choice() != uniwm::msg::BIN_CHOICE_MODE && m.bin_choice() != uniwm::msg::BIN_CHOICE_MEDIAN)
-    throw Error("field 'decoding.bin_choice' " + std::to_string(m.bin_choice()) + " is neither mode (0) nor median (1)");
-  d.bins = m.bin_choice() == uniwm::msg::BIN_CHOICE_MEDIAN ? worldmodel::BinChoice::Median : worldmodel::BinChoice::Mode;
+  switch (m.bin_choice()) {
+    case uniwm::msg::BIN_CHOICE_MODE: d.bins = worldmodel::BinChoice::Mode; break;
+    case uniwm::msg::BIN_CHOICE_MEDIAN: d.bins = worldmodel::BinChoice::Median; break;
+    case uniwm::msg::BIN_CHOICE_MEAN: d.bins = worldmodel::BinChoice::Mean; break;
+    default:
+      throw Error("field 'decoding.bin_choice' " + std::to_string(m.bin_choice()) + " is not mode (0), median (1) or mean (2)");
+  }
   d.validate("decoding");
   return d;
 }

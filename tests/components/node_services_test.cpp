@@ -248,5 +248,19 @@ TEST(TokenizerService, ServesAnAnoleFoldersVqganAndText) {
   EXPECT_THROW_WITH(service.handle(rq), Error, "code 96 outside the codebook of 96");
 }
 
+// Decoding settings cross the wire whole: every bin choice comes back as it went, and an
+// unknown one is refused naming the field.
+TEST(Conversions, DecodingSettingsRoundTripEveryBinChoice) {
+  for (const auto bins : {worldmodel::BinChoice::Mode, worldmodel::BinChoice::Median, worldmodel::BinChoice::Mean}) {
+    worldmodel::DecodingSettings d;
+    d.bins = bins;
+    d.stop_threshold = 0.4;
+    EXPECT_EQ(components::from_msg(components::to_msg(d)), d) << worldmodel::to_string(bins);
+  }
+  auto m = components::to_msg(worldmodel::DecodingSettings{});
+  m.bin_choice(3);
+  EXPECT_THROW_WITH(components::from_msg(m), Error, "decoding.bin_choice");
+}
+
 }  // namespace
 }  // namespace uniwm::test

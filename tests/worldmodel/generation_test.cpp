@@ -240,7 +240,40 @@ TEST(Generation, MedianBinChoiceFollowsTheMassNotThePeak) {
   EXPECT_EQ(moved, f.vocab.action_token({0, false, 3}));  // seven equal bins 0..6: 3/7 at bin 2, 4/7 at bin 3
   EXPECT_EQ(bin_choice_from("median", "cfg"), BinChoice::Median);
   EXPECT_EQ(to_string(BinChoice::Mode), "mode");
-  EXPECT_THROW_WITH(bin_choice_from("mean", "uniwm.json: field 'decoding.bin_choice'"), Error, "decoding.bin_choice");
+  EXPECT_EQ(bin_choice_from("mean", "cfg"), BinChoice::Mean);
+  EXPECT_EQ(to_string(BinChoice::Mean), "mean");
+  EXPECT_THROW_WITH(bin_choice_from("average", "uniwm.json: field 'decoding.bin_choice'"), Error, "decoding.bin_choice");
+}
+
+// Mean bin choice: 30 % of dyaw's mass at zero, 45 % spread over a left turn (bins 10..18,
+// 5 % each) and 25 % over a right turn (bins 10..14 negative). The mode and the median both say
+// straight (the middle of the mass lies on the zero bin); the mean leans left, to the bin of
+// 0.45 * 0.14 - 0.25 * 0.12 = 0.033 rad.
+TEST(Generation, MeanBinChoiceLeansTheWayTheMassDoes) {
+  Fixture f;
+  const int yaw_dim = f.vocab.actions().dims() - 1;
+  std::vector<float> logits(static_cast<std::size_t>(f.vocab.size()), -30.0f);
+  auto set = [&](bool negative, int k, float p) { logits[static_cast<std::size_t>(f.vocab.action_token({yaw_dim, negative, k}))] = std::log(p); };
+  set(false, 0, 0.30f);
+  for (int k = 10; k < 19; ++k) set(false, k, 0.05f);
+  for (int k = 10; k < 15; ++k) set(true, k, 0.05f);
+  const std::vector<int> generated(static_cast<std::size_t>(yaw_dim), f.vocab.action_dim(0).offset);
+  EXPECT_EQ(*ActionConstraint(f.vocab, 0.5, BinChoice::Median).choose(logits, generated), f.vocab.action_token({yaw_dim, false, 0}));
+  const int mean = *ActionConstraint(f.vocab, 0.5, BinChoice::Mean).choose(logits, generated);
+  EXPECT_EQ(mean, f.vocab.action_token({yaw_dim, false, 3}));
+  // Mirrored, it leans right by as much.
+  std::vector<float> mirrored(logits.size(), -30.0f);
+  for (int k = 0; k < f.vocab.actions().bins_per_sign(yaw_dim); ++k) {
+    mirrored[static_cast<std::size_t>(f.vocab.action_token({yaw_dim, true, k}))] = logits[static_cast<std::size_t>(f.vocab.action_token({yaw_dim, false, k}))];
+    mirrored[static_cast<std::size_t>(f.vocab.action_token({yaw_dim, false, k}))] = logits[static_cast<std::size_t>(f.vocab.action_token({yaw_dim, true, k}))];
+  }
+  EXPECT_EQ(*ActionConstraint(f.vocab, 0.5, BinChoice::Mean).choose(mirrored, generated), f.vocab.action_token({yaw_dim, true, 3}));
+  // The Stop decision still comes first.
+  std::vector<float> first(logits.size(), -30.0f);
+  for (int k = 0; k < 7; ++k) first[static_cast<std::size_t>(f.vocab.action_token({0, false, k}))] = 0.0f;
+  first[static_cast<std::size_t>(f.vocab.stop())] = 1.0f;  // 28 % of the mass
+  EXPECT_EQ(*ActionConstraint(f.vocab, 0.2, BinChoice::Mean).choose(first, {}), f.vocab.stop());
+  EXPECT_EQ(*ActionConstraint(f.vocab, 0.3, BinChoice::Mean).choose(first, {}), f.vocab.action_token({0, false, 3}));  // mean of 0..6
 }
 
 // A stop threshold weighs the Stop group: Stop with 2.7 / 10.7 = 25 % of the mass stops under
