@@ -58,6 +58,20 @@ class Distributed : public NodeSuite {
     EXPECT_TRUE(p.wait_for_output("serving", std::chrono::seconds(20))) << p.output();
     return p;
   }
+  // The three services a rollout needs: backbone (one thread), memory store (logging its
+  // appends to memory.log) and tokenizer.
+  struct Services {
+    NodeProcess& backbone;
+    NodeProcess& store;
+    fs::path memory_log;
+  };
+  Services start_services() {
+    NodeProcess& backbone = start("backbone", {"--threads", "1"}, "backbone.log");
+    const fs::path log = work_->path() / "memory.log";
+    NodeProcess& store = start("memory", {"--log", log.string()}, "memory.log.txt");
+    start("tokenizer", {}, "tokenizer.log");
+    return {backbone, store, log};
+  }
   NodeProcess& navigate(const fs::path& out, const std::vector<std::string>& extra = {}, const std::string& args = "") {
     std::vector<std::string> argv = {UNIWM_CLI, "navigate", "--remote", "--discovery-timeout", "20", "--resend-after", "3"};
     std::istringstream words(args.empty() ? common_args(out) : args);
@@ -262,10 +276,9 @@ TEST_F(Distributed, RolloutIsBitIdenticalToInProcessRecordedToMcapAndReplayed) {
 }
 
 TEST_F(Distributed, BackboneKilledMidEpisodeIsReplacedAndTheResultIsUnchanged) {
-  NodeProcess& backbone = start("backbone", {"--threads", "1"}, "backbone.log");
-  const fs::path log = work_->path() / "memory.log";
-  start("memory", {"--log", log.string()}, "memory.log.txt");
-  start("tokenizer", {}, "tokenizer.log");
+  const Services services = start_services();
+  NodeProcess& backbone = services.backbone;
+  const fs::path log = services.memory_log;
   const fs::path out = work_->path() / "remote";
   NodeProcess& nav = navigate(out);
   ASSERT_TRUE(wait_for_appends(log, 2, std::chrono::seconds(60))) << nav.output();
@@ -289,10 +302,9 @@ TEST_F(Distributed, BackboneKilledMidEpisodeIsReplacedAndTheResultIsUnchanged) {
 }
 
 TEST_F(Distributed, MemoryStoreKilledAndRestartedRecoversEveryAcknowledgedEntry) {
-  start("backbone", {"--threads", "1"}, "backbone.log");
-  const fs::path log = work_->path() / "memory.log";
-  NodeProcess& store = start("memory", {"--log", log.string()}, "memory.log.txt");
-  start("tokenizer", {}, "tokenizer.log");
+  const Services services = start_services();
+  NodeProcess& store = services.store;
+  const fs::path log = services.memory_log;
   const fs::path out = work_->path() / "remote";
   NodeProcess& nav = navigate(out);
   ASSERT_TRUE(wait_for_appends(log, 2, std::chrono::seconds(60))) << nav.output();
@@ -700,10 +712,7 @@ TEST_F(Distributed, ALoggerKilledMidEpisodeLeavesARecordingReadableUpToTheKillAn
   const fs::path all = work_->path() / "whole", rec = work_->path() / "killed";
   NodeProcess& whole = start("logger", {"--out", all.string()}, "whole.log");
   NodeProcess& first = start("logger", {"--out", rec.string()}, "logger.log");
-  start("backbone", {"--threads", "1"}, "backbone.log");
-  const fs::path log = work_->path() / "memory.log";
-  start("memory", {"--log", log.string()}, "memory.log.txt");
-  start("tokenizer", {}, "tokenizer.log");
+  const fs::path log = start_services().memory_log;
   NodeProcess& nav = navigate(work_->path() / "remote");
   ASSERT_TRUE(wait_for_appends(log, 3, std::chrono::seconds(60))) << nav.output();
   first.kill_hard();
@@ -760,10 +769,7 @@ TEST_F(Distributed, ALoggerKilledMidEpisodeLeavesARecordingReadableUpToTheKillAn
 // exit waits, for its reliable control readers' lease (docs/RELIABILITY.md, session 17).
 TEST_F(Distributed, AFrozenLoggerDoesNotHoldTheEpisodeBack) {
   NodeProcess& logger = start("logger", {"--out", (work_->path() / "rec").string()}, "logger.log");
-  start("backbone", {"--threads", "1"}, "backbone.log");
-  const fs::path log = work_->path() / "memory.log";
-  start("memory", {"--log", log.string()}, "memory.log.txt");
-  start("tokenizer", {}, "tokenizer.log");
+  const fs::path log = start_services().memory_log;
   const fs::path out = work_->path() / "remote";
   NodeProcess& nav = navigate(out);
   ASSERT_TRUE(wait_for_appends(log, 2, std::chrono::seconds(60))) << nav.output();
