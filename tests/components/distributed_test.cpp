@@ -443,6 +443,21 @@ std::vector<uniwm::msg::KvBlock> small_blocks(std::uint64_t id, int layers) {
   return components::to_blocks(kv, {id, 1, 0, 0, 1});
 }
 
+// A request of `client`'s with three small layers of K/V, and the options of a 20 s call.
+struct SmallRequest {
+  uniwm::msg::MemoryRequest rq;
+  std::vector<uniwm::msg::KvBlock> blocks;
+  components::CallOptions options;
+};
+SmallRequest small_request(MemoryClient& client) {
+  SmallRequest r;
+  r.rq.request_id(client.next_request_id());
+  r.blocks = small_blocks(r.rq.request_id(), 3);
+  r.rq.kv_blocks(3);
+  r.options.timeout = std::chrono::seconds(20);
+  return r;
+}
+
 // A killed server's K/V reader stays matched until its lease expires, and a reliable writer's
 // bounded history cannot drain past the samples it never acknowledges: a send that runs into it
 // is tried again until the history drains, not given up (the CI failure "write on
@@ -505,12 +520,7 @@ TEST_F(Distributed, ARecorderJoiningMidCallIsNotANewServer) {
     recorded = std::make_unique<components::Reader<uniwm::msg::MemoryRequestPubSubType>>(*recorder, "rq/uniwm/testRequest",
                                                                                           components::Channel::Control);
   });
-  uniwm::msg::MemoryRequest rq;
-  rq.request_id(client.next_request_id());
-  const auto blocks = small_blocks(rq.request_id(), 3);
-  rq.kv_blocks(3);
-  components::CallOptions o;
-  o.timeout = std::chrono::seconds(20);
+  auto [rq, blocks, o] = small_request(client);
   const auto got = client.call(rq, blocks, o);
   joins.join();
   EXPECT_EQ(got.reply.error(), "layers 3");
@@ -527,12 +537,7 @@ TEST_F(Distributed, ARequestThatMissedSomeBlocksIsServedAfreshWhenReissuedWithAl
   const Serving serving(server);
   MemoryClient client(participant, "uniwm/test");
   ASSERT_TRUE(client.wait_for_server(std::chrono::seconds(20)));
-  uniwm::msg::MemoryRequest rq;
-  rq.request_id(client.next_request_id());
-  const auto blocks = small_blocks(rq.request_id(), 3);
-  rq.kv_blocks(3);
-  components::CallOptions o;
-  o.timeout = std::chrono::seconds(20);
+  auto [rq, blocks, o] = small_request(client);
   o.reissue_incomplete = false;  // to see the reply itself
   const auto partial = client.call(rq, {blocks[0], blocks[2]}, o);
   o.reissue_incomplete = true;
