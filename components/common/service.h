@@ -8,9 +8,10 @@
 // Failover: writers assert liveliness (1 s lease), so a client learns within about a second that
 // its server died. It re-issues an outstanding request (same request_id, same blocks) when a
 // new server matches (a participant with a request reader and a reply writer: a recorder that
-// only reads the requests is none) or becomes alive again, or no reply came within `resend_after`; servers answer a
-// request id they have already answered from a cache, so re-issuing is idempotent. A send that
-// fails (a full history) and a reply saying STATUS_INCOMPLETE (blocks missed) are re-issues too.
+// only reads the requests is none) or becomes alive again, or no reply came within
+// `resend_after`; servers answer a request id they have already answered from a cache, so
+// re-issuing is idempotent. A send that fails (a full history) and a reply saying
+// STATUS_INCOMPLETE (blocks missed) are re-issues too.
 #include <algorithm>
 #include <atomic>
 #include <chrono>
