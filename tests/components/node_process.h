@@ -45,9 +45,8 @@ class NodeProcess {
            (pid_ > 0 ? "" : " (exited " + std::to_string(exit_code_) + ")");
   }
   void kill_hard() { signal_and_reap(SIGKILL); }
-  // SIGSTOP / SIGCONT: a process that is alive but runs no thread (a hung or swapped-out node).
+  // SIGSTOP: a process that is alive but runs no thread (a hung or swapped-out node).
   void freeze() { if (pid_ > 0) ::kill(pid_, SIGSTOP); }
-  void thaw() { if (pid_ > 0) ::kill(pid_, SIGCONT); }
   // SIGTERM, then SIGKILL if it has not exited within 5 s.
   void stop() {
     if (pid_ <= 0) return;
