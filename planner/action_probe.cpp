@@ -14,20 +14,20 @@ using namespace worldmodel;
 namespace {
 nlohmann::json vec(const Eigen::Vector3d& v) { return {v[0], v[1], v[2]}; }
 
-// Mass of the yaw dimension's predicted distribution above +margin and below -margin, with the
-// recorded dx and dy fed as the first two action tokens.
-std::pair<double, double> yaw_side_masses(const Transformer& transformer, const Vocabulary& vocab, std::vector<int> tokens,
-                                          const Eigen::Vector3d& recorded, double margin) {
+// Mass of one action dimension's predicted distribution above +margin and below -margin, with
+// the recorded values of the dimensions before it fed as the first action tokens.
+std::pair<double, double> side_masses(const Transformer& transformer, const Vocabulary& vocab, std::vector<int> tokens,
+                                      const Eigen::Vector3d& recorded, int dim, double margin) {
   const ActionBinTokenizer& bins = vocab.actions();
-  for (int d = 0; d + 1 < bins.dims(); ++d) tokens.push_back(vocab.action_token(bins.bin_of(d, recorded[d])));
+  for (int d = 0; d < dim; ++d) tokens.push_back(vocab.action_token(bins.bin_of(d, recorded[d])));
   KvCache cache(transformer.config(), static_cast<int>(tokens.size()));
   const RowMatrix logits = transformer.forward(tokens, cache, nullptr, true);
-  const Segment yaw = vocab.action_dim(bins.dims() - 1);
+  const Segment segment = vocab.action_dim(dim);
   const auto row = logits.row(logits.rows() - 1);
   double top = -1e300;
-  for (int id = yaw.offset; id < yaw.offset + yaw.size; ++id) top = std::max(top, static_cast<double>(row[id]));
+  for (int id = segment.offset; id < segment.offset + segment.size; ++id) top = std::max(top, static_cast<double>(row[id]));
   double total = 0, pos = 0, neg = 0;
-  for (int id = yaw.offset; id < yaw.offset + yaw.size; ++id) {
+  for (int id = segment.offset; id < segment.offset + segment.size; ++id) {
     const double p = std::exp(row[id] - top);
     const double v = bins.value_of(vocab.action_bin(id));
     total += p;
@@ -35,6 +35,23 @@ std::pair<double, double> yaw_side_masses(const Transformer& transformer, const 
     if (v < -margin) neg += p;
   }
   return {pos / total, neg / total};
+}
+
+// Adds one turning step's masses to a side-mass tally: `sign` is the recorded side.
+void tally(SideMass& m, std::pair<double, double> masses, double sign) {
+  const double same = sign > 0 ? masses.first : masses.second, other = sign > 0 ? masses.second : masses.first;
+  ++m.steps;
+  m.same += same;
+  m.other += other;
+  if (same > other) ++m.agrees;
+}
+
+nlohmann::json side_json(const SideMass& m) {
+  return {{"agreement", m.steps > 0 ? static_cast<double>(m.agrees) / m.steps : 0.0},
+          {"recorded_side_mass", m.steps > 0 ? m.same / m.steps : 0.0},
+          {"other_side_mass", m.steps > 0 ? m.other / m.steps : 0.0},
+          {"steps", m.steps},
+          {"margin", m.margin}};
 }
 }  // namespace
 
@@ -50,11 +67,12 @@ nlohmann::json ActionProbe::to_json() const {
           {"turn_steps", turn_steps},
           {"turn_sign_agreement", turn_steps > 0 ? static_cast<double>(turn_sign_agrees) / turn_steps : 0.0},
           {"turn_threshold", turn_threshold},
-          {"turn_mass_agreement", turn_mass_steps > 0 ? static_cast<double>(turn_mass_agrees) / turn_mass_steps : 0.0},
-          {"turn_side_mass", turn_side_mass},
-          {"other_side_mass", other_side_mass},
-          {"turn_mass_steps", turn_mass_steps},
-          {"turn_mass_margin", turn_mass_margin},
+          {"turn_mass_agreement", side_json(yaw_mass)["agreement"]},
+          {"turn_side_mass", side_json(yaw_mass)["recorded_side_mass"]},
+          {"other_side_mass", side_json(yaw_mass)["other_side_mass"]},
+          {"turn_mass_steps", yaw_mass.steps},
+          {"turn_mass_margin", yaw_mass.margin},
+          {"lateral_mass", side_json(lateral_mass)},
           {"units", "dx, dy in steps of the dataset's step length; dyaw in radians"}};
 }
 
@@ -73,12 +91,9 @@ ActionProbe probe_actions(const ModelBundle& m, const ProbeConfig& c, bool direc
       ++r.steps;
       const Eigen::Vector3d& recorded = e.actions[static_cast<std::size_t>(t)];
       if (std::abs(recorded[2]) > r.turn_threshold) {
-        const auto [pos, neg] = yaw_side_masses(transformer, m.vocab, p.tokens, recorded, r.turn_mass_margin);
-        const double same = recorded[2] > 0 ? pos : neg, other = recorded[2] > 0 ? neg : pos;
-        ++r.turn_mass_steps;
-        r.turn_side_mass += same;
-        r.other_side_mass += other;
-        if (same > other) ++r.turn_mass_agrees;
+        tally(r.yaw_mass, side_masses(transformer, m.vocab, p.tokens, recorded, 2, r.yaw_mass.margin), recorded[2]);
+        if (std::abs(recorded[1]) > r.lateral_mass.margin)
+          tally(r.lateral_mass, side_masses(transformer, m.vocab, p.tokens, recorded, 1, r.lateral_mass.margin), recorded[1]);
       }
       if (act.empty() || act[0] == m.vocab.stop()) {
         ++r.false_stops;
@@ -108,10 +123,6 @@ ActionProbe probe_actions(const ModelBundle& m, const ProbeConfig& c, bool direc
       ++r.turn_steps;
       if (predicted[i][2] * truth[i][2] > 0) ++r.turn_sign_agrees;
     }
-  }
-  if (r.turn_mass_steps > 0) {
-    r.turn_side_mass /= r.turn_mass_steps;
-    r.other_side_mass /= r.turn_mass_steps;
   }
   if (!truth.empty()) {
     const double n = static_cast<double>(truth.size());

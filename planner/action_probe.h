@@ -13,6 +13,15 @@
 
 namespace uniwm::planner {
 
+// Predicted mass on either side of zero for one action dimension, summed over turning steps.
+struct SideMass {
+  double margin = 0.0;  // values within +-margin count as straight
+  int steps = 0;
+  int agrees = 0;       // steps with more mass on the recorded side than on the other
+  double same = 0.0;    // summed mass on the recorded side
+  double other = 0.0;
+};
+
 struct ActionProbe {
   int tasks = 0, steps = 0;
   int false_stops = 0;                             // Stop decoded before the goal
@@ -21,14 +30,13 @@ struct ActionProbe {
   Eigen::Vector3d median_error = Eigen::Vector3d::Zero();
   int turn_steps = 0;        // recorded |dyaw| above turn_threshold
   int turn_sign_agrees = 0;  // ...where the predicted dyaw turns the same way
-  // ...where the predicted dyaw distribution (teacher-forced on the recorded dx, dy) holds more
-  // mass on the recorded turn's side than on the other, beyond +-turn_mass_margin: whether the
-  // planner knows the direction even when its most likely bin says straight.
-  int turn_mass_steps = 0;  // recorded turns, false stops included
-  int turn_mass_agrees = 0;
-  double turn_mass_margin = 0.05;
-  double turn_side_mass = 0.0;   // mean mass on the recorded turn's side (turning steps)
-  double other_side_mass = 0.0;  // mean mass on the other side
+  // On turning steps, teacher-forced on the recorded values of the dimensions before it: how
+  // much of dyaw's predicted distribution lies beyond +-0.05 rad on the recorded turn's side and
+  // on the other (given the recorded dx and dy), and the same for dy beyond +-0.02 step lengths
+  // (given the recorded dx; steps whose recorded |dy| exceeds that). Whether the planner knows
+  // the direction even when its most likely bin says straight, and at which token it decides.
+  SideMass yaw_mass{0.05};
+  SideMass lateral_mass{0.02};
   double turn_threshold = 0.15;
   nlohmann::json to_json() const;
 };

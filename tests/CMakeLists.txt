@@ -104,6 +104,6 @@ uniwm_test(security_tests SOURCES security/security_test.cpp LIBS uniwm_recordin
 target_compile_definitions(security_tests PRIVATE UNIWM_NODE_DIR="$<TARGET_FILE_DIR:uniwm-backbone>")
 add_dependencies(security_tests uniwm uniwm-backbone uniwm-memory uniwm-tokenizer uniwm-logger uniwm-gateway uniwm-planner)
 # The participant alone (no node processes): QoS profiles, shared-memory port ids.
-uniwm_test(dds_tests SOURCES components/participant_test.cpp LIBS uniwm_dds)
+uniwm_test(dds_tests SOURCES components/participant_test.cpp components/server_presence_test.cpp LIBS uniwm_dds)
 uniwm_test(recording_tests SOURCES recording/mcap_test.cpp LIBS uniwm_recording)
 uniwm_test(gateway_tests SOURCES gateway/visited_space_test.cpp gateway/episode_tracker_test.cpp LIBS uniwm_gateway)

@@ -15,6 +15,7 @@
 #include <map>
 #include <mutex>
 #include <optional>
+#include <string>
 #include <thread>
 #include <utility>
 
@@ -23,30 +24,53 @@
 
 namespace uniwm::components {
 
+// The process id of a participant on this host: Fast DDS 2.9 puts the low 16 bits of the pid
+// in GUID prefix bytes 4-5. For error messages.
+inline unsigned pid_of(const eprosima::fastrtps::rtps::GuidPrefix_t& p) {
+  return p.value[4] | (static_cast<unsigned>(p.value[5]) << 8);
+}
+
+// "pid 4242 x2, pid 4243" for a count of endpoints per participant; "none" when empty.
+inline std::string describe_pids(const std::map<eprosima::fastrtps::rtps::GuidPrefix_t, int>& peers) {
+  std::string out;
+  for (const auto& [p, n] : peers)
+    out += (out.empty() ? "pid " : ", pid ") + std::to_string(pid_of(p)) + (n > 1 ? " x" + std::to_string(n) : "");
+  return out.empty() ? "none" : out;
+}
+
 // The participants of the endpoints matched on the other side, and who wants to hear of each
 // change. A subscriber first hears of every participant already matched (an endpoint in the
 // same participant matches while it is still being created, before anyone could subscribe).
+//
+// Fast DDS 2.9.1 updates an endpoint's matched status without a lock, and a participant's
+// removal (lease expiry, on the event thread) unmatches outside the discovery mutex that
+// serializes new matches: two changes at once can reach the listener as one change of 0 or +-2
+// naming one peer. Such a change cannot be attributed, so it is counted (see describe()).
 class MatchedPeers {
  public:
   using Prefix = eprosima::fastrtps::rtps::GuidPrefix_t;
   using Listener = std::function<void(const Prefix&, bool matched)>;
-  void update(const Prefix& p, bool matched) {
+  // One matched-status callback: `change` is its current_count_change (+1 or -1 unless coalesced).
+  void update(const Prefix& p, int change) {
     std::lock_guard lock(mutex_);
+    if (change != 1 && change != -1) ++coalesced_;
+    if (change == 0) return;
+    const bool matched = change > 0;
     int& n = peers_[p];
     n += matched ? 1 : -1;
     if (n <= 0) peers_.erase(p);
     if (listener_) listener_(p, matched);  // under the lock: changes reach it in order
   }
-  // The matched participants' process ids (Fast DDS 2.9 puts the low 16 bits of the pid in
-  // prefix bytes 4-5), for error messages: "pid 4242 x2, pid 4243".
   std::string describe() const {
     std::lock_guard lock(mutex_);
-    std::string out;
-    for (const auto& [p, n] : peers_) {
-      const unsigned pid = p.value[4] | (static_cast<unsigned>(p.value[5]) << 8);
-      out += (out.empty() ? "pid " : ", pid ") + std::to_string(pid) + (n > 1 ? " x" + std::to_string(n) : "");
-    }
-    return out.empty() ? "none" : out;
+    return describe_pids(peers_) +
+           (coalesced_ ? " (" + std::to_string(coalesced_) + " coalesced matched-status changes: counts may be off)" : "");
+  }
+  // Whether participant p has a matched endpoint here; true too once a coalesced change has made
+  // the record uncertain, so that a caller that skips absent peers never skips a present one.
+  bool may_contain(const Prefix& p) const {
+    std::lock_guard lock(mutex_);
+    return coalesced_ > 0 || peers_.count(p) > 0;
   }
   void subscribe(Listener f) {
     std::lock_guard lock(mutex_);
@@ -58,6 +82,7 @@ class MatchedPeers {
  private:
   mutable std::mutex mutex_;
   std::map<Prefix, int> peers_;
+  int coalesced_ = 0;
   Listener listener_;
 };
 
@@ -106,6 +131,8 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
   // Called (from a DDS thread) each time a reader matches (true) or is unmatched (false), with
   // the reader's participant.
   void on_reader_matched(MatchedPeers::Listener f) { peers_.subscribe(std::move(f)); }
+  // Whether a reader of participant p is (or may be) matched: a sample written now can reach it.
+  bool may_reach(const eprosima::fastrtps::rtps::GuidPrefix_t& p) const { return peers_.may_contain(p); }
   eprosima::fastdds::dds::DataWriter* get() const { return writer_; }
 
  private:
@@ -116,8 +143,7 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
       matched_ = s.current_count;
     }
     cv_.notify_all();
-    if (s.current_count_change != 0)
-      peers_.update(eprosima::fastrtps::rtps::iHandle2GUID(s.last_subscription_handle).guidPrefix, s.current_count_change > 0);
+    peers_.update(eprosima::fastrtps::rtps::iHandle2GUID(s.last_subscription_handle).guidPrefix, s.current_count_change);
   }
 
   Participant& participant_;
@@ -241,8 +267,7 @@ class Reader : private eprosima::fastdds::dds::DataReaderListener {
       matched_ = s.current_count;
     }
     cv_.notify_all();
-    if (s.current_count_change != 0)
-      peers_.update(eprosima::fastrtps::rtps::iHandle2GUID(s.last_publication_handle).guidPrefix, s.current_count_change > 0);
+    peers_.update(eprosima::fastrtps::rtps::iHandle2GUID(s.last_publication_handle).guidPrefix, s.current_count_change);
   }
 
   Participant& participant_;

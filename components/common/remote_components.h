@@ -112,6 +112,7 @@ class RemoteImageTokenizer final : public worldmodel::ImageTokenizer {
   cv::Mat decode(std::span<const int> ids) const override;
   std::vector<int> reencode(std::span<const int> ids) const override;
   cv::Mat preprocess(const cv::Mat& image) const override { return local_->preprocess(image); }
+  TokenizerClient& client() const { return client_; }
 
  private:
   // Sends an image op (its request id set here) and checks that an image's codes came back.

@@ -9,6 +9,9 @@
 #include <fastdds/rtps/common/GuidPrefix_t.hpp>
 #include <map>
 #include <mutex>
+#include <string>
+
+#include "components/common/endpoints.h"
 
 namespace uniwm::components {
 
@@ -26,6 +29,12 @@ class ServerPresence {
   int servers() const {
     std::lock_guard lock(mutex_);
     return count();
+  }
+  // What this client has seen of each half, for an error: "request readers in pid 41 x2; reply
+  // writers in none" says the server's reply writer never matched.
+  std::string describe() const {
+    std::lock_guard lock(mutex_);
+    return "request readers in " + describe_pids(readers_) + "; reply writers in " + describe_pids(writers_);
   }
   bool wait_for_servers(int n, std::chrono::milliseconds timeout) {
     std::unique_lock lock(mutex_);

@@ -113,6 +113,8 @@ class ServiceClient {
     if (event_log_) event_log_(message);
   }
   bool wait_for_server(std::chrono::milliseconds t) { return presence_.wait_for_servers(1, t); }
+  // Who matched so far, for a "no server" error: the participants with each half of a server.
+  std::string describe_servers() const { return presence_.describe(); }
 
   // Sends `request` (its request_id set by the caller) with `blocks` and waits for the reply.
   Response call(const Request& request, const std::vector<uniwm::msg::KvBlock>& blocks, const CallOptions& o = {}) {
@@ -140,7 +142,7 @@ class ServiceClient {
     };
     // Wait for a server before the first send (a request written with none matched is lost).
     while (!presence_.wait_for_servers(1, std::chrono::milliseconds(100)))
-      if (clock::now() > deadline) throw Error("service " + service_ + ": no server found");
+      if (clock::now() > deadline) throw Error("service " + service_ + ": no server found (" + presence_.describe() + ")");
     send("first");
     auto last_send = clock::now();
     for (;;) {
@@ -284,9 +286,10 @@ class ServiceServer {
     std::uint64_t served = 0;   // answers sent, errors included
     std::uint64_t failed = 0;   // of which error answers
     std::uint64_t dropped = 0;  // requests left unanswered: their client had too many waiting or queued
+    std::uint64_t unreachable = 0;  // answers not written: their client had no matched reply reader
   };
   // May be read from any thread.
-  Counts counts() const { return {served_.load(), failed_.load(), dropped_.load() + requests_.dropped()}; }
+  Counts counts() const { return {served_.load(), failed_.load(), dropped_.load() + requests_.dropped(), unreachable_.load()}; }
 
   std::function<void(const std::string&)> on_error;  // failed requests, at most limits().error_lines_per_second lines a second
 
@@ -404,6 +407,14 @@ class ServiceServer {
   void send(const Received& got, Answer& a) {
     a.reply.request_id(got.sample.request_id());
     a.reply.server(server_);
+    // A client with no reply reader here cannot receive its answer (replies are volatile), and
+    // writing it anyway makes every other client's reply reader take and discard it: a flood
+    // from a participant that reads no replies would then load the valid clients. Its answer
+    // stays cached for a re-issue once its reader has matched.
+    if (!replies_.may_reach(got.info.sample_identity.writer_guid().guidPrefix)) {
+      ++unreachable_;
+      return;
+    }
     try {
       for (const auto& b : a.blocks) kv_out_.write(b);
       eprosima::fastrtps::rtps::WriteParams wp;
@@ -477,7 +488,7 @@ class ServiceServer {
   std::list<Cached> cache_;      // oldest first
   std::list<Waiting> waiting_;  // in arrival order
   std::uint64_t last_client_ = 0;
-  std::atomic<std::uint64_t> served_{0}, failed_{0}, dropped_{0};
+  std::atomic<std::uint64_t> served_{0}, failed_{0}, dropped_{0}, unreachable_{0};
   std::chrono::steady_clock::time_point log_window_{};
   int lines_in_window_ = 0;
   std::uint64_t unlogged_ = 0;

@@ -1,6 +1,7 @@
 #include "components/planner/remote_navigation.h"
 
 #include <chrono>
+#include <cstdio>
 
 #include "components/common/conversions.h"
 #include "components/common/node_runtime.h"
@@ -9,6 +10,15 @@
 namespace uniwm::components {
 
 using json = nlohmann::json;
+
+namespace {
+// "1.25": seconds since t, for the log.
+std::string seconds_since(std::chrono::steady_clock::time_point t) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%.2f", std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count());
+  return text;
+}
+}  // namespace
 
 void add_remote_options(CLI::App& cmd, RemoteNavigationOptions& o) {
   add_participant_options(cmd, o.participant);
@@ -41,20 +51,38 @@ RemoteSystem::RemoteSystem(const planner::ModelBundle& bundle, const RemoteNavig
   auto log = [](const std::string& m) { log_line("uniwm-planner", m); };
   backbone_->client().set_event_log([log](const std::string& m) { log("backbone: " + m); });
   memory_->client().set_event_log([log](const std::string& m) { log("memory: " + m); });
+  tokenizer_->client().set_event_log([log](const std::string& m) { log("tokenizer: " + m); });
   const auto wait = std::chrono::milliseconds(static_cast<long>(o.discovery_seconds * 1000));
-  auto require = [&](bool found, const char* node) {
-    if (!found)
+  // Each server found is logged with the time it took: under load, discovery is where a start
+  // spends its time.
+  const auto started = std::chrono::steady_clock::now();
+  auto require = [&](auto& client, const char* node) {
+    if (!client.wait_for_server(wait))
       throw Error(std::string("no ") + node + " answered on domain " + std::to_string(o.participant.domain) + " within " +
-                  std::to_string(static_cast<int>(o.discovery_seconds)) + " s");
+                  std::to_string(static_cast<int>(o.discovery_seconds)) + " s (" + client.describe_servers() + ")");
+    log("found " + std::string(node) + " " + seconds_since(started) + " s after joining the domain (" + client.describe_servers() + ")");
   };
-  require(backbone_->client().wait_for_server(wait), "uniwm-backbone");
-  require(memory_->client().wait_for_server(wait), "uniwm-memory");
+  require(backbone_->client(), "uniwm-backbone");
+  require(memory_->client(), "uniwm-memory");
   // Readers of the views are recorders; the logger matches all of this participant's writers at
   // once (one discovery exchange), so its view reader stands for them all.
   if (o.recorders > 0 && !views_->wait_for_readers(o.recorders, wait))
     throw Error(std::to_string(o.recorders) + " recorder(s) asked for (--wait-recorders), " + std::to_string(views_->matched()) +
                 " matched on domain " + std::to_string(o.participant.domain) + " within " +
                 std::to_string(static_cast<int>(o.discovery_seconds)) + " s");
+}
+
+RemoteSystem::~RemoteSystem() {
+  const auto started = std::chrono::steady_clock::now();
+  views_.reset();
+  poses_.reset();
+  records_.reset();
+  episodes_.reset();
+  tokenizer_.reset();
+  memory_.reset();
+  backbone_.reset();
+  participant_.reset();
+  log_line("uniwm-planner", "left the domain in " + seconds_since(started) + " s");
 }
 
 void RemoteSystem::control(const planner::EpisodeRecord& r, std::uint8_t command) {

@@ -32,6 +32,8 @@ void add_remote_options(CLI::App& cmd, RemoteNavigationOptions& o);
 class RemoteSystem {
  public:
   RemoteSystem(const planner::ModelBundle& bundle, const RemoteNavigationOptions& options);
+  // Logs how long leaving the domain took (deleting a writer waits for its readers' acknowledgements).
+  ~RemoteSystem();
   Participant& participant() { return *participant_; }
   // The remote components with the publishers wired to the episode hooks.
   planner::EvalComponents components();

@@ -19,12 +19,14 @@
 #include <algorithm>
 #include <atomic>
 #include <cstring>
+#include <ctime>
 #include <iostream>
 #include <map>
 #include <mutex>
 #include <thread>
 #include <random>
 #include <set>
+#include <sstream>
 #include "episodes.h"
 #include "reference_run.h"
 #include "node_process.h"
@@ -689,6 +691,44 @@ TEST_F(Distributed, ManyFloodingParticipantsCannotLockAnotherClientOut) {
   EXPECT_EQ(server.counts().dropped, flood - limits.waiting + 1);  // one of the busiest made room
 }
 
+// A server writes an answer only where a reply reader of its client's participant matched:
+// requests from a participant that reads no replies (a flood, a raw replay) are served and
+// counted, but their answers never reach, and never load, the clients that do read replies.
+TEST_F(Distributed, AnswersGoOnlyToClientsThatReadReplies) {
+  components::Participant participant(in_process_options(domain_, "test"));
+  MemoryServer server(participant, "uniwm/test", answer_with_layer_count);
+  const Serving serving(server);
+  components::Participant rogue(in_process_options(domain_, "rogue"));
+  components::Writer<uniwm::msg::MemoryRequestPubSubType> requests(rogue, "rq/uniwm/testRequest", components::Channel::Control);
+  components::Participant watcher(in_process_options(domain_, "watcher"));
+  std::atomic<int> heard{0};
+  components::Reader<uniwm::msg::MemoryReplyPubSubType> replies(watcher, "rr/uniwm/testReply", components::Channel::Control,
+                                                               [&](auto&&) { ++heard; });
+  ASSERT_TRUE(requests.wait_for_readers(1, std::chrono::seconds(20)));
+  ASSERT_TRUE(replies.wait_for_writers(1, std::chrono::seconds(20)));
+  const std::uint64_t flood = 12;  // fewer than a client may keep waiting (16), so none is dropped
+  for (std::uint64_t i = 0; i < flood; ++i) {
+    uniwm::msg::MemoryRequest rq;
+    rq.request_id((std::uint64_t{0xBAD} << 32) + i);
+    requests.write(rq);
+  }
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  while (server.counts().served < flood && std::chrono::steady_clock::now() < until)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  EXPECT_EQ(server.counts().served, flood);
+  EXPECT_EQ(server.counts().unreachable, flood);
+
+  components::Participant valid(in_process_options(domain_, "valid"));
+  MemoryClient client(valid, "uniwm/test");
+  ASSERT_TRUE(client.wait_for_server(std::chrono::seconds(20)));
+  SmallRequest r = small_request(client);
+  const auto got = client.call(r.rq, r.blocks, r.options);
+  EXPECT_EQ(got.reply.error(), "layers 3");
+  EXPECT_EQ(server.counts().unreachable, flood);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  EXPECT_EQ(heard.load(), 1) << "the watcher heard the rogue's answers, or not the valid client's";
+}
+
 // `uniwm replay FILE --summary`: messages per topic, the total, and the cut of a cut file.
 std::map<std::string, std::size_t> recording_summary(const fs::path& file, std::string* cut = nullptr) {
   const auto r = run_command(std::string(UNIWM_CLI) + " replay " + file.string() + " --summary 2>&1");
@@ -759,7 +799,9 @@ TEST_F(Distributed, ALoggerKilledMidEpisodeLeavesARecordingReadableUpToTheKillAn
   // The restarted logger has every trajectory record and episode event, as the whole one does.
   for (const char* topic : {"uniwm/trajectory", "uniwm/episode"}) {
     ASSERT_TRUE(measure.count(topic)) << topic;
-    if (joined_in_time) EXPECT_EQ(after.count(topic) ? after.at(topic) : 0u, measure.at(topic)) << topic;
+    if (joined_in_time) {
+      EXPECT_EQ(after.count(topic) ? after.at(topic) : 0u, measure.at(topic)) << topic;
+    }
   }
   if (!joined_in_time) std::cout << "the episodes ended before the restarted logger had matched: its late join was not checked\n";
   // What the killed logger lost: the volatile samples published while no logger ran.
@@ -954,6 +996,9 @@ TEST_F(Distributed, ARogueClientFloodingEveryRequestTopicLeavesAValidClientServe
     components::Writer<uniwm::msg::TokenizerRequestPubSubType> tok(p, "rq/uniwm/tokenizerRequest", components::Channel::Control);
     components::Writer<uniwm::msg::KvBlockPubSubType> bb_kv(p, "rq/uniwm/backboneKv", components::Channel::Bulk);
     components::Writer<uniwm::msg::KvBlockPubSubType> mem_kv(p, "rq/uniwm/memoryKv", components::Channel::Bulk);
+    // A full history fails the write after this long (not the default 10 s): the rogue keeps
+    // flooding, and it stops soon after it is told to.
+    constexpr auto kRoguePatience = std::chrono::milliseconds(20);
     std::mt19937_64 rng(11);
     const std::uint64_t tag = std::uint64_t{0xBAD} << 32;
     auto id = [&] { return rng() % 4 == 0 ? tag + 1 : tag + (rng() % 100000); };  // duplicates on purpose
@@ -983,8 +1028,8 @@ TEST_F(Distributed, ARogueClientFloodingEveryRequestTopicLeavesAValidClientServe
         r.layers(std::vector<int32_t>{static_cast<int32_t>(rng() % 1000) - 500});
         r.span_offset(static_cast<int32_t>(rng()));
         r.span_size(static_cast<int32_t>(rng()));
-        bb.write(r);
-        if (r.kv_blocks() > 0 && r.kv_blocks() < 10) bb_kv.write(block(r.request_id()));
+        bb.write(r, nullptr, kRoguePatience);
+        if (r.kv_blocks() > 0 && r.kv_blocks() < 10) bb_kv.write(block(r.request_id()), nullptr, kRoguePatience);
         uniwm::msg::MemoryRequest m;
         m.request_id(id());
         m.op(static_cast<std::uint8_t>(rng() % 5));
@@ -992,8 +1037,8 @@ TEST_F(Distributed, ARogueClientFloodingEveryRequestTopicLeavesAValidClientServe
         m.step(static_cast<int32_t>(rng() % 1000) - 10);
         m.kv_blocks(static_cast<std::uint32_t>(rng() % 4));
         m.by_reference(rng() % 2);
-        mem.write(m);
-        if (m.kv_blocks() > 0) mem_kv.write(block(m.request_id()));
+        mem.write(m, nullptr, kRoguePatience);
+        if (m.kv_blocks() > 0) mem_kv.write(block(m.request_id()), nullptr, kRoguePatience);
         uniwm::msg::TokenizerRequest t;
         t.request_id(id());
         t.op(static_cast<std::uint8_t>(rng() % 6));
@@ -1003,31 +1048,52 @@ TEST_F(Distributed, ARogueClientFloodingEveryRequestTopicLeavesAValidClientServe
         t.image().data().resize(rng() % 5000);
         t.ids(std::vector<int32_t>(rng() % 100, static_cast<int32_t>(rng())));
         t.text(std::string(rng() % 300, '\xff'));
-        tok.write(t);
+        tok.write(t, nullptr, kRoguePatience);
         sent += 3;
       } catch (const std::exception&) {  // a full history: keep flooding
       }
     }
   });
   const fs::path out = work_->path() / "remote";
+  using clock = std::chrono::steady_clock;
+  auto seconds_since = [](clock::time_point t) { return std::chrono::duration<double>(clock::now() - t).count(); };
+  const auto nav_start = clock::now();
   NodeProcess& nav = navigate(out);
   const bool done = nav.wait_exit(std::chrono::seconds(240));
+  const double navigation = seconds_since(nav_start);
+  {
+    const std::time_t began = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now()) - static_cast<std::time_t>(navigation);
+    char at[16];
+    std::strftime(at, sizeof at, "%H:%M:%S", std::gmtime(&began));
+    std::cout << "navigation from " << at << " UTC, " << navigation << " s\n";
+    if (navigation > 15) std::cout << nav.output() << "\n";
+  }
+  const auto rogue_stop = clock::now();
   stop = true;
   rogue.join();
+  std::cout << "rogue stopped in " << seconds_since(rogue_stop) << " s\n";
   ASSERT_TRUE(done) << nav.output();
   ASSERT_EQ(nav.exit_code(), 0) << nav.output();
   expect_same_as_reference(out);
   std::cout << "rogue requests sent " << sent << "\n";
+  {  // how long discovery took under the flood
+    std::istringstream lines(nav.output());
+    for (std::string line; std::getline(lines, line);)
+      if (line.find("found uniwm-") != std::string::npos) std::cout << line << "\n";
+  }
   const std::vector<std::pair<const char*, NodeProcess*>> servers{{"backbone", &backbone}, {"memory", &store}, {"tokenizer", &tokenizer}};
   for (auto [name, node] : servers) {
     ASSERT_FALSE(node->wait_exit(std::chrono::milliseconds(10))) << "a node died:\n" << node->output();
     const double peak = peak_rss_mb(node->pid());
     EXPECT_LT(peak, 2048.0) << node->output();
+    const auto node_stop = clock::now();
     node->stop();
+    const double stopping = seconds_since(node_stop);
     const std::string out = node->output();
     const auto at = out.find("requests answered ");
     ASSERT_NE(at, std::string::npos) << out;
-    std::cout << name << ": peak RSS " << peak << " MB; " << out.substr(at, out.find('\n', at) - at) << "\n";
+    std::cout << name << ": peak RSS " << peak << " MB; stopped in " << stopping << " s; "
+              << out.substr(at, out.find('\n', at) - at) << "\n";
     // The rogue's requests were read and answered (with errors), not just left unread.
     EXPECT_EQ(out.find("requests answered 0 "), std::string::npos) << out;
   }

@@ -55,13 +55,23 @@ TEST_F(TrainerTest, ActionProbeComparesWithBlindPredictors) {
       EXPECT_LE(p.median_error[d], p.straight_error[d] + 1e-9) << "the median is the best constant for absolute error, dim " << d;
     }
     EXPECT_EQ(p.to_json().at("steps"), recorded);
-    // The yaw distribution is read at every recorded turn, false stops included.
-    EXPECT_EQ(p.turn_mass_steps, turns);
-    EXPECT_GE(p.turn_mass_agrees, 0);
-    EXPECT_LE(p.turn_mass_agrees, p.turn_mass_steps);
-    EXPECT_GT(p.turn_side_mass, 0.0);
-    EXPECT_GT(p.other_side_mass, 0.0);
-    EXPECT_LE(p.turn_side_mass + p.other_side_mass, 1.0 + 1e-9);
+    // The yaw distribution is read at every recorded turn, false stops included; the lateral
+    // one at the turns whose recorded dy leaves its margin.
+    int lateral_turns = 0;
+    for (const auto& e : eps)
+      for (const auto& a : e.actions) lateral_turns += std::abs(a[2]) > 0.15 && std::abs(a[1]) > 0.02;
+    EXPECT_EQ(p.yaw_mass.steps, turns);
+    EXPECT_EQ(p.lateral_mass.steps, lateral_turns);
+    for (const SideMass* s : {&p.yaw_mass, &p.lateral_mass}) {
+      EXPECT_GE(s->agrees, 0);
+      EXPECT_LE(s->agrees, s->steps);
+      if (s->steps == 0) continue;
+      EXPECT_GT(s->same, 0.0);
+      EXPECT_GT(s->other, 0.0);
+      EXPECT_LE((s->same + s->other) / s->steps, 1.0 + 1e-9);
+    }
+    EXPECT_GT(p.yaw_mass.steps, 0);
+    EXPECT_EQ(p.to_json().at("lateral_mass").at("steps"), p.lateral_mass.steps);
   }
   c.training_split = true;
   EXPECT_THROW_WITH(probe_actions(m, c), Error, "action probe: no usable trajectory");
