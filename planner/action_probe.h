@@ -8,6 +8,7 @@
 #include <Eigen/Core>
 #include <nlohmann/json.hpp>
 
+#include "planner/augmentation.h"
 #include "planner/model_bundle.h"
 #include "planner/probe_tasks.h"
 
@@ -37,7 +38,7 @@ struct ActionProbe {
   // the direction even when its most likely bin says straight, and at which token it decides.
   SideMass yaw_mass{0.05};
   SideMass lateral_mass{0.02};
-  double turn_threshold = 0.15;
+  double turn_threshold = kTurningYaw;
   nlohmann::json to_json() const;
 };
 

@@ -14,7 +14,8 @@ using json = nlohmann::json;
 Augmentation Augmentation::from_json(const json& j, const std::string& where) {
   if (!j.is_object()) throw Error(where + ": field 'augment' is not an object");
   worldmodel::reject_unknown_keys(j, {"subgoal_fraction", "current_code_noise", "noise_neighbours", "pose_perturbation",
-                                      "stop_contrast",    "perturb_position",   "perturb_yaw",      "stop_radius"}, where, "augment");
+                                      "stop_contrast",    "perturb_position",   "perturb_yaw",      "stop_radius",
+                                      "turn_repeats"}, where, "augment");
   Augmentation a;
   a.subgoal_fraction = j.value("subgoal_fraction", a.subgoal_fraction);
   a.current_code_noise = j.value("current_code_noise", a.current_code_noise);
@@ -35,13 +36,15 @@ Augmentation Augmentation::from_json(const json& j, const std::string& where) {
   if (!(a.current_code_noise >= 0.0 && a.current_code_noise <= 1.0))
     throw Error(where + ": field 'augment.current_code_noise' must be in [0, 1]");
   if (a.noise_neighbours < 1) throw Error(where + ": field 'augment.noise_neighbours' must be at least 1");
+  a.turn_repeats = j.value("turn_repeats", a.turn_repeats);
+  if (a.turn_repeats < 1 || a.turn_repeats > 100) throw Error(where + ": field 'augment.turn_repeats' must be in [1, 100]");
   return a;
 }
 
 json Augmentation::to_json() const {
   return {{"subgoal_fraction", subgoal_fraction}, {"current_code_noise", current_code_noise}, {"noise_neighbours", noise_neighbours},
           {"stop_contrast", stop_contrast}, {"pose_perturbation", pose_perturbation}, {"perturb_position", perturb_position}, {"perturb_yaw", perturb_yaw},
-          {"stop_radius", stop_radius}};
+          {"stop_radius", stop_radius}, {"turn_repeats", turn_repeats}};
 }
 
 void relabel_off_path(dataset::PlannerSample& s, const dataset::Pose2& at, double stop_radius) {

@@ -24,6 +24,9 @@
 
 namespace uniwm::planner {
 
+// A step turns when its recorded |dyaw| exceeds this (radians): the probes' and the samplers' line.
+inline constexpr double kTurningYaw = 0.15;
+
 struct Augmentation {
   double subgoal_fraction = 0.0;   // share of draws that use a relabelled sub-segment
   double current_code_noise = 0.0; // per-code replacement probability on the current observation
@@ -41,6 +44,10 @@ struct Augmentation {
   // drawn from the goal frame and a move when drawn from the one before: contradictory labels
   // exactly where a closed-loop robot has to decide.
   double stop_radius = 0.0;
+  // Planner samples of turning steps (|dyaw| > kTurningYaw) are put this many times into the
+  // planner pools. Turns are 11-14 % of v2's steps, and a planner trained on the natural mix
+  // decodes straight ahead even where the view shows the turn (docs/RESULTS.md, Benchmark v2).
+  int turn_repeats = 1;
 
   static Augmentation from_json(const nlohmann::json& j, const std::string& where);
   nlohmann::json to_json() const;

@@ -8,6 +8,11 @@
 
 namespace uniwm::planner {
 
+void add_planner_sample(std::vector<dataset::PlannerSample>& pool, const dataset::PlannerSample& s, int turn_repeats) {
+  const bool turns = !s.stop && std::abs(s.action[2]) > kTurningYaw;
+  for (int r = 0; r < (turns ? turn_repeats : 1); ++r) pool.push_back(s);
+}
+
 SampleStream::SampleStream(const TrainConfig& c, const ModelBundle& bundle, const std::vector<dataset::Episode>& episodes)
     : c_(c),
       bundle_(bundle),
@@ -18,15 +23,18 @@ SampleStream::SampleStream(const TrainConfig& c, const ModelBundle& bundle, cons
       views_(c.data) {
   if (c.augment.perturbs()) neighbours_ = nearest_codes(distance_, c.augment.noise_neighbours);
   const bool plans = c.roles != "world", worlds = c.roles != "planner" && !c.planner_only && !both_in_one_;
+  auto add_planner = [&](std::vector<dataset::PlannerSample>& pool, const dataset::PlannerSample& s) {
+    add_planner_sample(pool, s, c.augment.turn_repeats);
+  };
   for (const auto& e : episodes) {
     if (plans)
-      for (const auto& s : dataset::planner_samples(e)) plan_.push_back(s);
+      for (const auto& s : dataset::planner_samples(e)) add_planner(plan_, s);
     if (worlds)
       for (const auto& s : dataset::world_model_samples(e)) world_.push_back(s);
     if (!relabel_) continue;
     for (const auto& [a, g] : dataset::sub_segments(e)) {
       if (plans)
-        for (const auto& s : dataset::planner_samples(e, a, g)) plan_sub_.push_back(s);
+        for (const auto& s : dataset::planner_samples(e, a, g)) add_planner(plan_sub_, s);
       if (worlds)
         for (const auto& s : dataset::world_model_samples(e, a, g)) world_sub_.push_back(s);
     }

@@ -33,6 +33,10 @@ enum class SampleSalt : std::uint64_t {
   StopContrast = 61,
 };
 
+// Adds a planner sample to a pool: a turning step's (|dyaw| > kTurningYaw, not Stop)
+// `turn_repeats` times, any other once (Augmentation::turn_repeats).
+void add_planner_sample(std::vector<dataset::PlannerSample>& pool, const dataset::PlannerSample& s, int turn_repeats);
+
 class SampleStream {
  public:
   SampleStream(const TrainConfig& config, const ModelBundle& bundle, const std::vector<dataset::Episode>& episodes);

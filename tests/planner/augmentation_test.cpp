@@ -6,6 +6,7 @@
 #include "planner/trainer.h"
 #include "worldmodel/error.h"
 #include "planner/augmentation.h"
+#include "planner/sample_stream.h"
 
 namespace uniwm::planner {
 namespace {
@@ -35,6 +36,24 @@ TEST(Augmentation, StopRadiusLabelsOffPathViewsByDistanceToTheGoal) {
   EXPECT_DOUBLE_EQ(Augmentation::from_json({{"stop_radius", 0.25}}, "cfg.json").stop_radius, 0.25);
   EXPECT_DOUBLE_EQ(Augmentation::from_json({{"stop_radius", 0.25}}, "cfg.json").to_json().at("stop_radius").get<double>(), 0.25);
   EXPECT_THROW_WITH(Augmentation::from_json({{"stop_radius", -0.1}}, "cfg.json"), Error, "augment.stop_radius");
+}
+
+// Turning steps' planner samples are repeated in the pools; straight moves and Stop are not.
+TEST(Augmentation, TurnRepeatsPutTurningStepsIntoThePoolsMoreOften) {
+  dataset::Episode e;
+  e.poses = {{0, 0, 0}, {1, 0, 0}, {2, 0.1, 0.3}, {3, 0.1, 0.3}};
+  e.actions = {{1, 0, 0}, {1, 0.1, 0.3}, {1, 0, -0.1}};
+  std::vector<dataset::PlannerSample> pool;
+  for (const auto& s : dataset::planner_samples(e)) add_planner_sample(pool, s, 3);
+  ASSERT_EQ(pool.size(), 4u + 2u);  // three moves and the Stop, the turn twice more
+  EXPECT_EQ(std::count_if(pool.begin(), pool.end(), [](const auto& s) { return s.current == 1; }), 3);
+  EXPECT_EQ(std::count_if(pool.begin(), pool.end(), [](const auto& s) { return s.current == 2; }), 1);  // |dyaw| 0.1: straight
+  std::vector<dataset::PlannerSample> natural;
+  for (const auto& s : dataset::planner_samples(e)) add_planner_sample(natural, s, 1);
+  EXPECT_EQ(natural.size(), 4u);
+  EXPECT_EQ(Augmentation::from_json({{"turn_repeats", 4}}, "cfg.json").to_json().at("turn_repeats"), 4);
+  EXPECT_EQ(Augmentation::from_json(nlohmann::json::object(), "cfg.json").turn_repeats, 1);
+  EXPECT_THROW_WITH(Augmentation::from_json({{"turn_repeats", 0}}, "cfg.json"), Error, "augment.turn_repeats");
 }
 
 TEST(Augmentation, NearestCodesAndPerturbation) {
