@@ -32,7 +32,7 @@ struct ParticipantOptions {
 // How an endpoint's samples are kept and delivered.
 enum class Channel {
   Control,  // reliable, volatile, keep all: requests, replies, records
-  Bulk,     // reliable, volatile, preallocated history: KV blocks (data-sharing applies)
+  Bulk,     // reliable, volatile, preallocated history: KV blocks (over shared memory, not data-sharing)
   State,    // reliable, transient local, keep last 1: latest status for late joiners
   Record,   // reliable, transient local, keep last 1000: episode and trajectory records, so a
             // logger or gateway that joins late still gets the episode so far

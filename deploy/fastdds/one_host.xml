@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8" ?>
-<!-- All nodes on one machine: shared memory sized for the largest KV sample (data-sharing is
-     turned on for the KV topics in code), UDP for tools on other hosts, built-in transports off,
+<!-- All nodes on one machine: shared memory sized for the largest KV sample (K/V goes through
+     it; data-sharing is off in qos.xml), UDP for tools on other hosts, built-in transports off,
      a 2 s lease so a dead component is noticed quickly. -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>

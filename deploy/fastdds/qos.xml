@@ -36,9 +36,19 @@
       </qos>
     </data_reader>
 
-    <!-- Bulk: K/V blocks. Reliable, volatile, a preallocated history of 32 chunks so that
-         data-sharing (zero copy between processes on one host) applies; frequent heartbeats so
-         readers acknowledge soon and the bounded history drains. -->
+    <!-- Bulk: K/V blocks. Reliable, volatile, a preallocated bounded history of 32 chunks;
+         frequent heartbeats so readers acknowledge soon and the history drains.
+         Data-sharing (zero copy between processes on one host) is OFF: in Fast DDS 2.9.1 a
+         writer locks each data-sharing reader's notification mutex (shared memory, not robust)
+         on every delivery and heartbeat, and a reader SIGKILLed while holding it leaves it
+         locked. The writer's process then waits for ever or, where boost's lock timeout is
+         compiled in, aborts: "Interprocess mutex timeout when locking. Possible deadlock: owner
+         died without unlocking?" (the planner, in Distributed.RepeatedRandomRestartsUnderLoad…;
+         docs/RELIABILITY.md, session 18). Fixed upstream in 2.12 (eProsima/Fast-DDS#3759).
+         K/V goes through the shared-memory transport instead, which survives a dead peer:
+         a 1 MB round trip took 0.72 ms against 0.31 ms by data-sharing (bench/kv_transfer_bench,
+         session 18). A deployment whose nodes are never killed may set AUTOMATIC in both
+         profiles below for the zero copy. -->
     <data_writer profile_name="uniwm_bulk_writer">
       <topic>
         <historyQos><kind>KEEP_ALL</kind></historyQos>
@@ -50,7 +60,7 @@
         <durability><kind>VOLATILE</kind></durability>
         <liveliness><kind>AUTOMATIC</kind><lease_duration><sec>1</sec></lease_duration>
           <announcement_period><sec>0</sec><nanosec>250000000</nanosec></announcement_period></liveliness>
-        <data_sharing><kind>AUTOMATIC</kind></data_sharing>
+        <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <times><heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod></times>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
@@ -66,17 +76,13 @@
         <durability><kind>VOLATILE</kind></durability>
         <liveliness><kind>AUTOMATIC</kind><lease_duration><sec>1</sec></lease_duration>
           <announcement_period><sec>0</sec><nanosec>250000000</nanosec></announcement_period></liveliness>
-        <data_sharing><kind>AUTOMATIC</kind></data_sharing>
+        <data_sharing><kind>OFF</kind></data_sharing>
       </qos>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
     </data_reader>
     <!-- The logger's K/V readers: best effort, so a slow recorder never holds the system back,
-         and without data-sharing. A data-sharing writer locks each data-sharing reader's
-         notification mutex (shared memory) on every delivery and heartbeat; in Fast DDS 2.9.1 a
-         reader killed while holding it leaves it locked, and the writer's thread waits on it
-         for ever (fixed upstream in 2.12, eProsima/Fast-DDS#3759). Loggers are the nodes users
-         restart at will: seen as a planner K/V writer stuck full after a logger's SIGKILL
-         (docs/RELIABILITY.md, session 17). They get K/V through the shared-memory transport. -->
+         and without data-sharing (see the bulk profiles above; session 17 saw a planner K/V
+         writer stuck full after a logger's SIGKILL). -->
     <data_reader profile_name="uniwm_bulk_recorder_reader">
       <topic>
         <historyQos><kind>KEEP_ALL</kind></historyQos>

@@ -45,7 +45,8 @@ TEST(Participant, EndpointQosComesFromTheNamedProfilesOfQosXml) {
   Topic* kv = p.topic<uniwm::msg::KvBlockPubSubType>("rq/uniwm/testKv");
   DataWriter* w = p.create_writer(kv, Channel::Bulk, nullptr);
   const DataWriterQos wq = w->get_qos();
-  EXPECT_EQ(wq.data_sharing().kind(), AUTO);
+  // Off: a SIGKILLed data-sharing reader can hang or abort its writer in Fast DDS 2.9.1.
+  EXPECT_EQ(wq.data_sharing().kind(), OFF);
   EXPECT_EQ(wq.endpoint().history_memory_policy, eprosima::fastrtps::rtps::PREALLOCATED_WITH_REALLOC_MEMORY_MODE);
   EXPECT_EQ(wq.resource_limits().max_samples, 32);
   EXPECT_EQ(wq.reliable_writer_qos().times.heartbeatPeriod, Duration_t(0, 50000000));
