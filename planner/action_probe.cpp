@@ -57,6 +57,7 @@ nlohmann::json side_json(const SideMass& m) {
 
 nlohmann::json ActionProbe::to_json() const {
   const int moves = steps - false_stops;
+  const nlohmann::json yaw = side_json(yaw_mass);
   return {{"tasks", tasks},
           {"steps", steps},
           {"false_stops", false_stops},
@@ -67,9 +68,9 @@ nlohmann::json ActionProbe::to_json() const {
           {"turn_steps", turn_steps},
           {"turn_sign_agreement", turn_steps > 0 ? static_cast<double>(turn_sign_agrees) / turn_steps : 0.0},
           {"turn_threshold", turn_threshold},
-          {"turn_mass_agreement", side_json(yaw_mass)["agreement"]},
-          {"turn_side_mass", side_json(yaw_mass)["recorded_side_mass"]},
-          {"other_side_mass", side_json(yaw_mass)["other_side_mass"]},
+          {"turn_mass_agreement", yaw["agreement"]},
+          {"turn_side_mass", yaw["recorded_side_mass"]},
+          {"other_side_mass", yaw["other_side_mass"]},
           {"turn_mass_steps", yaw_mass.steps},
           {"turn_mass_margin", yaw_mass.margin},
           {"lateral_mass", side_json(lateral_mass)},

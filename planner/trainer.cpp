@@ -14,6 +14,7 @@
 #include "worldmodel/atomic_write.h"
 #include "worldmodel/backprop.h"
 #include "worldmodel/chameleon_vqgan.h"
+#include "worldmodel/codebook_embeddings.h"
 #include "worldmodel/json_file.h"
 #include "worldmodel/error.h"
 #include "worldmodel/transformer.h"
@@ -28,7 +29,7 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
   if (!j.is_object()) throw Error(where + ": training config is not a JSON object");
   reject_unknown_keys(j, {"data", "test_fraction", "split_seed", "image_tokenizer", "tokenizer", "model", "prompt_template", "text_vocab",
                           "steps", "batch", "optimizer", "loss", "augment", "distance", "planner_only", "roles", "step_strategy", "lora",
-                          "init_from", "seed", "threads", "compute", "out", "checkpoint_every", "memory"},
+                          "init_from", "seed", "threads", "compute", "out", "checkpoint_every", "memory", "image_embeddings"},
                       where);
   TrainConfig c;
   try {
@@ -65,7 +66,9 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
     }
     if (j.contains("loss")) {
       const json& l = j["loss"];
-      reject_unknown_keys(l, {"plan", "world", "label_smoothing", "stop_decision", "stop_vs_move", "turn_sign", "turn_threshold"}, where, "loss");
+      reject_unknown_keys(l, {"plan", "world", "label_smoothing", "stop_decision", "stop_vs_move", "turn_sign", "turn_threshold", "lateral_sign",
+                               "lateral_threshold"},
+                        where, "loss");
       c.loss.plan = l.value("plan", c.loss.plan);
       c.loss.world = l.value("world", c.loss.world);
       c.loss.label_smoothing = l.value("label_smoothing", c.loss.label_smoothing);
@@ -73,6 +76,8 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
       c.loss.stop_vs_move = l.value("stop_vs_move", c.loss.stop_vs_move);
       c.loss.turn_sign = l.value("turn_sign", c.loss.turn_sign);
       c.loss.turn_threshold = l.value("turn_threshold", c.loss.turn_threshold);
+      c.loss.lateral_sign = l.value("lateral_sign", c.loss.lateral_sign);
+      c.loss.lateral_threshold = l.value("lateral_threshold", c.loss.lateral_threshold);
     }
     if (j.contains("augment")) c.augment = Augmentation::from_json(j["augment"], where);
     c.distance = j.value("distance", c.distance);
@@ -88,6 +93,7 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
       c.lora = lc;
     }
     c.init_from = j.value("init_from", c.init_from);
+    c.image_embeddings = j.value("image_embeddings", c.image_embeddings);
     c.seed = j.value("seed", c.seed);
     c.threads = j.value("threads", c.threads);
     if (j.contains("compute")) c.compute = parse_matmul_precision(j["compute"].get<std::string>(), where + ": field 'compute'");
@@ -104,6 +110,15 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
   if (c.step_strategy == StepStrategy::PredictBoth && (c.planner_only || c.roles != "both"))
     throw Error(where + ": field 'step_strategy' predict_both trains both roles in one sample; it cannot go with 'planner_only' or 'roles' " + c.roles);
   if (c.distance != "euclidean" && c.distance != "squared") throw Error(where + ": field 'distance' must be euclidean or squared");
+  for (const auto& [name, value] : {std::pair<const char*, float>{"plan", c.loss.plan}, {"world", c.loss.world}, {"label_smoothing", c.loss.label_smoothing},
+                                    {"stop_decision", c.loss.stop_decision}, {"stop_vs_move", c.loss.stop_vs_move}, {"turn_sign", c.loss.turn_sign},
+                                    {"turn_threshold", c.loss.turn_threshold}, {"lateral_sign", c.loss.lateral_sign},
+                                    {"lateral_threshold", c.loss.lateral_threshold}})
+    if (!std::isfinite(value) || value < 0) throw Error(where + ": field 'loss." + name + "' must be a finite number >= 0, got " + std::to_string(value));
+  if (c.image_embeddings != "random" && c.image_embeddings != "codebook")
+    throw Error(where + ": field 'image_embeddings' must be random or codebook, got '" + c.image_embeddings + "'");
+  if (c.image_embeddings != "random" && !c.init_from.empty())
+    throw Error(where + ": field 'image_embeddings' sets up a new model; it cannot go with 'init_from' " + c.init_from);
   if (c.lora && c.init_from.empty()) throw Error(where + ": LoRA training needs 'init_from' (a base model folder)");
   parse_prompt_template(c.prompt_template);
   c.optimizer.total_steps = c.steps;
@@ -119,8 +134,8 @@ json TrainConfig::to_json() const {
             {"optimizer", {{"lr", optimizer.lr}, {"beta1", optimizer.beta1}, {"beta2", optimizer.beta2}, {"eps", optimizer.eps},
                            {"weight_decay", optimizer.weight_decay}, {"clip_norm", optimizer.clip_norm},
                            {"warmup_steps", optimizer.warmup_steps}, {"min_lr_ratio", optimizer.min_lr_ratio}}},
-            {"loss", {{"plan", loss.plan}, {"world", loss.world}, {"label_smoothing", loss.label_smoothing}, {"stop_decision", loss.stop_decision}, {"stop_vs_move", loss.stop_vs_move}, {"turn_sign", loss.turn_sign}, {"turn_threshold", loss.turn_threshold}}},
-            {"augment", augment.to_json()}, {"distance", distance}, {"planner_only", planner_only}, {"roles", roles}, {"step_strategy", to_string(step_strategy)}, {"init_from", init_from}, {"seed", seed},
+            {"loss", {{"plan", loss.plan}, {"world", loss.world}, {"label_smoothing", loss.label_smoothing}, {"stop_decision", loss.stop_decision}, {"stop_vs_move", loss.stop_vs_move}, {"turn_sign", loss.turn_sign}, {"turn_threshold", loss.turn_threshold}, {"lateral_sign", loss.lateral_sign}, {"lateral_threshold", loss.lateral_threshold}}},
+            {"augment", augment.to_json()}, {"distance", distance}, {"planner_only", planner_only}, {"roles", roles}, {"step_strategy", to_string(step_strategy)}, {"init_from", init_from}, {"image_embeddings", image_embeddings}, {"seed", seed},
             {"threads", threads}, {"compute", worldmodel::to_string(compute)}, {"out", out}, {"checkpoint_every", checkpoint_every}, {"memory", memory.to_json()}};
   j["lora"] = lora ? json{{"rank", lora->rank}, {"alpha", lora->alpha}, {"adapt_o_proj", lora->adapt_o_proj}} : json(nullptr);
   return j;
@@ -179,6 +194,7 @@ ModelBundle new_model(const TrainConfig& c, const std::vector<dataset::Episode>&
   if (!mc.contains("max_position_embeddings")) mc["max_position_embeddings"] = 1024;
   const ModelConfig config = ModelConfig::from_json(mc, "train config model");
   ModelBundle b{std::move(vocab), std::move(text), images, std::make_unique<Model>(Model::random(config, c.seed))};
+  if (c.image_embeddings == "codebook") init_image_rows_from_codebook(*b.model, b.vocab, images->codebook(), c.seed);
   b.prompt_template = t;
   b.memory = c.memory;
   if (b.memory.layers.empty()) b.memory.layers = memory::spread_layers(config.num_hidden_layers, 5);

@@ -44,6 +44,10 @@ struct TrainConfig {
   StepStrategy step_strategy = StepStrategy::Interleave;
   std::optional<worldmodel::LoraConfig> lora;
   std::string init_from;                 // a model folder to start from (LoRA or fine-tuning)
+  // How a new model's image-code rows of embed_tokens and lm_head start: "random" (like every
+  // other row), or "codebook": a fixed random projection of each code's patch pixels, so that
+  // codes that look alike start alike (the backbone learns ids otherwise, none related).
+  std::string image_embeddings = "random";
   std::uint64_t seed = 0;
   int threads = 2;
   // What the products compute in: f32 (the reference) or bf16 (mixed precision: BF16 products

@@ -40,6 +40,16 @@ void append_official_label(TrainingSequence& seq, const ModelBundle& m, const st
   }
 }
 
+// A binary decision on one action dimension's sign, where |value| exceeds the threshold: the
+// share of its positive bins against its negative ones, at the position whose logits predict
+// that dimension (first + dim). Nothing when the weight is 0.
+void add_sign_decision(TrainingSequence& seq, const ModelBundle& m, int first, int dim, double value, float threshold, float weight) {
+  if (weight <= 0 || std::abs(value) <= threshold) return;
+  const Segment bins = m.vocab.action_dim(dim);
+  const int half = bins.size / 2;  // [positive bins][negative bins], see ActionBinTokenizer::local_id
+  seq.loss.decisions.push_back({Segment{bins.offset, half}, Segment{bins.offset + half, half}, {{first + dim, value > 0, 1.0f}}, weight});
+}
+
 }  // namespace
 
 TrainingSequence planner_sequence(const ModelBundle& m, CodeCache& codes, const dataset::PlannerSample& s, const LossWeights& w,
@@ -68,13 +78,8 @@ TrainingSequence planner_sequence(const ModelBundle& m, CodeCache& codes, const 
     seq.tokens.push_back(id);
     seq.loss.restricted.push_back({m.vocab.action_dim(d), {{first + d, id, 1.0f}}, w.plan / dims, w.label_smoothing});
   }
-  const double turn = s.action[dims - 1];
-  if (w.turn_sign > 0 && std::abs(turn) > w.turn_threshold) {
-    const Segment yaw = m.vocab.action_dim(dims - 1);
-    const int half = yaw.size / 2;  // [positive bins][negative bins], see ActionBinTokenizer::local_id
-    seq.loss.decisions.push_back({Segment{yaw.offset, half}, Segment{yaw.offset + half, half}, {{first + dims - 1, turn > 0, 1.0f}},
-                                  w.plan * w.turn_sign});
-  }
+  add_sign_decision(seq, m, first, dims - 1, s.action[dims - 1], w.turn_threshold, w.plan * w.turn_sign);
+  if (dims > 2) add_sign_decision(seq, m, first, 1, s.action[1], w.lateral_threshold, w.plan * w.lateral_sign);
   // The restricted softmax alone never weighs the first bin against Stop, so a model trained
   // on it alone learns "Stop" wins at the first action position. A full-vocabulary term on the
   // first token (what the published code used at every action position) teaches that decision.

@@ -41,6 +41,11 @@ struct LossWeights {
   // so which way to turn is a small part of its loss; this term makes it the whole of one.
   float turn_sign = 0.0f;
   float turn_threshold = 0.1f;
+  // The same decision on the lateral dimension (dy, decoded before dyaw, which follows it), on
+  // move samples whose |dy| exceeds lateral_threshold step lengths: dy is where the side of a
+  // turn is chosen.
+  float lateral_sign = 0.0f;
+  float lateral_threshold = 0.02f;
 };
 
 struct TrainingSequence {

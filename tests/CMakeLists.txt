@@ -61,6 +61,7 @@ uniwm_test(worldmodel_tests
     worldmodel/optimizer_test.cpp
     worldmodel/quantize_test.cpp
     worldmodel/prefix_cache_test.cpp
+    worldmodel/codebook_embeddings_test.cpp
   LIBS uniwm_worldmodel)
 
 # The BF16 fallback, on a CPU capped below AVX-512 BF16 by oneDNN's own switch.

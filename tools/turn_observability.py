@@ -22,6 +22,39 @@ import torch.nn as nn
 from skimage import io
 
 
+def read_codebook(path):
+    """The patch-VQ tokenizer's codebook [K, patch*patch*3] (RGB in 0..1) and its geometry, read
+    from the safetensors file (an 8-byte header length, a JSON header, the raw tensors)."""
+    with open(path, "rb") as f:
+        n = int.from_bytes(f.read(8), "little")
+        header = json.loads(f.read(n))
+        blob = f.read()
+    meta = header.get("__metadata__", {})
+    if meta.get("uniwm.tokenizer") != "patch_vq":
+        raise SystemExit(f"{path}: not a patch_vq tokenizer (uniwm.tokenizer = {meta.get('uniwm.tokenizer')})")
+    t = header["codebook"]
+    if t["dtype"] != "F32":
+        raise SystemExit(f"{path}: tensor codebook is {t['dtype']}, expected F32")
+    begin, end = t["data_offsets"]
+    codebook = np.frombuffer(blob[begin:end], dtype=np.float32).reshape(t["shape"])
+    return codebook, int(meta["image_size"]), int(meta["patch_size"])
+
+
+def reconstruct(frame, codebook, size, patch):
+    """The frame as the tokenizer gives it back: area-resized to size (square frames whose side is
+    a multiple of size), every patch replaced by its nearest code vector."""
+    h, w, _ = frame.shape
+    if h != w or h % size:
+        raise SystemExit(f"frame of {w} x {h}: --tokenizer needs square frames with a side that is a multiple of {size}")
+    k = h // size
+    small = np.rint(frame.reshape(size, k, size, k, 3).astype(np.float64).mean(axis=(1, 3))) / 255.0
+    g = size // patch
+    patches = small.reshape(g, patch, g, patch, 3).transpose(0, 2, 1, 3, 4).reshape(g * g, -1).astype(np.float32)
+    scores = (codebook ** 2).sum(1)[None, :] - 2.0 * patches @ codebook.T
+    rebuilt = codebook[scores.argmin(1)].reshape(g, g, patch, patch, 3).transpose(0, 2, 1, 3, 4).reshape(size, size, 3)
+    return np.clip(np.rint(rebuilt * 255.0), 0, 255).astype(np.uint8)
+
+
 def task_steps_of(folder):
     """Benchmark v2 datasets are evaluated as tasks of task_steps steps (the goal is the frame that
     many steps on); v1 trajectories are one task each (the goal is the last frame)."""
@@ -33,7 +66,7 @@ def task_steps_of(folder):
     return int(j.get("task_steps", 0)) if j.get("benchmark") == "v2" else 0
 
 
-def turning_steps(folders, turn):
+def turning_steps(folders, turn, tokenizer=None):
     views, labels, held_out = [], [], []
     for folder in folders:
         task = task_steps_of(folder)
@@ -41,6 +74,8 @@ def turning_steps(folders, turn):
             d = os.path.dirname(d)
             yaw = np.asarray(pickle.load(open(os.path.join(d, "traj_data.pkl"), "rb"))["yaw"], dtype=float).reshape(-1)
             frames = [io.imread(os.path.join(d, f"{k}.png"))[:, :, :3] for k in range(len(yaw))]
+            if tokenizer is not None:
+                frames = [reconstruct(f, *tokenizer) for f in frames]
             index = int(d.rsplit("_", 1)[-1])
             for k in range(len(yaw) - 1):
                 dyaw = (yaw[k + 1] - yaw[k] + np.pi) % (2 * np.pi) - np.pi
@@ -60,9 +95,10 @@ def main():
     p.add_argument("--size", type=int, default=64, help="input side in pixels (frames are area-averaged down to it)")
     p.add_argument("--epochs", type=int, default=30)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--tokenizer", help="a patch_vq image_tokenizer.safetensors: read the frames through its codes")
     a = p.parse_args()
     torch.manual_seed(a.seed)
-    x, y, test = turning_steps(a.data, a.turn)
+    x, y, test = turning_steps(a.data, a.turn, read_codebook(a.tokenizer) if a.tokenizer else None)
     if x.shape[-1] != a.size:
         x = nn.functional.adaptive_avg_pool2d(x, a.size)
     train = ~test

@@ -9,6 +9,7 @@ add_library(uniwm_worldmodel STATIC
   chameleon_image_processor.cpp
   chameleon_vocabulary_map.cpp
   chameleon_vqgan.cpp
+  codebook_embeddings.cpp
   checkpoint.cpp
   conv2d.cpp
   cpu_features.cpp

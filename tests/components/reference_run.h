@@ -5,8 +5,10 @@
 // suite, and per test a DDS domain id and a folder of its own, the processes stopped after it.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
+#include <iostream>
 #include <memory>
 #include <string>
 #include <vector>
@@ -50,6 +52,9 @@ class NodeSuite : public ::testing::Test {
     work_ = std::make_unique<TempDir>();
   }
   void TearDown() override {
+    // A failed test leaves every node's last words in the log: a flake seen once in CI can then
+    // be read afterwards (which half of a secure handshake stalled, which server saw what).
+    if (HasFailure()) std::cerr << last_words();
     nodes_.clear();
     run_command("/usr/bin/fastdds shm clean > /dev/null 2>&1");
   }
@@ -58,6 +63,18 @@ class NodeSuite : public ::testing::Test {
   std::string who() const {
     std::string out;
     for (const auto& n : nodes_) out += n->describe() + "\n";
+    return out;
+  }
+
+  // The tail of every node's output, headed by the node and its pid.
+  std::string last_words(std::size_t max_chars = 3000) const {
+    std::string out;
+    for (const auto& n : nodes_) {
+      const std::string o = n->output();
+      out += "----- " + n->describe() + " (last " + std::to_string(std::min(o.size(), max_chars)) + " chars)\n";
+      out += o.size() > max_chars ? o.substr(o.size() - max_chars) : o;
+      out += "\n";
+    }
     return out;
   }
 

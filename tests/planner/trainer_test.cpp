@@ -147,6 +147,37 @@ TEST_F(TrainerTest, PromptsHaveThePaperOrderAndTheCurrentSpan) {
     }
   EXPECT_GT(turns, 0);
   EXPECT_GT(straights, 0);
+  // The lateral decision: positive against negative dy bins at the dy position, on move samples
+  // whose |dy| exceeds its threshold; alone here, and beside the turn decision.
+  LossWeights lateral;
+  lateral.lateral_sign = 2.0f;
+  lateral.lateral_threshold = 0.02f;
+  const worldmodel::Segment dy = m.vocab.action_dim(1);
+  int sideways = 0, both = 0;
+  for (const auto& e : eps)
+    for (const auto& s : dataset::planner_samples(e)) {
+      const bool side = !s.stop && std::abs(s.action[1]) > 0.02;
+      const auto q = planner_sequence(m, codes, s, lateral);
+      ASSERT_EQ(q.loss.decisions.size(), side ? 1u : 0u);
+      if (side) {
+        ++sideways;
+        const auto& d = q.loss.decisions[0];
+        EXPECT_EQ(d.first.offset, dy.offset);
+        EXPECT_EQ(d.first.size, dy.size / 2);
+        EXPECT_EQ(d.second.offset, dy.offset + dy.size / 2);
+        EXPECT_EQ(d.targets[0].first, s.action[1] > 0);
+        EXPECT_EQ(d.targets[0].position, static_cast<int>(q.tokens.size()) - 3);  // logits there predict the dy bin
+        EXPECT_FLOAT_EQ(d.scale, 2.0f);
+      }
+      LossWeights all = lateral;
+      all.turn_sign = 3.0f;
+      const bool turn = !s.stop && std::abs(s.action[2]) > all.turn_threshold;
+      const auto r = planner_sequence(m, codes, s, all);
+      EXPECT_EQ(r.loss.decisions.size(), static_cast<std::size_t>(side) + static_cast<std::size_t>(turn));
+      if (side && turn) ++both;
+    }
+  EXPECT_GT(sideways, 0);
+  EXPECT_GT(both, 0);
 }
 
 TEST_F(TrainerTest, AugmentedTrainingIsDeterministicResumableAndDiffersFromPlain) {
@@ -354,6 +385,16 @@ TEST_F(TrainerTest, BadConfigsFailBeforeAnyWork) {
   c = config("f", 1);
   c["lora"] = {{"rank", 2}};
   EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json"), Error, "init_from");
+  c = config("f", 1);
+  c["loss"] = {{"lateral_sign", -2.0}};
+  EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json"), Error, "cfg.json: field 'loss.lateral_sign' must be a finite number >= 0");
+  c = config("f", 1);
+  c["image_embeddings"] = "pixels";
+  EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json"), Error, "cfg.json: field 'image_embeddings' must be random or codebook, got 'pixels'");
+  c = config("f", 1);
+  c["image_embeddings"] = "codebook";
+  c["init_from"] = "base";
+  EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json"), Error, "cannot go with 'init_from' base");
   EXPECT_THROW_WITH(ModelBundle::load(dir_->path() / "corridor"), Error, "model file 'config.json' is missing");
 }
 
