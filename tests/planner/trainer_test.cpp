@@ -27,6 +27,20 @@ namespace {
 
 bool same_bytes(const fs::path& a, const fs::path& b) { return test::read_bytes(a) == test::read_bytes(b); }
 
+// A sign decision on one action dimension: its positive bins against its negative ones, with
+// the recorded sign as the target, at the position whose logits predict that dimension.
+void expect_sign_decision(const ModelBundle& m, const worldmodel::GroupDecisionTerm& d, const worldmodel::Segment& dim, bool positive,
+                          int position, float scale) {
+  EXPECT_EQ(d.first.offset, dim.offset);
+  EXPECT_EQ(d.first.size, dim.size / 2);
+  EXPECT_EQ(d.second.offset, dim.offset + dim.size / 2);
+  EXPECT_EQ(m.vocab.action_bin(d.first.offset).negative, false);
+  EXPECT_EQ(m.vocab.action_bin(d.second.offset).negative, true);
+  EXPECT_EQ(d.targets[0].first, positive);
+  EXPECT_EQ(d.targets[0].position, position);
+  EXPECT_FLOAT_EQ(d.scale, scale);
+}
+
 TEST_F(TrainerTest, SameSeedSameModelAndResumeContinuesExactly) {
   train(TrainConfig::from_json(config("a", 4), "a"));
   train(TrainConfig::from_json(config("b", 4), "b"));
@@ -135,15 +149,7 @@ TEST_F(TrainerTest, PromptsHaveThePaperOrderAndTheCurrentSpan) {
         continue;
       }
       ++turns;
-      const auto& d = q.loss.decisions[0];
-      EXPECT_EQ(d.first.offset, yaw.offset);
-      EXPECT_EQ(d.first.size, yaw.size / 2);
-      EXPECT_EQ(d.second.offset, yaw.offset + yaw.size / 2);
-      EXPECT_EQ(m.vocab.action_bin(d.first.offset).negative, false);
-      EXPECT_EQ(m.vocab.action_bin(d.second.offset).negative, true);
-      EXPECT_EQ(d.targets[0].first, s.action[2] > 0);
-      EXPECT_EQ(d.targets[0].position, static_cast<int>(q.tokens.size()) - 2);  // logits there predict the yaw bin
-      EXPECT_FLOAT_EQ(d.scale, 3.0f);
+      expect_sign_decision(m, q.loss.decisions[0], yaw, s.action[2] > 0, static_cast<int>(q.tokens.size()) - 2, 3.0f);  // the yaw bin's logits
     }
   EXPECT_GT(turns, 0);
   EXPECT_GT(straights, 0);
@@ -161,13 +167,7 @@ TEST_F(TrainerTest, PromptsHaveThePaperOrderAndTheCurrentSpan) {
       ASSERT_EQ(q.loss.decisions.size(), side ? 1u : 0u);
       if (side) {
         ++sideways;
-        const auto& d = q.loss.decisions[0];
-        EXPECT_EQ(d.first.offset, dy.offset);
-        EXPECT_EQ(d.first.size, dy.size / 2);
-        EXPECT_EQ(d.second.offset, dy.offset + dy.size / 2);
-        EXPECT_EQ(d.targets[0].first, s.action[1] > 0);
-        EXPECT_EQ(d.targets[0].position, static_cast<int>(q.tokens.size()) - 3);  // logits there predict the dy bin
-        EXPECT_FLOAT_EQ(d.scale, 2.0f);
+        expect_sign_decision(m, q.loss.decisions[0], dy, s.action[1] > 0, static_cast<int>(q.tokens.size()) - 3, 2.0f);  // the dy bin's logits
       }
       LossWeights all = lateral;
       all.turn_sign = 3.0f;

@@ -23,6 +23,19 @@ Codebook test_codebook() {
   return c;
 }
 
+// A one-layer model over the vocabulary, small enough to check row by row.
+ModelConfig one_layer(const Vocabulary& vocab, int hidden, int heads) {
+  ModelConfig c;
+  c.vocab_size = vocab.size();
+  c.hidden_size = hidden;
+  c.intermediate_size = hidden + hidden / 2;
+  c.num_hidden_layers = 1;
+  c.num_attention_heads = heads;
+  c.num_key_value_heads = heads;
+  c.max_position_embeddings = 16;
+  return c;
+}
+
 Eigen::VectorXf row(const Model& m, const char* name, int r) {
   const auto t = m.weights().tensor(name);
   const int h = m.config().hidden_size;
@@ -31,14 +44,7 @@ Eigen::VectorXf row(const Model& m, const char* name, int r) {
 
 TEST(CodebookEmbeddings, CodesThatLookAlikeStartAlikeAndNothingElseMoves) {
   const Vocabulary vocab = Vocabulary::compose(5, 8);
-  ModelConfig c;
-  c.vocab_size = vocab.size();
-  c.hidden_size = 32;
-  c.intermediate_size = 48;
-  c.num_hidden_layers = 1;
-  c.num_attention_heads = 4;
-  c.num_key_value_heads = 4;
-  c.max_position_embeddings = 16;
+  const ModelConfig c = one_layer(vocab, 32, 4);
   Model m = Model::random(c, 3);
   const Model before = Model::random(c, 3);
   init_image_rows_from_codebook(m, vocab, test_codebook(), 11, 0.02f);
@@ -69,15 +75,7 @@ TEST(CodebookEmbeddings, CodesThatLookAlikeStartAlikeAndNothingElseMoves) {
 
 TEST(CodebookEmbeddings, ACodebookOfAnotherSizeOrOfOnePatchIsRefused) {
   const Vocabulary vocab = Vocabulary::compose(5, 8);
-  ModelConfig c;
-  c.vocab_size = vocab.size();
-  c.hidden_size = 8;
-  c.intermediate_size = 8;
-  c.num_hidden_layers = 1;
-  c.num_attention_heads = 2;
-  c.num_key_value_heads = 2;
-  c.max_position_embeddings = 8;
-  Model m = Model::random(c, 1);
+  Model m = Model::random(one_layer(vocab, 8, 2), 1);
   EXPECT_THROW_WITH(init_image_rows_from_codebook(m, vocab, Codebook::Ones(6, 12), 1), Error, "the codebook has 6 codes, the vocabulary 8 image tokens");
   EXPECT_THROW_WITH(init_image_rows_from_codebook(m, vocab, Codebook::Ones(8, 12), 1), Error, "every code is the same patch");
 }
