@@ -358,6 +358,36 @@ TEST_F(TrainerTest, PosePerturbedTrainingIsDeterministic) {
   EXPECT_THROW_WITH(Augmentation::from_json({{"perturb_yaw", -1.0}}, "cfg.json"), Error, "augment.perturb_yaw");
 }
 
+// image_embeddings "codebook": the new model's image rows start from the codebook, so after a
+// step the distances between rows still follow the distances between patches (with "random"
+// they do not: the correlation is near 0).
+double row_distance_correlation(const ModelBundle& m) {
+  const auto& book = m.images->codebook();
+  const auto embed = m.model->weights().tensor("model.embed_tokens.weight");
+  const int h = m.model->config().hidden_size;
+  auto row = [&](Eigen::Index code) {
+    return Eigen::Map<const Eigen::VectorXf>(embed.data() + static_cast<std::size_t>(m.vocab.image_token(static_cast<int>(code))) * h, h);
+  };
+  Eigen::VectorXd patch(book.rows() - 1), embedding(book.rows() - 1);
+  for (Eigen::Index k = 1; k < book.rows(); ++k) {
+    patch(k - 1) = (book.row(k) - book.row(0)).norm();
+    embedding(k - 1) = (row(k) - row(0)).norm();
+  }
+  patch.array() -= patch.mean();
+  embedding.array() -= embedding.mean();
+  return patch.dot(embedding) / (patch.norm() * embedding.norm());
+}
+
+TEST_F(TrainerTest, CodebookImageEmbeddingsStartCodesThatLookAlikeAlike) {
+  auto c = config("cbe", 1);
+  c["image_embeddings"] = "codebook";
+  train(TrainConfig::from_json(c, "cbe"));
+  EXPECT_EQ(nlohmann::json::parse(test::read_bytes(dir_->path() / "cbe" / "train_config.json")).at("image_embeddings"), "codebook");
+  EXPECT_GT(row_distance_correlation(ModelBundle::load(dir_->path() / "cbe")), 0.8);
+  train(TrainConfig::from_json(config("rnd", 1), "rnd"));
+  EXPECT_LT(std::abs(row_distance_correlation(ModelBundle::load(dir_->path() / "rnd"))), 0.5);
+}
+
 TEST_F(TrainerTest, BadConfigsFailBeforeAnyWork) {
   auto c = config("f", 1);
   c["stepz"] = 3;
