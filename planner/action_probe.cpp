@@ -68,6 +68,10 @@ nlohmann::json ActionProbe::to_json() const {
           {"turn_steps", turn_steps},
           {"turn_sign_agreement", turn_steps > 0 ? static_cast<double>(turn_sign_agrees) / turn_steps : 0.0},
           {"turn_threshold", turn_threshold},
+          {"wrong_way_turns", turn_steps > 0 ? static_cast<double>(wrong_way_turns) / turn_steps : 0.0},
+          {"straight_steps", straight_steps},
+          {"straight_threshold", straight_threshold},
+          {"false_turns", straight_steps > 0 ? static_cast<double>(false_turns) / straight_steps : 0.0},
           {"turn_mass_agreement", yaw["agreement"]},
           {"turn_side_mass", yaw["recorded_side_mass"]},
           {"other_side_mass", yaw["other_side_mass"]},
@@ -123,6 +127,10 @@ ActionProbe probe_actions(const ModelBundle& m, const ProbeConfig& c, bool direc
     if (std::abs(truth[i][2]) > r.turn_threshold) {
       ++r.turn_steps;
       if (predicted[i][2] * truth[i][2] > 0) ++r.turn_sign_agrees;
+      if (predicted[i][2] * truth[i][2] < 0 && std::abs(predicted[i][2]) > r.turn_threshold) ++r.wrong_way_turns;
+    } else if (std::abs(truth[i][2]) < r.straight_threshold) {
+      ++r.straight_steps;
+      if (std::abs(predicted[i][2]) > r.turn_threshold) ++r.false_turns;
     }
   }
   if (!truth.empty()) {

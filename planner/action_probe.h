@@ -31,6 +31,14 @@ struct ActionProbe {
   Eigen::Vector3d median_error = Eigen::Vector3d::Zero();
   int turn_steps = 0;        // recorded |dyaw| above turn_threshold
   int turn_sign_agrees = 0;  // ...where the predicted dyaw turns the same way
+  // What the decoded turns cost: on turning steps, a decoded turn (|dyaw| above turn_threshold)
+  // the other way; on straight steps (recorded |dyaw| below straight_threshold), a decoded turn
+  // either way. Going straight everywhere scores 0 on both, so a planner that turns more often
+  // than it turns right shows here before it shows in SR.
+  int wrong_way_turns = 0;
+  int straight_steps = 0;
+  int false_turns = 0;
+  double straight_threshold = 0.05;
   // On turning steps, teacher-forced on the recorded values of the dimensions before it: how
   // much of dyaw's predicted distribution lies beyond +-0.05 rad on the recorded turn's side and
   // on the other (given the recorded dx and dy), and the same for dy beyond +-0.02 step lengths

@@ -67,7 +67,7 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
     if (j.contains("loss")) {
       const json& l = j["loss"];
       reject_unknown_keys(l, {"plan", "world", "label_smoothing", "stop_decision", "stop_vs_move", "turn_sign", "turn_threshold", "lateral_sign",
-                               "lateral_threshold"},
+                               "lateral_threshold", "image_code_ce"},
                         where, "loss");
       c.loss.plan = l.value("plan", c.loss.plan);
       c.loss.world = l.value("world", c.loss.world);
@@ -78,6 +78,7 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
       c.loss.turn_threshold = l.value("turn_threshold", c.loss.turn_threshold);
       c.loss.lateral_sign = l.value("lateral_sign", c.loss.lateral_sign);
       c.loss.lateral_threshold = l.value("lateral_threshold", c.loss.lateral_threshold);
+      c.loss.image_code_ce = l.value("image_code_ce", c.loss.image_code_ce);
     }
     if (j.contains("augment")) c.augment = Augmentation::from_json(j["augment"], where);
     c.distance = j.value("distance", c.distance);
@@ -113,7 +114,7 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
   for (const auto& [name, value] : {std::pair<const char*, float>{"plan", c.loss.plan}, {"world", c.loss.world}, {"label_smoothing", c.loss.label_smoothing},
                                     {"stop_decision", c.loss.stop_decision}, {"stop_vs_move", c.loss.stop_vs_move}, {"turn_sign", c.loss.turn_sign},
                                     {"turn_threshold", c.loss.turn_threshold}, {"lateral_sign", c.loss.lateral_sign},
-                                    {"lateral_threshold", c.loss.lateral_threshold}})
+                                    {"lateral_threshold", c.loss.lateral_threshold}, {"image_code_ce", c.loss.image_code_ce}})
     if (!std::isfinite(value) || value < 0) throw Error(where + ": field 'loss." + name + "' must be a finite number >= 0, got " + std::to_string(value));
   if (c.image_embeddings != "random" && c.image_embeddings != "codebook")
     throw Error(where + ": field 'image_embeddings' must be random or codebook, got '" + c.image_embeddings + "'");
@@ -134,7 +135,7 @@ json TrainConfig::to_json() const {
             {"optimizer", {{"lr", optimizer.lr}, {"beta1", optimizer.beta1}, {"beta2", optimizer.beta2}, {"eps", optimizer.eps},
                            {"weight_decay", optimizer.weight_decay}, {"clip_norm", optimizer.clip_norm},
                            {"warmup_steps", optimizer.warmup_steps}, {"min_lr_ratio", optimizer.min_lr_ratio}}},
-            {"loss", {{"plan", loss.plan}, {"world", loss.world}, {"label_smoothing", loss.label_smoothing}, {"stop_decision", loss.stop_decision}, {"stop_vs_move", loss.stop_vs_move}, {"turn_sign", loss.turn_sign}, {"turn_threshold", loss.turn_threshold}, {"lateral_sign", loss.lateral_sign}, {"lateral_threshold", loss.lateral_threshold}}},
+            {"loss", {{"plan", loss.plan}, {"world", loss.world}, {"label_smoothing", loss.label_smoothing}, {"stop_decision", loss.stop_decision}, {"stop_vs_move", loss.stop_vs_move}, {"turn_sign", loss.turn_sign}, {"turn_threshold", loss.turn_threshold}, {"lateral_sign", loss.lateral_sign}, {"lateral_threshold", loss.lateral_threshold}, {"image_code_ce", loss.image_code_ce}}},
             {"augment", augment.to_json()}, {"distance", distance}, {"planner_only", planner_only}, {"roles", roles}, {"step_strategy", to_string(step_strategy)}, {"init_from", init_from}, {"image_embeddings", image_embeddings}, {"seed", seed},
             {"threads", threads}, {"compute", worldmodel::to_string(compute)}, {"out", out}, {"checkpoint_every", checkpoint_every}, {"memory", memory.to_json()}};
   j["lora"] = lora ? json{{"rank", lora->rank}, {"alpha", lora->alpha}, {"adapt_o_proj", lora->adapt_o_proj}} : json(nullptr);
@@ -282,9 +283,13 @@ BatchLosses accumulate_batch(const TrainConfig& c, SampleStream& stream, const T
     const auto v = forward_backward(transformer, st.lora ? &*st.lora : nullptr, seq.tokens, seq.loss,
                                     st.lora ? Gradients{nullptr, &grads, st.head_grad_view ? &*st.head_grad_view : nullptr}
                                             : Gradients{&grads, nullptr});
-    // L_world is the codebook terms, L_plan the rest (a predict-both sample carries both).
+    // L_world is the codebook terms and the image codes' cross-entropy, L_plan the rest (a
+    // predict-both sample carries both).
     double world_part = 0;
     for (double term : v.codebook) world_part += term;
+    const int image_ids = seq.loss.codebook.empty() ? -1 : seq.loss.codebook.front().ids.offset;
+    for (std::size_t i = 0; i < seq.loss.restricted.size(); ++i)
+      if (seq.loss.restricted[i].ids.offset == image_ids) world_part += v.restricted.at(i);
     if (!seq.loss.codebook.empty()) {
       l.world += world_part;
       ++l.world_n;

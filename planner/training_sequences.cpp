@@ -113,6 +113,8 @@ void append_image_target(TrainingSequence& seq, const ModelBundle& m, std::span<
     seq.tokens.push_back(m.vocab.image_token(code));
   }
   seq.tokens.push_back(m.vocab.end_image());
+  if (w.image_code_ce > 0)
+    seq.loss.restricted.push_back({m.vocab.image(), term.targets, w.image_code_ce, w.label_smoothing});
   seq.loss.codebook.push_back(std::move(term));
 }
 

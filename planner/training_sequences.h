@@ -46,6 +46,13 @@ struct LossWeights {
   // turn is chosen.
   float lateral_sign = 0.0f;
   float lateral_threshold = 0.02f;
+  // Weight of the next-token cross-entropy on the target image codes (softmax over the image
+  // codes), beside L_world. The published code trains every label token with cross-entropy and
+  // adds L_world on top; L_world alone (the expected codebook distance) is lowest for a
+  // distribution on the few codes nearest every other, so greedy decoding imagines views of
+  // four or five distinct codes that share almost none with the real next view
+  // (docs/RESULTS.md, session 20). 0: L_world only, as the models before session 20 trained.
+  float image_code_ce = 0.0f;
 };
 
 struct TrainingSequence {

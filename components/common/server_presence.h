@@ -36,6 +36,19 @@ class ServerPresence {
     std::lock_guard lock(mutex_);
     return "request readers in " + describe_pids(readers_) + "; reply writers in " + describe_pids(writers_);
   }
+  // Whether any participant matched each half, server or not (a recorder reads requests too).
+  bool any_request_reader() const {
+    std::lock_guard lock(mutex_);
+    return !readers_.empty();
+  }
+  bool any_reply_writer() const {
+    std::lock_guard lock(mutex_);
+    return !writers_.empty();
+  }
+  // Forgets one half's matches, for when the local endpoint behind them is replaced (a new
+  // endpoint hears of every match afresh).
+  void forget_request_readers() { forget(readers_); }
+  void forget_reply_writers() { forget(writers_); }
   bool wait_for_servers(int n, std::chrono::milliseconds timeout) {
     std::unique_lock lock(mutex_);
     return cv_.wait_for(lock, timeout, [&] { return count() >= n; });
@@ -56,6 +69,10 @@ class ServerPresence {
     }
     cv_.notify_all();
     return c;
+  }
+  void forget(std::map<Prefix, int>& endpoints) {
+    std::lock_guard lock(mutex_);
+    endpoints.clear();
   }
   bool serves(const Prefix& p) const { return readers_.count(p) && writers_.count(p); }
   int count() const {

@@ -70,37 +70,17 @@ class ServiceClient {
   };
 
   ServiceClient(Participant& p, const std::string& service)
-      : service_(service),
+      : participant_(p),
+        service_(service),
         tag_(make_client_tag(p.name() + "/" + service)),
-        requests_(p, "rq/" + service + "Request", Channel::Control),
         kv_out_(p, "rq/" + service + "Kv", Channel::Bulk),
-        replies_(p, "rr/" + service + "Reply", Channel::Control),
         kv_in_(p, "rr/" + service + "Kv", Channel::Bulk, [this](auto&& r) {
           // Ours: this client's ids, or the one being awaited (replayed requests keep theirs).
           if ((r.sample.request_id() >> 32) == (tag_ >> 32) || r.sample.request_id() == awaiting_) assembler_.add(r.sample);
         }) {
-    // Servers answer on one topic for every client: keep only the answers to this client's own
-    // requests (their related identity names its request writer), so that the answers to
-    // another client's flood never pile up here.
-    replies_.accept_only([guid = requests_.get()->guid()](const eprosima::fastdds::dds::SampleInfo& info) {
-      return info.related_sample_identity.writer_guid() == guid;
-    });
-    // A new server (request reader and reply writer in one participant: not a recorder, which
-    // only reads) gets the outstanding request re-issued; the last one's endpoints gone, say so.
-    requests_.on_reader_matched([this](const auto& p, bool matched) { on_presence(presence_.request_reader(p, matched)); });
-    replies_.on_writer_matched([this](const auto& p, bool matched) { on_presence(presence_.reply_writer(p, matched)); });
-    // A server whose replies stop being alive has died (or stalled): say so; one that becomes
-    // alive again gets the outstanding request re-issued.
-    replies_.on_liveliness([this](int alive) {
-      const int before = alive_.exchange(alive);
-      if (alive < before && alive == 0) {
-        server_lost("liveliness lost");
-      } else if (alive > before && lost_.exchange(false)) {
-        new_server_ = true;
-      }
-    });
+    open_requests();
+    open_replies();
   }
-
   std::uint64_t next_request_id() { return tag_ | (++counter_ & 0xffffffffull); }
   const std::string& service() const { return service_; }
   // Where events (re-issued requests, lost servers, fallbacks) are logged; set it before calls.
@@ -112,9 +92,36 @@ class ServiceClient {
     std::lock_guard lock(event_mutex_);
     if (event_log_) event_log_(message);
   }
-  bool wait_for_server(std::chrono::milliseconds t) { return presence_.wait_for_servers(1, t); }
-  // Who matched so far, for a "no server" error: the participants with each half of a server.
-  std::string describe_servers() const { return presence_.describe(); }
+  // Waits for a server. Under load, Fast DDS Security has been seen to match all but one
+  // endpoint pair of two authenticated participants, for good (docs/RELIABILITY.md): when only
+  // one half of a server has matched for `rematch_after`, the other half's local endpoint is
+  // replaced, which announces a new endpoint and runs its key exchange afresh.
+  bool wait_for_server(std::chrono::milliseconds t, std::chrono::milliseconds rematch_after = std::chrono::seconds(5)) {
+    using clock = std::chrono::steady_clock;
+    const auto deadline = clock::now() + t;
+    for (;;) {
+      const auto slice = std::min(rematch_after, std::chrono::duration_cast<std::chrono::milliseconds>(deadline - clock::now()));
+      if (presence_.wait_for_servers(1, std::max(slice, std::chrono::milliseconds(0)))) return true;
+      if (clock::now() >= deadline) return false;
+      const bool readers = presence_.any_request_reader(), writers = presence_.any_reply_writer();
+      if (readers && !writers) {
+        event("request readers matched but no reply writer: replacing the reply reader");
+        presence_.forget_reply_writers();
+        open_replies();
+      } else if (writers && !readers) {
+        event("reply writers matched but no request reader: replacing the request writer");
+        presence_.forget_request_readers();
+        open_requests();
+      }
+    }
+  }
+  // Who matched so far, for a "no server" error: the participants with each half of a server,
+  // then Fast DDS's own matched counts (which recorders' readers join), so that a match DDS
+  // made but this client's record missed reads differently from one DDS never made.
+  std::string describe_servers() const {
+    return presence_.describe() + "; DDS counts " + std::to_string(requests_->matched()) + " matched request reader(s), " +
+           std::to_string(replies_->matched()) + " matched reply writer(s)";
+  }
 
   // Sends `request` (its request_id set by the caller) with `blocks` and waits for the reply.
   Response call(const Request& request, const std::vector<uniwm::msg::KvBlock>& blocks, const CallOptions& o = {}) {
@@ -130,8 +137,8 @@ class ServiceClient {
       try {
         for (const auto& b : blocks) kv_out_.write(b, nullptr, o.write_patience);
         eprosima::fastrtps::rtps::WriteParams wp;
-        wp.related_sample_identity().writer_guid(replies_.get()->guid());
-        requests_.write(request, &wp, o.write_patience);
+        wp.related_sample_identity().writer_guid(replies_->get()->guid());
+        requests_->write(request, &wp, o.write_patience);
         unsent = false;
       } catch (const Error& e) {
         // A transient state (a dead reader holds the history until its lease expires): the
@@ -146,7 +153,7 @@ class ServiceClient {
     send("first");
     auto last_send = clock::now();
     for (;;) {
-      auto got = replies_.take(std::chrono::milliseconds(50));
+      auto got = replies_->take(std::chrono::milliseconds(50));
       if (got && got->sample.request_id() == id && got->sample.status() == uniwm::msg::STATUS_INCOMPLETE && o.reissue_incomplete &&
           clock::now() < deadline) {
         send("the server missed some of its K/V blocks");
@@ -179,6 +186,39 @@ class ServiceClient {
   }
 
  private:
+  // The request writer and the reply reader, (re)created with their wiring. Servers answer on
+  // one topic for every client: the reply reader keeps only the answers to this client's own
+  // requests (their related identity names its request writer), so that the answers to
+  // another client's flood never pile up here. A new server (request reader and reply writer in
+  // one participant: not a recorder, which only reads) gets the outstanding request re-issued;
+  // the last one's endpoints gone, say so.
+  void open_requests() {
+    requests_.reset();
+    requests_ = std::make_unique<Writer<ReqType>>(participant_, "rq/" + service_ + "Request", Channel::Control);
+    requests_->on_reader_matched([this](const auto& p, bool matched) { on_presence(presence_.request_reader(p, matched)); });
+    if (replies_) filter_replies();
+  }
+  void open_replies() {
+    replies_.reset();
+    replies_ = std::make_unique<Reader<RepType>>(participant_, "rr/" + service_ + "Reply", Channel::Control);
+    filter_replies();
+    replies_->on_writer_matched([this](const auto& p, bool matched) { on_presence(presence_.reply_writer(p, matched)); });
+    // A server whose replies stop being alive has died (or stalled): say so; one that becomes
+    // alive again gets the outstanding request re-issued.
+    replies_->on_liveliness([this](int alive) {
+      const int before = alive_.exchange(alive);
+      if (alive < before && alive == 0) {
+        server_lost("liveliness lost");
+      } else if (alive > before && lost_.exchange(false)) {
+        new_server_ = true;
+      }
+    });
+  }
+  void filter_replies() {
+    replies_->accept_only([guid = requests_->get()->guid()](const eprosima::fastdds::dds::SampleInfo& info) {
+      return info.related_sample_identity.writer_guid() == guid;
+    });
+  }
   void on_presence(ServerPresence::Change c) {
     if (c.appeared) new_server_ = true;
     // Under load the participant's lease can expire before the writer's liveliness is seen
@@ -192,10 +232,11 @@ class ServiceClient {
   // between would never reach it (volatile), so give its K/V reader a moment to match too.
   void await_kv_reader() {
     const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(2);
-    while (kv_out_.matched() < requests_.matched() && std::chrono::steady_clock::now() < until)
+    while (kv_out_.matched() < requests_->matched() && std::chrono::steady_clock::now() < until)
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
 
+  Participant& participant_;
   std::string service_;
   std::uint64_t tag_;
   std::uint64_t counter_ = 0;
@@ -207,10 +248,10 @@ class ServiceClient {
   std::atomic<std::uint64_t> awaiting_{0};
   KvAssembler assembler_;
   ServerPresence presence_;  // before the endpoints, whose first matches it hears of
-  Writer<ReqType> requests_;
   Writer<uniwm::msg::KvBlockPubSubType> kv_out_;
-  Reader<RepType> replies_;
   Reader<uniwm::msg::KvBlockPubSubType> kv_in_;
+  std::unique_ptr<Writer<ReqType>> requests_;
+  std::unique_ptr<Reader<RepType>> replies_;
 };
 
 // What a server lets clients hold: requests waiting (per client, a participant, and in all),

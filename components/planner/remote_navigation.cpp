@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <thread>
 
 #include "components/common/conversions.h"
 #include "components/common/node_runtime.h"
@@ -41,12 +42,7 @@ RemoteSystem::RemoteSystem(const planner::ModelBundle& bundle, const RemoteNavig
   backbone_ = std::make_unique<RemoteBackbone>(p, heads, &provenance_, call);
   memory_ = std::make_unique<RemoteMemoryStore>(p, heads, bundle.memory, &provenance_, call);
   tokenizer_ = std::make_unique<RemoteImageTokenizer>(p, bundle.images, call);
-  // Durable records: a logger or gateway that matches late still receives the episode so far.
-  episodes_ = std::make_unique<Writer<uniwm::msg::EpisodeControlPubSubType>>(p, "uniwm/episode", Channel::Record);
-  records_ = std::make_unique<Writer<uniwm::msg::TrajectoryRecordPubSubType>>(p, "uniwm/trajectory", Channel::Record);
-  poses_ = std::make_unique<Writer<geometry_msgs::msg::PoseStampedPubSubType>>(p, "rt/uniwm/pose", Channel::Record);
-  // Views are for watching (rviz, Foxglove): volatile, so a writer never holds a history of images.
-  views_ = std::make_unique<Writer<sensor_msgs::msg::ImagePubSubType>>(p, "rt/uniwm/imagined_view", Channel::Control);
+  open_record_writers(0);
   images_ = bundle.images;
   auto log = [](const std::string& m) { log_line("uniwm-planner", m); };
   backbone_->client().set_event_log([log](const std::string& m) { log("backbone: " + m); });
@@ -64,12 +60,48 @@ RemoteSystem::RemoteSystem(const planner::ModelBundle& bundle, const RemoteNavig
   };
   require(backbone_->client(), "uniwm-backbone");
   require(memory_->client(), "uniwm-memory");
-  // Readers of the views are recorders; the logger matches all of this participant's writers at
-  // once (one discovery exchange), so its view reader stands for them all.
-  if (o.recorders > 0 && !views_->wait_for_readers(o.recorders, wait))
+  if (o.recorders > 0 && !wait_for_recorders(o.recorders, wait))
     throw Error(std::to_string(o.recorders) + " recorder(s) asked for (--wait-recorders), " + std::to_string(views_->matched()) +
                 " matched on domain " + std::to_string(o.participant.domain) + " within " +
-                std::to_string(static_cast<int>(o.discovery_seconds)) + " s");
+                std::to_string(static_cast<int>(o.discovery_seconds)) + " s (readers of the episodes, records, poses, views: " +
+                std::to_string(episodes_->matched()) + ", " + std::to_string(records_->matched()) + ", " +
+                std::to_string(poses_->matched()) + ", " + std::to_string(views_->matched()) + ")");
+}
+
+// Every record writer must reach the recorders. Each 5 s that one has fewer readers than asked
+// for, it is replaced: under load, Fast DDS Security has been seen to leave one endpoint pair of
+// two authenticated participants unmatched for good, and a new endpoint is announced and keyed
+// afresh (docs/RELIABILITY.md). Before any episode nothing has been written, so none is lost.
+bool RemoteSystem::wait_for_recorders(int n, std::chrono::milliseconds wait) {
+  const auto deadline = std::chrono::steady_clock::now() + wait;
+  auto reached = [&] { return episodes_->matched() >= n && records_->matched() >= n && poses_->matched() >= n && views_->matched() >= n; };
+  for (;;) {
+    const auto slice = std::min<std::chrono::milliseconds>(
+        std::chrono::seconds(5), std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now()));
+    views_->wait_for_readers(n, std::max(slice, std::chrono::milliseconds(0)));
+    for (int i = 0; i < 100 && !reached() && views_->matched() >= n; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    if (reached()) return true;
+    if (std::chrono::steady_clock::now() >= deadline) return false;
+    log_line("uniwm-planner", "recorders: a record writer has fewer than " + std::to_string(n) + " readers; replacing it");
+    open_record_writers(n);
+  }
+}
+
+// Creates the record writers, or replaces those with fewer than `min_readers` readers.
+void RemoteSystem::open_record_writers(int min_readers) {
+  Participant& p = *participant_;
+  auto replace = [&](auto& writer, auto make) {
+    if (!writer || writer->matched() < min_readers) {
+      writer.reset();
+      writer = make();
+    }
+  };
+  // Durable records: a logger or gateway that matches late still receives the episode so far.
+  replace(episodes_, [&] { return std::make_unique<Writer<uniwm::msg::EpisodeControlPubSubType>>(p, "uniwm/episode", Channel::Record); });
+  replace(records_, [&] { return std::make_unique<Writer<uniwm::msg::TrajectoryRecordPubSubType>>(p, "uniwm/trajectory", Channel::Record); });
+  replace(poses_, [&] { return std::make_unique<Writer<geometry_msgs::msg::PoseStampedPubSubType>>(p, "rt/uniwm/pose", Channel::Record); });
+  // Views are for watching (rviz, Foxglove): volatile, so a writer never holds a history of images.
+  replace(views_, [&] { return std::make_unique<Writer<sensor_msgs::msg::ImagePubSubType>>(p, "rt/uniwm/imagined_view", Channel::Control); });
 }
 
 RemoteSystem::~RemoteSystem() {

@@ -45,6 +45,8 @@ class RemoteSystem {
 
  private:
   void control(const planner::EpisodeRecord& record, std::uint8_t command);
+  bool wait_for_recorders(int n, std::chrono::milliseconds wait);
+  void open_record_writers(int min_readers);
 
   std::unique_ptr<Participant> participant_;
   KvProvenance provenance_;  // shared by the backbone and memory clients

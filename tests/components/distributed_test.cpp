@@ -531,6 +531,32 @@ TEST_F(Distributed, ARecorderJoiningMidCallIsNotANewServer) {
   EXPECT_FALSE(events.any("re-issuing")) << events.lines();
 }
 
+// A participant that matched only one half of a server (here a request reader alone, as if its
+// reply writer never matched) makes a waiting client replace its reply reader after
+// rematch_after, and again each period; with the real server up, the replaced endpoints serve a
+// call as before.
+TEST_F(Distributed, AHalfMatchedServerMakesTheClientReplaceItsOtherHalf) {
+  components::Participant client_side(in_process_options(domain_, "test-client"));
+  MemoryClient client(client_side, "uniwm/test");
+  const ClientEvents events(client);
+  components::Participant half_side(in_process_options(domain_, "test-half"));
+  components::Reader<uniwm::msg::MemoryRequestPubSubType> half(half_side, "rq/uniwm/testRequest", components::Channel::Control);
+  EXPECT_FALSE(client.wait_for_server(std::chrono::milliseconds(2500), std::chrono::milliseconds(500)));
+  EXPECT_EQ(half.matched(), 1) << "the half server never matched the client: the test did not test it";
+  EXPECT_TRUE(events.any("replacing the reply reader")) << events.lines();
+  EXPECT_FALSE(events.any("replacing the request writer")) << events.lines();
+  EXPECT_NE(client.describe_servers().find("reply writers in none"), std::string::npos) << client.describe_servers();
+  EXPECT_NE(client.describe_servers().find("0 matched reply writer(s)"), std::string::npos) << client.describe_servers();
+
+  components::Participant serving_side(in_process_options(domain_, "test-server"));
+  MemoryServer server(serving_side, "uniwm/test", answer_with_layer_count);
+  const Serving serving(server);
+  ASSERT_TRUE(client.wait_for_server(std::chrono::seconds(20), std::chrono::milliseconds(500))) << client.describe_servers();
+  auto [rq, blocks, o] = small_request(client);
+  const auto got = client.call(rq, blocks, o);
+  EXPECT_EQ(got.reply.error(), "layers 3");
+}
+
 // A request whose K/V blocks did not all arrive gets STATUS_INCOMPLETE, and that is not its
 // answer: the same request re-issued with every block is served afresh, not from the cache.
 TEST_F(Distributed, ARequestThatMissedSomeBlocksIsServedAfreshWhenReissuedWithAll) {

@@ -32,6 +32,27 @@ TEST(ServerPresence, AServerNeedsBothHalvesInOneParticipant) {
   EXPECT_FALSE(presence.wait_for_servers(1, std::chrono::milliseconds(1)));
 }
 
+// One half can be forgotten (its local endpoint replaced), the other half kept.
+TEST(ServerPresence, AForgottenHalfIsCountedAfreshAndTheOtherHalfStays) {
+  ServerPresence presence;
+  const auto server = prefix_of_pid(4100);
+  EXPECT_FALSE(presence.any_request_reader());
+  EXPECT_FALSE(presence.any_reply_writer());
+  presence.request_reader(server, true);
+  EXPECT_TRUE(presence.any_request_reader());
+  EXPECT_FALSE(presence.any_reply_writer());
+  presence.reply_writer(server, true);
+  EXPECT_EQ(presence.servers(), 1);
+  presence.forget_reply_writers();
+  EXPECT_EQ(presence.servers(), 0);
+  EXPECT_TRUE(presence.any_request_reader());
+  EXPECT_EQ(presence.describe(), "request readers in pid 4100; reply writers in none");
+  EXPECT_TRUE(presence.reply_writer(server, true).appeared) << "the replacement's match makes the server whole again";
+  presence.forget_request_readers();
+  EXPECT_FALSE(presence.any_request_reader());
+  EXPECT_TRUE(presence.any_reply_writer());
+}
+
 TEST(MatchedPeers, ALateSubscriberHearsEveryPeerMatchedSoFar) {
   MatchedPeers peers;
   peers.update(prefix_of_pid(7), 1);

@@ -113,6 +113,18 @@ TEST_F(RolloutTest, EvaluationWritesEveryReport) {
   }
   EXPECT_TRUE(m["campus"]["uniwm/intra+cross/closed-loop"].contains("collisions_per_episode"));
   EXPECT_GT(m["campus"]["imagination"]["tokenizer_psnr"].get<double>(), m["campus"]["imagination"]["psnr_1"].get<double>() - 50);
+  // The code metrics: shares in [0, 1]; a view of n codes holds 1 to n distinct ones.
+  const auto& im = m["campus"]["imagination"];
+  const double per_view = ModelBundle::load(c.model).images->tokens_per_image();
+  for (const char* f : {"code_agreement_1", "copy_current_code_agreement"}) {
+    EXPECT_GE(im[f].get<double>(), 0.0) << f;
+    EXPECT_LE(im[f].get<double>(), 1.0) << f;
+  }
+  for (const char* f : {"distinct_codes_1", "distinct_codes_real"}) {
+    EXPECT_GE(im[f].get<double>(), 1.0) << f;
+    EXPECT_LE(im[f].get<double>(), per_view) << f;
+  }
+  EXPECT_NE(test::read_bytes(dir_->path() / "eval" / "table.md").find("codes as real, 1-step"), std::string::npos);
   for (const char* f : {"metrics.json", "table.md", "trajectories.jsonl", "imagination_campus.png", "trajectories_campus_uniwm_none.png"})
     EXPECT_TRUE(std::filesystem::exists(dir_->path() / "eval" / f)) << f;
   const std::string lines = test::read_bytes(dir_->path() / "eval" / "trajectories.jsonl");

@@ -55,6 +55,16 @@ TEST_F(TrainerTest, ActionProbeComparesWithBlindPredictors) {
       EXPECT_LE(p.median_error[d], p.straight_error[d] + 1e-9) << "the median is the best constant for absolute error, dim " << d;
     }
     EXPECT_EQ(p.to_json().at("steps"), recorded);
+    int straight = 0;
+    for (const auto& e : eps)
+      for (const auto& a : e.actions) straight += std::abs(a[2]) < 0.05;
+    if (p.false_stops == 0) {
+      EXPECT_EQ(p.straight_steps, straight);
+    }
+    EXPECT_LE(p.straight_steps, straight);
+    EXPECT_GE(p.false_turns, 0);
+    EXPECT_LE(p.false_turns, p.straight_steps);
+    EXPECT_LE(p.wrong_way_turns + p.turn_sign_agrees, p.turn_steps);
     // The yaw distribution is read at every recorded turn, false stops included; the lateral
     // one at the turns whose recorded dy leaves its margin.
     int lateral_turns = 0;

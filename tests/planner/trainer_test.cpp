@@ -296,6 +296,22 @@ TEST_F(TrainerTest, PredictBothSamplesCarryTheMoveAndTheNextView) {
     EXPECT_EQ(t.target, m.vocab.image_token(next[i]));
     EXPECT_EQ(seq.tokens[plan_tokens + 1 + i], t.target);
   }
+  // With image_code_ce, the same targets also carry a cross-entropy over the image codes alone.
+  LossWeights ce;
+  ce.image_code_ce = 0.5f;
+  TrainingSequence with_ce = planner_sequence(m, codes, move, LossWeights{});
+  append_image_target(with_ce, m, next, distance, ce);
+  ASSERT_EQ(with_ce.loss.restricted.size(), plan_loss.restricted.size() + 1);
+  const auto& image_ce = with_ce.loss.restricted.back();
+  EXPECT_EQ(image_ce.ids.offset, m.vocab.image().offset);
+  EXPECT_EQ(image_ce.ids.size, m.vocab.image().size);
+  EXPECT_FLOAT_EQ(image_ce.scale, 0.5f);
+  ASSERT_EQ(image_ce.targets.size(), next.size());
+  for (std::size_t i = 0; i < next.size(); ++i) {
+    EXPECT_EQ(image_ce.targets[i].position, seq.loss.codebook[0].targets[i].position);
+    EXPECT_EQ(image_ce.targets[i].target, seq.loss.codebook[0].targets[i].target);
+  }
+  EXPECT_EQ(with_ce.tokens, seq.tokens) << "the loss changes, not the sequence";
 
   auto c = config("both", 3);
   c["step_strategy"] = "predict_both";
@@ -418,6 +434,8 @@ TEST_F(TrainerTest, BadConfigsFailBeforeAnyWork) {
   c = config("f", 1);
   c["loss"] = {{"lateral_sign", -2.0}};
   EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json"), Error, "cfg.json: field 'loss.lateral_sign' must be a finite number >= 0");
+  c["loss"] = {{"image_code_ce", -1.0}};
+  EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json"), Error, "cfg.json: field 'loss.image_code_ce' must be a finite number >= 0");
   c = config("f", 1);
   c["image_embeddings"] = "pixels";
   EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json"), Error, "cfg.json: field 'image_embeddings' must be random or codebook, got 'pixels'");
