@@ -97,23 +97,7 @@ class ServiceClient {
   // one half of a server has matched for `rematch_after`, the other half's local endpoint is
   // replaced, which announces a new endpoint and runs its key exchange afresh.
   bool wait_for_server(std::chrono::milliseconds t, std::chrono::milliseconds rematch_after = std::chrono::seconds(5)) {
-    using clock = std::chrono::steady_clock;
-    const auto deadline = clock::now() + t;
-    for (;;) {
-      const auto slice = std::min(rematch_after, std::chrono::duration_cast<std::chrono::milliseconds>(deadline - clock::now()));
-      if (presence_.wait_for_servers(1, std::max(slice, std::chrono::milliseconds(0)))) return true;
-      if (clock::now() >= deadline) return false;
-      const bool readers = presence_.any_request_reader(), writers = presence_.any_reply_writer();
-      if (readers && !writers) {
-        event("request readers matched but no reply writer: replacing the reply reader");
-        presence_.forget_reply_writers();
-        open_replies();
-      } else if (writers && !readers) {
-        event("reply writers matched but no request reader: replacing the request writer");
-        presence_.forget_request_readers();
-        open_requests();
-      }
-    }
+    return wait_until_served(std::chrono::steady_clock::now() + t, rematch_after);
   }
   // Who matched so far, for a "no server" error: the participants with each half of a server,
   // then Fast DDS's own matched counts (which recorders' readers join), so that a match DDS
@@ -148,8 +132,8 @@ class ServiceClient {
       }
     };
     // Wait for a server before the first send (a request written with none matched is lost).
-    while (!presence_.wait_for_servers(1, std::chrono::milliseconds(100)))
-      if (clock::now() > deadline) throw Error("service " + service_ + ": no server found (" + presence_.describe() + ")");
+    if (!wait_until_served(deadline, std::chrono::seconds(5)))
+      throw Error("service " + service_ + ": no server found (" + describe_servers() + ")");
     send("first");
     auto last_send = clock::now();
     for (;;) {
@@ -186,6 +170,28 @@ class ServiceClient {
   }
 
  private:
+  bool wait_until_served(std::chrono::steady_clock::time_point deadline, std::chrono::milliseconds rematch_after) {
+    using clock = std::chrono::steady_clock;
+    for (;;) {
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - clock::now());
+      if (presence_.wait_for_servers(1, std::clamp(left, std::chrono::milliseconds(0), rematch_after))) return true;
+      if (clock::now() >= deadline) return false;
+      replace_unmatched_half();
+    }
+  }
+  // One half of a server matched, the other not: replace the local endpoint of the missing half.
+  void replace_unmatched_half() {
+    const bool readers = presence_.any_request_reader(), writers = presence_.any_reply_writer();
+    if (readers && !writers) {
+      event("request readers matched but no reply writer: replacing the reply reader");
+      presence_.forget_reply_writers();
+      open_replies();
+    } else if (writers && !readers) {
+      event("reply writers matched but no request reader: replacing the request writer");
+      presence_.forget_request_readers();
+      open_requests();
+    }
+  }
   // The request writer and the reply reader, (re)created with their wiring. Servers answer on
   // one topic for every client: the reply reader keeps only the answers to this client's own
   // requests (their related identity names its request writer), so that the answers to

@@ -1,0 +1,71 @@
+#!/usr/bin/env python3
+"""Where the SR of a `uniwm eval` run is won and lost, from its trajectories.jsonl.
+
+For each variant: SR by how much the recorded path turns (the heading change from start to
+goal), beside the SR of driving straight ahead for the recorded path's length (a blind policy
+that knows the distance); then SR and stop rate of the tasks cut short by a trajectory's end
+(fewer steps than the longest task), which a rollout can only win by stopping. The success radius
+is the mean recorded step length, as in `uniwm eval`.
+
+  tools/task_breakdown.py build/eval-v2/MODEL/in-domain/trajectories.jsonl
+"""
+import argparse
+import collections
+import json
+import math
+import sys
+
+
+def heading_change(gt):
+    d = gt[-1][2] - gt[0][2]
+    return abs(math.atan2(math.sin(d), math.cos(d)))
+
+
+def straight_reaches(gt, radius):
+    length = sum(math.dist(gt[i][:2], gt[i + 1][:2]) for i in range(len(gt) - 1))
+    x = gt[0][0] + length * math.cos(gt[0][2])
+    y = gt[0][1] + length * math.sin(gt[0][2])
+    return math.dist((x, y), gt[-1][:2]) < radius
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("trajectories", help="trajectories.jsonl of a uniwm eval run")
+    ap.add_argument("--bucket", type=float, default=0.25, help="width of the heading-change buckets (rad)")
+    a = ap.parse_args()
+    rows = []
+    with open(a.trajectories) as f:
+        for n, line in enumerate(f, 1):
+            try:
+                r = json.loads(line)
+                _ = r["ground_truth"], r["success"], r["stopped"], r["variant"]
+            except (ValueError, KeyError) as e:
+                sys.exit(f"{a.trajectories}:{n}: not a trajectory record ({e})")
+            rows.append(r)
+    if not rows:
+        sys.exit(f"{a.trajectories}: no trajectory records")
+    steps = [math.dist(r["ground_truth"][i][:2], r["ground_truth"][i + 1][:2]) for r in rows for i in range(len(r["ground_truth"]) - 1)]
+    radius = sum(steps) / len(steps)
+    longest = max(len(r["ground_truth"]) - 1 for r in rows)
+    print(f"success radius {radius:.3f} m (mean recorded step); longest task {longest} steps")
+    for variant in sorted({r["variant"] for r in rows}):
+        rs = [r for r in rows if r["variant"] == variant]
+        print(f"\n{variant}: {len(rs)} tasks, SR {sum(r['success'] for r in rs) / len(rs):.3f}, "
+              f"straight ahead for the recorded length {sum(straight_reaches(r['ground_truth'], radius) for r in rs) / len(rs):.3f}")
+        buckets = collections.defaultdict(list)
+        for r in rs:
+            buckets[min(int(heading_change(r["ground_truth"]) / a.bucket), 4)].append(r)
+        print("| heading change (rad) | tasks | SR | straight ahead |\n|---|---|---|---|")
+        for b in sorted(buckets):
+            g = buckets[b]
+            hi = f"{(b + 1) * a.bucket:.2f}" if b < 4 else "up"
+            print(f"| {b * a.bucket:.2f}-{hi} | {len(g)} | {sum(r['success'] for r in g) / len(g):.3f} | "
+                  f"{sum(straight_reaches(r['ground_truth'], radius) for r in g) / len(g):.3f} |")
+        short = [r for r in rs if len(r["ground_truth"]) - 1 < longest]
+        if short:
+            print(f"cut short by the trajectory's end: {len(short)} tasks, SR {sum(r['success'] for r in short) / len(short):.3f}, "
+                  f"stopped {sum(r['stopped'] for r in short) / len(short):.3f}")
+
+
+if __name__ == "__main__":
+    main()
