@@ -92,10 +92,12 @@ class ServiceClient {
     std::lock_guard lock(event_mutex_);
     if (event_log_) event_log_(message);
   }
-  // Waits for a server. Under load, Fast DDS Security has been seen to match all but one
-  // endpoint pair of two authenticated participants, for good (docs/RELIABILITY.md): when only
-  // one half of a server has matched for `rematch_after`, the other half's local endpoint is
-  // replaced, which announces a new endpoint and runs its key exchange afresh.
+  // Waits for a server. When none has been whole for `rematch_after` although endpoints of
+  // either half matched, the client replaces its request writer and reply reader: the new ones
+  // are announced (and, with DDS Security, keyed) afresh and learn every match anew. That
+  // undoes two stalls seen here (docs/RELIABILITY.md): Fast DDS Security leaving one endpoint
+  // pair of two authenticated participants unmatched for good, and a match reported together
+  // with a dead server's unmatch as one change of 0, which no record can attribute.
   bool wait_for_server(std::chrono::milliseconds t, std::chrono::milliseconds rematch_after = std::chrono::seconds(5)) {
     return wait_until_served(std::chrono::steady_clock::now() + t, rematch_after);
   }
@@ -135,7 +137,7 @@ class ServiceClient {
     if (!wait_until_served(deadline, std::chrono::seconds(5)))
       throw Error("service " + service_ + ": no server found (" + describe_servers() + ")");
     send("first");
-    auto last_send = clock::now();
+    auto last_send = clock::now(), last_served = clock::now();
     for (;;) {
       auto got = replies_->take(std::chrono::milliseconds(50));
       if (got && got->sample.request_id() == id && got->sample.status() == uniwm::msg::STATUS_INCOMPLETE && o.reissue_incomplete &&
@@ -161,6 +163,13 @@ class ServiceClient {
       if (clock::now() > deadline)
         throw Error("service " + service_ + ": no reply to request " + std::to_string(id) + " within " +
                     std::to_string(o.timeout.count() / 1000) + " s");
+      // No whole server for a while after the first send: the same repair as before it.
+      if (presence_.servers() > 0) {
+        last_served = clock::now();
+      } else if (clock::now() - last_served > std::chrono::seconds(5)) {
+        replace_unmatched_half();
+        last_served = clock::now();
+      }
       const bool stale = clock::now() - last_send > o.resend_after;
       if ((new_server_ || stale || unsent) && presence_.servers() > 0) {
         send(new_server_ ? "a new server appeared" : unsent ? "the last send failed" : "no reply yet");
@@ -179,18 +188,14 @@ class ServiceClient {
       replace_unmatched_half();
     }
   }
-  // One half of a server matched, the other not: replace the local endpoint of the missing half.
   void replace_unmatched_half() {
-    const bool readers = presence_.any_request_reader(), writers = presence_.any_reply_writer();
-    if (readers && !writers) {
-      event("request readers matched but no reply writer: replacing the reply reader");
-      presence_.forget_reply_writers();
-      open_replies();
-    } else if (writers && !readers) {
-      event("reply writers matched but no request reader: replacing the request writer");
-      presence_.forget_request_readers();
-      open_requests();
-    }
+    if (!presence_.any_request_reader() && !presence_.any_reply_writer()) return;  // nobody to match
+    event("no whole server although endpoints matched (" + presence_.describe() +
+          "): replacing the request writer and the reply reader");
+    presence_.forget_request_readers();
+    presence_.forget_reply_writers();
+    open_requests();
+    open_replies();
   }
   // The request writer and the reply reader, (re)created with their wiring. Servers answer on
   // one topic for every client: the reply reader keeps only the answers to this client's own

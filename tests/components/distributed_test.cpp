@@ -532,9 +532,9 @@ TEST_F(Distributed, ARecorderJoiningMidCallIsNotANewServer) {
 }
 
 // A participant that matched only one half of a server (here a request reader alone, as if its
-// reply writer never matched) makes a waiting client replace its reply reader after
-// rematch_after, and again each period; with the real server up, the replaced endpoints serve a
-// call as before.
+// reply writer never matched) makes a waiting client replace its request writer and reply
+// reader after rematch_after, and again each period; with the real server up, the replaced
+// endpoints serve a call as before.
 TEST_F(Distributed, AHalfMatchedServerMakesTheClientReplaceItsOtherHalf) {
   components::Participant client_side(in_process_options(domain_, "test-client"));
   MemoryClient client(client_side, "uniwm/test");
@@ -543,8 +543,7 @@ TEST_F(Distributed, AHalfMatchedServerMakesTheClientReplaceItsOtherHalf) {
   components::Reader<uniwm::msg::MemoryRequestPubSubType> half(half_side, "rq/uniwm/testRequest", components::Channel::Control);
   EXPECT_FALSE(client.wait_for_server(std::chrono::milliseconds(2500), std::chrono::milliseconds(500)));
   EXPECT_EQ(half.matched(), 1) << "the half server never matched the client: the test did not test it";
-  EXPECT_TRUE(events.any("replacing the reply reader")) << events.lines();
-  EXPECT_FALSE(events.any("replacing the request writer")) << events.lines();
+  EXPECT_TRUE(events.any("replacing the request writer and the reply reader")) << events.lines();
   EXPECT_NE(client.describe_servers().find("reply writers in none"), std::string::npos) << client.describe_servers();
   EXPECT_NE(client.describe_servers().find("0 matched reply writer(s)"), std::string::npos) << client.describe_servers();
 
