@@ -19,6 +19,7 @@ void add_metrics_commands(CLI::App& app, Action& run);
 void add_train_command(CLI::App& app, Action& run);
 void add_diagnose_command(CLI::App& app, Action& run);
 void add_eval_command(CLI::App& app, Action& run);
+void add_imagine_command(CLI::App& app, Action& run);
 void add_navigate_command(CLI::App& app, Action& run);
 void add_replay_command(CLI::App& app, Action& run);
 void add_request_command(CLI::App& app, Action& run);

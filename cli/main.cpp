@@ -23,6 +23,7 @@ int main(int argc, char** argv) {
   uniwm::cli::add_train_command(app, run);
   uniwm::cli::add_eval_command(app, run);
   uniwm::cli::add_diagnose_command(app, run);
+  uniwm::cli::add_imagine_command(app, run);
   uniwm::cli::add_navigate_command(app, run);
   uniwm::cli::add_replay_command(app, run);
   uniwm::cli::add_request_command(app, run);

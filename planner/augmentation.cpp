@@ -15,7 +15,7 @@ Augmentation Augmentation::from_json(const json& j, const std::string& where) {
   if (!j.is_object()) throw Error(where + ": field 'augment' is not an object");
   worldmodel::reject_unknown_keys(j, {"subgoal_fraction", "current_code_noise", "noise_neighbours", "pose_perturbation",
                                       "stop_contrast",    "perturb_position",   "perturb_yaw",      "stop_radius",
-                                      "turn_repeats"}, where, "augment");
+                                      "turn_repeats",     "imagined_views",     "imagined_view_files"}, where, "augment");
   Augmentation a;
   a.subgoal_fraction = j.value("subgoal_fraction", a.subgoal_fraction);
   a.current_code_noise = j.value("current_code_noise", a.current_code_noise);
@@ -38,13 +38,25 @@ Augmentation Augmentation::from_json(const json& j, const std::string& where) {
   if (a.noise_neighbours < 1) throw Error(where + ": field 'augment.noise_neighbours' must be at least 1");
   a.turn_repeats = j.value("turn_repeats", a.turn_repeats);
   if (a.turn_repeats < 1 || a.turn_repeats > 100) throw Error(where + ": field 'augment.turn_repeats' must be in [1, 100]");
+  a.imagined_views = j.value("imagined_views", a.imagined_views);
+  if (!(a.imagined_views >= 0.0 && a.imagined_views <= 1.0)) throw Error(where + ": field 'augment.imagined_views' must be in [0, 1]");
+  if (j.contains("imagined_view_files")) {
+    if (!j["imagined_view_files"].is_array()) throw Error(where + ": field 'augment.imagined_view_files' must be an array of file names");
+    for (const auto& f : j["imagined_view_files"]) {
+      if (!f.is_string()) throw Error(where + ": field 'augment.imagined_view_files' must be an array of file names");
+      a.imagined_view_files.push_back(f.get<std::string>());
+    }
+  }
+  if ((a.imagined_views > 0.0) != !a.imagined_view_files.empty())
+    throw Error(where + ": fields 'augment.imagined_views' (> 0) and 'augment.imagined_view_files' (not empty) go together");
   return a;
 }
 
 json Augmentation::to_json() const {
   return {{"subgoal_fraction", subgoal_fraction}, {"current_code_noise", current_code_noise}, {"noise_neighbours", noise_neighbours},
           {"stop_contrast", stop_contrast}, {"pose_perturbation", pose_perturbation}, {"perturb_position", perturb_position}, {"perturb_yaw", perturb_yaw},
-          {"stop_radius", stop_radius}, {"turn_repeats", turn_repeats}};
+          {"stop_radius", stop_radius}, {"turn_repeats", turn_repeats},
+          {"imagined_views", imagined_views}, {"imagined_view_files", imagined_view_files}};
 }
 
 void relabel_off_path(dataset::PlannerSample& s, const dataset::Pose2& at, double stop_radius) {

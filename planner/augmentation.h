@@ -15,6 +15,7 @@
 //   get back onto the path, which is all a closed-loop robot ever sees.
 #include <cstdint>
 #include <random>
+#include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -48,6 +49,12 @@ struct Augmentation {
   // planner pools. Turns are 11-14 % of v2's steps, and a planner trained on the natural mix
   // decodes straight ahead even where the view shows the turn (docs/RESULTS.md, Benchmark v2).
   int turn_repeats = 1;
+  // Share of planner and of world-model draws whose current view is the model's own imagination
+  // (planner/imagined_views.h): a task of `imagined_view_files` at a frame after its start, its
+  // target the recorded move or Stop, or the real next view. Open loop the planner sees nothing
+  // else, and the world model's rollout lags behind the real views (0: off).
+  double imagined_views = 0.0;
+  std::vector<std::string> imagined_view_files;
 
   static Augmentation from_json(const nlohmann::json& j, const std::string& where);
   nlohmann::json to_json() const;

@@ -6,6 +6,7 @@
 #include <span>
 
 #include "planner/episode_map.h"
+#include "planner/imagined_views.h"
 #include "planner/metrics.h"
 #include "planner/rollout.h"
 
@@ -54,9 +55,7 @@ json imagination(const ModelBundle& m, const ImageTokenizer& images, Backbone& b
       const auto bins = m.vocab.actions().encode(std::vector<double>(ep.actions[t].data(), ep.actions[t].data() + 3));
       auto imagine = [&](std::span<const int> cur) {
         pin.current = cur;
-        const auto img = backbone.generate(image_prompt(ctx, m.step_strategy, pin, bins).tokens, Role::Image,
-                                           m.image_decoding.value_or(m.decoding), nullptr);
-        return read_view(m.vocab, img, images.tokens_per_image());
+        return imagine_view(m, ctx, backbone, pin, bins);
       };
       const cv::Mat truth = images.preprocess(read_image(ep.frames[t + 1]));
       const auto one_step = imagine(gt_current);

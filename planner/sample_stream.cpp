@@ -22,15 +22,23 @@ SampleStream::SampleStream(const TrainConfig& c, const ModelBundle& bundle, cons
       codes_(*bundle.images),
       views_(c.data) {
   if (c.augment.perturbs()) neighbours_ = nearest_codes(distance_, c.augment.noise_neighbours);
+  if (!c.augment.imagined_view_files.empty())
+    imagined_ = ImaginedViews::load(c.augment.imagined_view_files, bundle.images->tokens_per_image(), bundle.images->codebook_size());
   const bool plans = c.roles != "world", worlds = c.roles != "planner" && !c.planner_only && !both_in_one_;
   auto add_planner = [&](std::vector<dataset::PlannerSample>& pool, const dataset::PlannerSample& s) {
     add_planner_sample(pool, s, c.augment.turn_repeats);
   };
   for (const auto& e : episodes) {
     if (plans)
-      for (const auto& s : dataset::planner_samples(e)) add_planner(plan_, s);
+      for (const auto& s : dataset::planner_samples(e)) {
+        add_planner(plan_, s);
+        if (s.current > 0 && imagined_.view(e, s.current)) add_planner(plan_imagined_, s);
+      }
     if (worlds)
-      for (const auto& s : dataset::world_model_samples(e)) world_.push_back(s);
+      for (const auto& s : dataset::world_model_samples(e)) {
+        world_.push_back(s);
+        if (s.current > 0 && imagined_.view(e, s.current)) world_imagined_.push_back(s);
+      }
     if (!relabel_) continue;
     for (const auto& [a, g] : dataset::sub_segments(e)) {
       if (plans)
@@ -74,6 +82,12 @@ bool SampleStream::from_subgoal_pool(long draw, SampleSalt salt, bool pool_empty
 }
 
 TrainingSequence SampleStream::world_sequence_at(long d) {
+  // From an imagined current view to the real next one: the world model learns to catch up
+  // with what its own rollout has drifted from.
+  if (from_imagined_pool(d, SampleSalt::ImaginedWorldPool, world_imagined_.empty())) {
+    const auto& s = world_imagined_[pick(world_imagined_.size(), d, SampleSalt::ImaginedWorldOrder)];
+    return world_sequence(bundle_, codes_, s, distance_, c_.loss, {*imagined_.view(*s.episode, s.current)});
+  }
   const bool sub = from_subgoal_pool(d, SampleSalt::WorldSubgoalPool, world_sub_.empty());
   const auto& pool = sub ? world_sub_ : world_;
   const auto& s = pool[pick(pool.size(), d, sub ? SampleSalt::WorldSubgoalOrder : SampleSalt::WorldOrder)];
@@ -81,6 +95,12 @@ TrainingSequence SampleStream::world_sequence_at(long d) {
 }
 
 TrainingSequence SampleStream::planner_sequence_at(long d) {
+  if (from_imagined_pool(d, SampleSalt::ImaginedPool, plan_imagined_.empty())) {
+    dataset::PlannerSample s = plan_imagined_[pick(plan_imagined_.size(), d, SampleSalt::ImaginedOrder)];
+    contrast_stop(s, d);
+    const std::vector<int>* view = imagined_.view(*s.episode, s.current);  // none at the start (a Stop contrast's move of a one-step task)
+    return planner_sequence(bundle_, codes_, s, c_.loss, false, view ? CurrentOverride{*view} : CurrentOverride{});
+  }
   const bool sub = from_subgoal_pool(d, SampleSalt::PlannerSubgoalPool, plan_sub_.empty());
   const auto& pool = sub ? plan_sub_ : plan_;
   dataset::PlannerSample s = pool[pick(pool.size(), d, sub ? SampleSalt::PlannerSubgoalOrder : SampleSalt::PlannerOrder)];
@@ -93,6 +113,14 @@ TrainingSequence SampleStream::planner_sequence_at(long d) {
   // view's move also ends at the next recorded pose).
   if (both_in_one_ && !s.stop) append_image_target(seq, bundle_, codes_.codes(s.episode->frames.at(s.current + 1)), distance_, c_.loss);
   return seq;
+}
+
+// An imagined current view: the configured share of draws, when any task is covered (the
+// direct policy sees no current view, and predict-both samples carry the real next view).
+bool SampleStream::from_imagined_pool(long d, SampleSalt salt, bool pool_empty) const {
+  if (pool_empty || c_.planner_only || both_in_one_) return false;
+  auto rng = draw_rng(d, salt);
+  return std::uniform_real_distribution<double>(0.0, 1.0)(rng) < c_.augment.imagined_views;
 }
 
 // Stop contrast: half the time the goal view itself (Stop), half the view one step before it.

@@ -2,7 +2,7 @@
 // The training samples of `uniwm train`, as a stream indexed by draw: planner and world-model
 // samples from seeded per-epoch orders of the whole trajectories and (goal relabelling) their
 // sub-segments, with the configured augmentation applied (Stop contrast, current-view code
-// noise, views rendered off the recorded path). Every random choice comes from the seed, the
+// noise, views rendered off the recorded path, the model's own imagined views). Every random choice comes from the seed, the
 // draw index and a salt of its own (below), so a resumed run draws exactly what the
 // uninterrupted one would have, and adding a choice never shifts another.
 #include <cstdint>
@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "dataset/preprocess.h"
+#include "planner/imagined_views.h"
 #include "planner/sim_views.h"
 #include "planner/trainer.h"
 #include "planner/training_sequences.h"
@@ -30,6 +31,10 @@ enum class SampleSalt : std::uint64_t {
   PlannerCodeNoise = 31,
   WorldCodeNoise = 32,
   OffPathView = 41,
+  ImaginedPool = 51,   // whether a planner draw takes an imagined current view
+  ImaginedOrder = 52,
+  ImaginedWorldPool = 53,  // whether a world-model draw does
+  ImaginedWorldOrder = 54,
   StopContrast = 61,
 };
 
@@ -54,11 +59,17 @@ class SampleStream {
   void contrast_stop(dataset::PlannerSample& s, long draw);
   CurrentOverride noisy_current(const dataset::Episode& e, int current, int start, long draw, SampleSalt salt);
   std::optional<CurrentOverride> off_path_view(dataset::PlannerSample& s, long draw);
+  bool from_imagined_pool(long draw, SampleSalt salt, bool pool_empty) const;
 
   const TrainConfig& c_;
   const ModelBundle& bundle_;
   bool relabel_, both_in_one_;
   std::vector<dataset::PlannerSample> plan_, plan_sub_;
+  // Planner and world-model samples of the tasks with imagined views, at frames after the start
+  // (whole tasks: the views were imagined from each task's first frame).
+  std::vector<dataset::PlannerSample> plan_imagined_;
+  std::vector<dataset::WorldModelSample> world_imagined_;
+  ImaginedViews imagined_;
   std::vector<dataset::WorldModelSample> world_, world_sub_;
   worldmodel::RowMatrix distance_;
   std::vector<std::vector<int>> neighbours_;
