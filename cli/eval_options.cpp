@@ -15,6 +15,14 @@ void add_decoding_options(CLI::App& cmd, worldmodel::DecodingOverrides& o) {
   cmd.add_option("--sampling-seed", o.seed, "seed of every sampled generation (default 0)");
 }
 
+void add_image_decoding_options(CLI::App& cmd, worldmodel::DecodingOverrides& o) {
+  cmd.add_option("--image-temperature", o.temperature, "the image substep's sampling temperature (the official code: 0.7; default: as the actions)")
+      ->check(CLI::Range(0.0, 100.0));
+  cmd.add_option("--image-top-k", o.top_k, "the image substep's top-k (default: as the actions)")->check(CLI::NonNegativeNumber);
+  cmd.add_option("--image-top-p", o.top_p, "the image substep's top-p (the official code: 0.9; default: as the actions)")
+      ->check(CLI::Range(0.0, 1.0));
+}
+
 void add_memory_options(CLI::App& cmd, memory::MemoryOverrides& o) {
   cmd.add_option("--memory-layers", o.layers, "layers whose K/V the memory keeps (default: the model's uniwm.json memory.layers)")
       ->expected(1, 256);
@@ -74,6 +82,7 @@ void add_eval_options(CLI::App& cmd, planner::EvalConfig& c, bool require_data) 
       ->capture_default_str();
   cmd.add_option("--closed-loop", c.closed_loop, "also run the last memory variant closed loop in the simulator")->capture_default_str();
   add_decoding_options(cmd, c.decoding);
+  add_image_decoding_options(cmd, c.image_decoding);
   add_memory_options(cmd, c.memory);
 }
 

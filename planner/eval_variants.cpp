@@ -32,9 +32,14 @@ void check_pair(const ModelBundle& planner, const ModelBundle& world, const std:
 void apply_overrides(ModelBundle& m, const EvalConfig& c, const std::string& who) {
   c.decoding.apply(m.decoding);
   if (m.image_decoding) c.decoding.apply(*m.image_decoding);  // what a command line sets holds for both substeps
+  if (c.image_decoding.temperature || c.image_decoding.top_k || c.image_decoding.top_p) {
+    if (!m.image_decoding) m.image_decoding = m.decoding;
+    c.image_decoding.apply(*m.image_decoding);
+  }
   c.memory.apply(m.memory);
   try {
     m.decoding.validate("decoding");
+    if (m.image_decoding) m.image_decoding->validate("image decoding");
     m.memory.validate("memory");
   } catch (const Error& e) {
     throw UsageError("eval: " + who + ": " + e.what());
@@ -50,6 +55,8 @@ EvalModels EvalModels::load(const EvalConfig& c) {
     throw UsageError("eval: --stop-threshold " + std::to_string(*c.decoding.stop_threshold) + " is not inside (0, 1)");
   if (c.decoding.top_p && !(*c.decoding.top_p > 0.0f && *c.decoding.top_p <= 1.0f))
     throw UsageError("eval: --top-p " + std::to_string(*c.decoding.top_p) + " is not inside (0, 1]");
+  if (c.image_decoding.top_p && !(*c.image_decoding.top_p > 0.0f && *c.image_decoding.top_p <= 1.0f))
+    throw UsageError("eval: --image-top-p " + std::to_string(*c.image_decoding.top_p) + " is not inside (0, 1]");
   ModelLoadOptions load;
   load.adapter = c.adapter;
   load.merge = c.merge_adapter;

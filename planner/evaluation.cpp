@@ -116,6 +116,10 @@ json settings_of(const EvalConfig& c, const EvalModels& m) {
             {"top_k", m.main.decoding.sampling.top_k},
             {"top_p", m.main.decoding.sampling.top_p},
             {"seed", m.main.decoding.sampling.seed}}},
+          {"image_sampling", m.main.image_decoding ? json{{"temperature", m.main.image_decoding->sampling.temperature},
+                                                          {"top_k", m.main.image_decoding->sampling.top_k},
+                                                          {"top_p", m.main.image_decoding->sampling.top_p}}
+                                                   : json("as the actions")},
           {"memory", m.main.memory.to_json()}};
 }
 

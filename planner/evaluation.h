@@ -47,6 +47,9 @@ struct EvalConfig {
   // Replace the models' uniwm.json decoding and memory settings (every model that plans); they
   // travel with each request, so remote runs use them as in-process ones do.
   worldmodel::DecodingOverrides decoding;
+  // The image substep's sampling alone (temperature, top-k, top-p), after `decoding`: the
+  // official code samples images at temperature 0.7, top-p 0.9 and decodes actions otherwise.
+  worldmodel::DecodingOverrides image_decoding;
   memory::MemoryOverrides memory;
 };
 

@@ -189,6 +189,29 @@ TEST_F(RolloutTest, TaskStepsCutTrajectoriesAndSettingsAreRecorded) {
   EXPECT_THROW_WITH(evaluate(c), UsageError, "--task-steps");
 }
 
+// --image-temperature/--image-top-p sample the image substep alone (the official code's 0.7 and
+// 0.9), actions stay greedy; settings.json records both; a top-p of 0 is refused.
+TEST_F(RolloutTest, ImageSamplingOverridesReachTheImageSubstepOnly) {
+  EvalConfig c = quick_eval("eval-image-sampling", 1);
+  c.image_decoding.temperature = 0.7f;
+  c.image_decoding.top_p = 0.9f;
+  const EvalModels m = EvalModels::load(c);
+  ASSERT_TRUE(m.main.image_decoding);
+  EXPECT_FLOAT_EQ(m.main.image_decoding->sampling.temperature, 0.7f);
+  EXPECT_FLOAT_EQ(m.main.image_decoding->sampling.top_p, 0.9f);
+  EXPECT_FLOAT_EQ(m.main.decoding.sampling.temperature, bundle_->decoding.sampling.temperature);
+  EXPECT_EQ(m.main.image_decoding->bins, m.main.decoding.bins);
+  evaluate(c, m);
+  const auto settings = nlohmann::json::parse(test::read_bytes(dir_->path() / "eval-image-sampling" / "settings.json"));
+  EXPECT_DOUBLE_EQ(settings["image_sampling"]["temperature"].get<double>(), 0.7f);
+  EXPECT_DOUBLE_EQ(settings["sampling"]["temperature"].get<double>(), 0.0);
+  EXPECT_FLOAT_EQ(settings["image_sampling"]["top_p"].get<float>(), 0.9f);
+  c.image_decoding.top_p = 0.0f;
+  EXPECT_THROW_WITH(EvalModels::load(c), UsageError, "--image-top-p");
+  // Without the options the image substep decodes as the actions do.
+  EXPECT_FALSE(EvalModels::load(quick_eval("eval-image-sampling", 1)).main.image_decoding);
+}
+
 // tools/eval_v2.sh, the benchmark's evaluation as RESULTS reports it: one table per split
 // (in-domain with every memory variant, unseen worlds, offroad), each with its closed loop.
 // Without a model or with a split missing, it stops at once and names what is missing.
