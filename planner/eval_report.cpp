@@ -97,15 +97,15 @@ std::string markdown_table(const json& metrics, bool with_imagination) {
          << " | " << m["seconds_per_trajectory"].get<double>() << " |\n";
     }
   if (with_imagination)
-    md << "\n| dataset | frames | SSIM 1-step | PSNR 1-step | SSIM @5 | PSNR @5 | tokenizer SSIM | tokenizer PSNR | codes as real, 1-step | "
-          "codes as real, copying the current view | distinct codes, 1-step / real |\n|---|---|---|---|---|---|---|---|---|---|---|\n";
+    md << "\n| dataset | frames | SSIM 1-step | PSNR 1-step | SSIM @5 | PSNR @5 | tokenizer SSIM | tokenizer PSNR | SSIM, copying the current view | "
+          "codes as real, 1-step | codes as real, copying the current view | distinct codes, 1-step / real |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (auto it = metrics.begin(); it != metrics.end(); ++it) {
     if (!it.value().contains("imagination")) continue;
     const json& im = it.value()["imagination"];
     md << std::fixed << std::setprecision(3) << "| " << it.key() << " | " << im["frames"].get<int>() << " | " << im["ssim_1"].get<double>()
        << " | " << im["psnr_1"].get<double>() << " | " << (im.contains("ssim_5") ? im["ssim_5"].get<double>() : 0.0) << " | "
        << (im.contains("psnr_5") ? im["psnr_5"].get<double>() : 0.0) << " | " << im["tokenizer_ssim"].get<double>() << " | "
-       << im["tokenizer_psnr"].get<double>() << " | " << im.value("code_agreement_1", 0.0) << " | "
+       << im["tokenizer_psnr"].get<double>() << " | " << im.value("copy_current_ssim", 0.0) << " | " << im.value("code_agreement_1", 0.0) << " | "
        << im.value("copy_current_code_agreement", 0.0) << " | " << std::setprecision(1) << im.value("distinct_codes_1", 0.0) << " / "
        << im.value("distinct_codes_real", 0.0) << " |\n";
   }

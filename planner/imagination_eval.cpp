@@ -34,6 +34,7 @@ json imagination(const ModelBundle& m, const ImageTokenizer& images, Backbone& b
   // Codes: the one-step view's agreement with the real next view's, that of copying the current
   // view (the no-change predictor), and how many distinct codes a view holds.
   double agree1 = 0, agree_copy = 0, distinct1 = 0, distinct_real = 0;
+  double copy_ssim = 0;  // the current view's reconstruction against the real next view: what imagining must beat
   int n1 = 0, n5 = 0, failed = 0;
   // The official GT-action rollout re-reads the start, the goal and each view it feeds back
   // (_sanitize_generated_image), and gives up a trajectory whose step imagines no view.
@@ -74,6 +75,7 @@ json imagination(const ModelBundle& m, const ImageTokenizer& images, Backbone& b
       p1 += std::min(psnr(one, truth), 100.0);
       const cv::Mat rec = images.decode(codes.codes(ep.frames[t + 1]));
       st += ssim(rec, truth);
+      copy_ssim += ssim(images.decode(gt_current), truth);
       pt += std::min(psnr(rec, truth), 100.0);
       ++n1;
       current = reread(*fed_back, 2);
@@ -95,7 +97,7 @@ json imagination(const ModelBundle& m, const ImageTokenizer& images, Backbone& b
   json j = {{"frames", n1}, {"ssim_1", n1 ? s1 / n1 : 0}, {"psnr_1", n1 ? p1 / n1 : 0},
             {"tokenizer_ssim", n1 ? st / n1 : 0}, {"tokenizer_psnr", n1 ? pt / n1 : 0}, {"episodes_at_5", n5},
             {"episodes_without_view", failed}, {"code_agreement_1", n1 ? agree1 / n1 : 0},
-            {"copy_current_code_agreement", n1 ? agree_copy / n1 : 0}, {"distinct_codes_1", n1 ? distinct1 / n1 : 0},
+            {"copy_current_code_agreement", n1 ? agree_copy / n1 : 0}, {"copy_current_ssim", n1 ? copy_ssim / n1 : 0}, {"distinct_codes_1", n1 ? distinct1 / n1 : 0},
             {"distinct_codes_real", n1 ? distinct_real / n1 : 0}};
   if (n5) j["ssim_5"] = s5 / n5, j["psnr_5"] = p5 / n5;
   return j;

@@ -124,7 +124,12 @@ TEST_F(RolloutTest, EvaluationWritesEveryReport) {
     EXPECT_GE(im[f].get<double>(), 1.0) << f;
     EXPECT_LE(im[f].get<double>(), per_view) << f;
   }
+  // Copying the current view (its reconstruction against the real next view): an SSIM, computed.
+  EXPECT_GT(im["copy_current_ssim"].get<double>(), -1.0);
+  EXPECT_LE(im["copy_current_ssim"].get<double>(), 1.0);
+  EXPECT_NE(im["copy_current_ssim"].get<double>(), 0.0);
   EXPECT_NE(test::read_bytes(dir_->path() / "eval" / "table.md").find("codes as real, 1-step"), std::string::npos);
+  EXPECT_NE(test::read_bytes(dir_->path() / "eval" / "table.md").find("SSIM, copying the current view"), std::string::npos);
   for (const char* f : {"metrics.json", "table.md", "trajectories.jsonl", "imagination_campus.png", "trajectories_campus_uniwm_none.png"})
     EXPECT_TRUE(std::filesystem::exists(dir_->path() / "eval" / f)) << f;
   const std::string lines = test::read_bytes(dir_->path() / "eval" / "trajectories.jsonl");
