@@ -67,7 +67,7 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
     if (j.contains("loss")) {
       const json& l = j["loss"];
       reject_unknown_keys(l, {"plan", "world", "label_smoothing", "stop_decision", "stop_vs_move", "turn_sign", "turn_threshold", "lateral_sign",
-                               "lateral_threshold", "image_code_ce"},
+                               "lateral_threshold", "image_code_ce", "changed_code_weight"},
                         where, "loss");
       c.loss.plan = l.value("plan", c.loss.plan);
       c.loss.world = l.value("world", c.loss.world);
@@ -79,6 +79,7 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
       c.loss.lateral_sign = l.value("lateral_sign", c.loss.lateral_sign);
       c.loss.lateral_threshold = l.value("lateral_threshold", c.loss.lateral_threshold);
       c.loss.image_code_ce = l.value("image_code_ce", c.loss.image_code_ce);
+      c.loss.changed_code_weight = l.value("changed_code_weight", c.loss.changed_code_weight);
     }
     if (j.contains("augment")) c.augment = Augmentation::from_json(j["augment"], where);
     c.distance = j.value("distance", c.distance);
@@ -114,8 +115,10 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
   for (const auto& [name, value] : {std::pair<const char*, float>{"plan", c.loss.plan}, {"world", c.loss.world}, {"label_smoothing", c.loss.label_smoothing},
                                     {"stop_decision", c.loss.stop_decision}, {"stop_vs_move", c.loss.stop_vs_move}, {"turn_sign", c.loss.turn_sign},
                                     {"turn_threshold", c.loss.turn_threshold}, {"lateral_sign", c.loss.lateral_sign},
-                                    {"lateral_threshold", c.loss.lateral_threshold}, {"image_code_ce", c.loss.image_code_ce}})
+                                    {"lateral_threshold", c.loss.lateral_threshold}, {"image_code_ce", c.loss.image_code_ce},
+                                    {"changed_code_weight", c.loss.changed_code_weight}})
     if (!std::isfinite(value) || value < 0) throw Error(where + ": field 'loss." + name + "' must be a finite number >= 0, got " + std::to_string(value));
+  if (!(c.loss.changed_code_weight > 0)) throw Error(where + ": field 'loss.changed_code_weight' must be > 0");
   if (c.image_embeddings != "random" && c.image_embeddings != "codebook")
     throw Error(where + ": field 'image_embeddings' must be random or codebook, got '" + c.image_embeddings + "'");
   if (c.image_embeddings != "random" && !c.init_from.empty())
@@ -135,7 +138,7 @@ json TrainConfig::to_json() const {
             {"optimizer", {{"lr", optimizer.lr}, {"beta1", optimizer.beta1}, {"beta2", optimizer.beta2}, {"eps", optimizer.eps},
                            {"weight_decay", optimizer.weight_decay}, {"clip_norm", optimizer.clip_norm},
                            {"warmup_steps", optimizer.warmup_steps}, {"min_lr_ratio", optimizer.min_lr_ratio}}},
-            {"loss", {{"plan", loss.plan}, {"world", loss.world}, {"label_smoothing", loss.label_smoothing}, {"stop_decision", loss.stop_decision}, {"stop_vs_move", loss.stop_vs_move}, {"turn_sign", loss.turn_sign}, {"turn_threshold", loss.turn_threshold}, {"lateral_sign", loss.lateral_sign}, {"lateral_threshold", loss.lateral_threshold}, {"image_code_ce", loss.image_code_ce}}},
+            {"loss", {{"plan", loss.plan}, {"world", loss.world}, {"label_smoothing", loss.label_smoothing}, {"stop_decision", loss.stop_decision}, {"stop_vs_move", loss.stop_vs_move}, {"turn_sign", loss.turn_sign}, {"turn_threshold", loss.turn_threshold}, {"lateral_sign", loss.lateral_sign}, {"lateral_threshold", loss.lateral_threshold}, {"image_code_ce", loss.image_code_ce}, {"changed_code_weight", loss.changed_code_weight}}},
             {"augment", augment.to_json()}, {"distance", distance}, {"planner_only", planner_only}, {"roles", roles}, {"step_strategy", to_string(step_strategy)}, {"init_from", init_from}, {"image_embeddings", image_embeddings}, {"seed", seed},
             {"threads", threads}, {"compute", worldmodel::to_string(compute)}, {"out", out}, {"checkpoint_every", checkpoint_every}, {"memory", memory.to_json()}};
   j["lora"] = lora ? json{{"rank", lora->rank}, {"alpha", lora->alpha}, {"adapt_o_proj", lora->adapt_o_proj}} : json(nullptr);

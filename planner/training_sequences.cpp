@@ -96,7 +96,7 @@ TrainingSequence world_sequence(const ModelBundle& m, CodeCache& codes, const da
   TrainingSequence seq;
   seq.planner = false;
   seq.tokens = visualization_prompt(m.vocab, m.text, m.prompt_template, in, bins).tokens;
-  append_image_target(seq, m, codes.codes(s.episode->frames.at(s.next)), distance, w);
+  append_image_target(seq, m, codes.codes(s.episode->frames.at(s.next)), distance, w, in.current);
   if (m.prompt_template == PromptTemplate::Official) {  // the label "<image>" closes the turn
     seq.loss.cross_entropy.push_back({{{static_cast<int>(seq.tokens.size()) - 1, m.vocab.end_of_turn(), 1.0f}}, w.world, w.label_smoothing});
     seq.tokens.push_back(m.vocab.end_of_turn());
@@ -105,12 +105,13 @@ TrainingSequence world_sequence(const ModelBundle& m, CodeCache& codes, const da
 }
 
 void append_image_target(TrainingSequence& seq, const ModelBundle& m, std::span<const int> codes, const RowMatrix& distance,
-                         const LossWeights& w) {
+                         const LossWeights& w, std::span<const int> current) {
   seq.tokens.push_back(m.vocab.begin_image());
   CodebookDistanceTerm term{m.vocab.image(), &distance, {}, w.world};
-  for (int code : codes) {
-    term.targets.push_back({static_cast<int>(seq.tokens.size()) - 1, m.vocab.image_token(code), 1.0f});
-    seq.tokens.push_back(m.vocab.image_token(code));
+  for (std::size_t i = 0; i < codes.size(); ++i) {
+    const bool changed = i < current.size() && current[i] != codes[i];
+    term.targets.push_back({static_cast<int>(seq.tokens.size()) - 1, m.vocab.image_token(codes[i]), changed ? w.changed_code_weight : 1.0f});
+    seq.tokens.push_back(m.vocab.image_token(codes[i]));
   }
   seq.tokens.push_back(m.vocab.end_image());
   if (w.image_code_ce > 0)

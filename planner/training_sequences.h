@@ -53,6 +53,12 @@ struct LossWeights {
   // four or five distinct codes that share almost none with the real next view
   // (docs/RESULTS.md, session 20). 0: L_world only, as the models before session 20 trained.
   float image_code_ce = 0.0f;
+  // Weight, inside L_world and the image codes' cross-entropy, of a world-model target code that
+  // differs from the current view's code at its position, against 1 for one that repeats it.
+  // About a third of the codes repeat from one real view to the next, and a world model whose
+  // every target weighs the same learns to copy: its open-loop rollouts stand still
+  // (docs/RESULTS.md, session 21). 1: every code alike, as every model before.
+  float changed_code_weight = 1.0f;
 };
 
 struct TrainingSequence {
@@ -75,8 +81,9 @@ TrainingSequence planner_sequence(const ModelBundle& m, CodeCache& codes, const 
 // Appends begin-of-image, the codes and end-of-image to seq, with the codebook-distance loss
 // (L_world) on the codes: the world-model target, after a visualization prompt or, predicting
 // both, right after the move.
+// `current`: the current view's codes, to weigh the codes that change (LossWeights::changed_code_weight).
 void append_image_target(TrainingSequence& seq, const ModelBundle& m, std::span<const int> codes,
-                         const worldmodel::RowMatrix& distance, const LossWeights& w);
+                         const worldmodel::RowMatrix& distance, const LossWeights& w, std::span<const int> current = {});
 TrainingSequence world_sequence(const ModelBundle& m, CodeCache& codes, const dataset::WorldModelSample& s,
                                 const worldmodel::RowMatrix& distance, const LossWeights& w, const CurrentOverride& current = {});
 

@@ -334,6 +334,45 @@ TEST_F(TrainerTest, PredictBothSamplesCarryTheMoveAndTheNextView) {
   EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json"), Error, "cfg.json: field 'step_strategy' must be interleave or predict_both");
 }
 
+// loss.changed_code_weight weighs a world-model target code that differs from the current view's
+// code at its position, in L_world and the image codes' cross-entropy alike; repeated codes keep 1.
+TEST_F(TrainerTest, ChangedCodesWeighMoreInTheWorldModelsLoss) {
+  train(TrainConfig::from_json(config("changed", 1), "changed"));
+  const ModelBundle m = ModelBundle::load(dir_->path() / "changed");
+  CodeCache codes(*m.images);
+  const auto eps = dataset::load_episodes(dir_->path() / "park");
+  const worldmodel::RowMatrix distance = worldmodel::codebook_distances(m.images->codebook(), false);
+  const dataset::WorldModelSample s{&eps[0], 0, eps[0].steps(), 1, 2, eps[0].actions[1]};
+  const std::vector<int>& current = codes.codes(eps[0].frames[1]);
+  std::vector<int> override_codes = current;
+  const std::vector<int>& next = codes.codes(eps[0].frames[2]);
+  override_codes[0] = next[0];  // an override that already shows the next view's first code
+  override_codes[1] = (next[1] + 1) % m.images->codebook_size();
+  LossWeights w;
+  w.image_code_ce = 1.0f;
+  w.changed_code_weight = 3.0f;
+  int changed = 0, kept = 0;
+  for (const CurrentOverride& o : {CurrentOverride{}, CurrentOverride{override_codes}}) {
+    const TrainingSequence seq = world_sequence(m, codes, s, distance, w, o);
+    const std::vector<int>& cur = o.codes.empty() ? current : o.codes;
+    ASSERT_EQ(seq.loss.codebook.size(), 1u);
+    ASSERT_EQ(seq.loss.restricted.size(), 1u);
+    for (std::size_t i = 0; i < next.size(); ++i) {
+      const float expected = cur[i] != next[i] ? 3.0f : 1.0f;
+      (expected > 1.0f ? changed : kept) += 1;
+      EXPECT_FLOAT_EQ(seq.loss.codebook[0].targets[i].weight, expected) << "code " << i;
+      EXPECT_FLOAT_EQ(seq.loss.restricted[0].targets[i].weight, expected) << "code " << i;
+    }
+  }
+  EXPECT_GT(changed, 0);
+  EXPECT_GT(kept, 0) << "the override's first code repeats the next view's";
+  for (float bad : {0.0f, -1.0f}) {
+    auto c = config("changed-bad", 1);
+    c["loss"] = {{"changed_code_weight", bad}};
+    EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json"), Error, "loss.changed_code_weight");
+  }
+}
+
 // The simulator views a perturbation renders come from the trajectory's own world: from the
 // recorded pose they are the recorded frame, pixel for pixel.
 TEST_F(TrainerTest, SimViewsRenderTheRecordedFrameAtTheRecordedPose) {
