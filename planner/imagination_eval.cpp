@@ -38,12 +38,8 @@ json imagination(const ModelBundle& m, const ImageTokenizer& images, Backbone& b
   int n1 = 0, n5 = 0, failed = 0;
   // The official GT-action rollout re-reads the start, the goal and each view it feeds back
   // (_sanitize_generated_image), and gives up a trajectory whose step imagines no view.
-  const bool official = m.prompt_template == PromptTemplate::Official;
-  auto reread = [&](std::vector<int> c, int times) {
-    for (int i = 0; official && i < times; ++i) c = images.reencode(c);
-    return c;
-  };
   const RolloutContext ctx{m.vocab, m.text, m.prompt_template, &images};
+  auto reread = [&](std::vector<int> view, int times) { return reread_view(ctx, std::move(view), times); };
   for (int e = 0; e < std::min<int>(max_episodes, static_cast<int>(eps.size())); ++e) {
     const auto& ep = eps[e];
     const std::vector<int> start = reread(codes.codes(ep.frames[0]), 1), goal = reread(codes.codes(ep.frames[ep.steps()]), 1);

@@ -132,11 +132,7 @@ ImagineSummary imagine_training_views(const ImagineConfig& c, const std::functio
   const RolloutContext ctx{m.vocab, m.text, m.prompt_template, m.images.get()};
   // The official template re-reads the start, the goal and each view fed back (as the
   // imagination eval and the rollout do).
-  const bool official = m.prompt_template == PromptTemplate::Official;
-  auto reread = [&](std::vector<int> v, int times) {
-    for (int k = 0; official && k < times; ++k) v = m.images->reencode(v);
-    return v;
-  };
+  auto reread = [&](std::vector<int> view, int times) { return reread_view(ctx, std::move(view), times); };
   ImagineSummary s;
   std::vector<json> lines;
   for (std::size_t i = 0; i < tasks.size(); ++i) {

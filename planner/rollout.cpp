@@ -108,6 +108,13 @@ class PrefixScope {
 };
 }  // namespace
 
+std::vector<int> reread_view(const RolloutContext& ctx, std::vector<int> codes, int times) {
+  if (ctx.prompt_template != PromptTemplate::Official) return codes;
+  if (!ctx.images) throw Error("rollout: the official template re-reads every view through the image tokenizer, and none was given");
+  for (int i = 0; i < times; ++i) codes = ctx.images->reencode(codes);
+  return codes;
+}
+
 RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore& store, const RolloutInputs& in,
                       const RolloutConfig& config) {
   const PrefixScope prefixes(backbone, config.reuse_prefixes ? in.episode + 1 : worldmodel::kNoPrefixHandle);
@@ -116,10 +123,7 @@ RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore
   const bool official = ctx.prompt_template == PromptTemplate::Official;
   if (official && !ctx.images)
     throw Error("rollout: the official template re-reads every view through the image tokenizer, and none was given");
-  auto reread = [&](std::vector<int> codes, int times) {
-    for (int i = 0; official && i < times; ++i) codes = ctx.images->reencode(codes);
-    return codes;
-  };
+  auto reread = [&](std::vector<int> view, int times) { return reread_view(ctx, std::move(view), times); };
   RolloutResult r;
   r.poses.push_back(in.start_pose);
   const std::vector<int> start_view = reread(in.start, 1);

@@ -92,6 +92,10 @@ std::optional<std::vector<worldmodel::ActionBin>> read_action(const RolloutConte
 // image cut short or of another length than `image_tokens`.
 std::optional<std::vector<int>> read_view(const worldmodel::Vocabulary& vocab, std::span<const int> output, int image_tokens);
 
+// A view as the official code reads it before it becomes the current one: re-encoded `times`
+// times through ctx.images (the start once, an imagined view twice); other templates read it as it is.
+std::vector<int> reread_view(const RolloutContext& ctx, std::vector<int> codes, int times);
+
 RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore& memory, const RolloutInputs& in,
                       const RolloutConfig& config);
 
