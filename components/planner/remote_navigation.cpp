@@ -33,6 +33,36 @@ void add_remote_options(CLI::App& cmd, RemoteNavigationOptions& o) {
 }
 
 RemoteSystem::RemoteSystem(const planner::ModelBundle& bundle, const RemoteNavigationOptions& o) {
+  const auto started = std::chrono::steady_clock::now();
+  join(bundle, o);
+  if (o.recorders <= 0) return;
+  const auto wait = std::chrono::milliseconds(static_cast<long>(o.discovery_seconds * 1000));
+  const auto deadline = started + wait;
+  // Replacing writers repairs an endpoint pair that never matched; a participant pair whose
+  // authentication stalled (docs/RELIABILITY.md: one side dropped the other's fresh handshake
+  // after a lease expiry) stays stalled until one side is a new participant. Before any episode
+  // nothing has been written, so leaving the domain loses nothing.
+  for (;;) {
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    if (wait_for_recorders(o.recorders, std::min<std::chrono::milliseconds>(kRejoinAfter, left))) return;
+    if (std::chrono::steady_clock::now() >= deadline)
+      throw Error(std::to_string(o.recorders) + " recorder(s) asked for (--wait-recorders), " + std::to_string(views_->matched()) +
+                  " matched on domain " + std::to_string(o.participant.domain) + " within " +
+                  std::to_string(static_cast<int>(o.discovery_seconds)) + " s (readers of the episodes, records, poses, views: " +
+                  std::to_string(episodes_->matched()) + ", " + std::to_string(records_->matched()) + ", " +
+                  std::to_string(poses_->matched()) + ", " + std::to_string(views_->matched()) + ")");
+    log_line("uniwm-planner", "recorders: fewer than " + std::to_string(o.recorders) + " after " +
+                                  std::to_string(static_cast<int>(std::chrono::duration_cast<std::chrono::seconds>(kRejoinAfter).count())) +
+                                  " s; rejoining the domain with a new participant");
+    leave();
+    join(bundle, o);
+  }
+}
+
+// A participant, the remote components and the record writers; waits for the backbone and the
+// memory store.
+void RemoteSystem::join(const planner::ModelBundle& bundle, const RemoteNavigationOptions& o) {
+  const auto started = std::chrono::steady_clock::now();
   const int heads = bundle.model->config().num_key_value_heads;
   CallOptions call;
   call.timeout = std::chrono::milliseconds(static_cast<long>(o.call_timeout_seconds * 1000));
@@ -51,7 +81,6 @@ RemoteSystem::RemoteSystem(const planner::ModelBundle& bundle, const RemoteNavig
   const auto wait = std::chrono::milliseconds(static_cast<long>(o.discovery_seconds * 1000));
   // Each server found is logged with the time it took: under load, discovery is where a start
   // spends its time.
-  const auto started = std::chrono::steady_clock::now();
   auto require = [&](auto& client, const char* node) {
     if (!client.wait_for_server(wait))
       throw Error(std::string("no ") + node + " answered on domain " + std::to_string(o.participant.domain) + " within " +
@@ -60,12 +89,18 @@ RemoteSystem::RemoteSystem(const planner::ModelBundle& bundle, const RemoteNavig
   };
   require(backbone_->client(), "uniwm-backbone");
   require(memory_->client(), "uniwm-memory");
-  if (o.recorders > 0 && !wait_for_recorders(o.recorders, wait))
-    throw Error(std::to_string(o.recorders) + " recorder(s) asked for (--wait-recorders), " + std::to_string(views_->matched()) +
-                " matched on domain " + std::to_string(o.participant.domain) + " within " +
-                std::to_string(static_cast<int>(o.discovery_seconds)) + " s (readers of the episodes, records, poses, views: " +
-                std::to_string(episodes_->matched()) + ", " + std::to_string(records_->matched()) + ", " +
-                std::to_string(poses_->matched()) + ", " + std::to_string(views_->matched()) + ")");
+}
+
+// Deletes the endpoints before their participant, writers first.
+void RemoteSystem::leave() {
+  views_.reset();
+  poses_.reset();
+  records_.reset();
+  episodes_.reset();
+  tokenizer_.reset();
+  memory_.reset();
+  backbone_.reset();
+  participant_.reset();
 }
 
 // Every record writer must reach the recorders. Each 5 s that one has fewer readers than asked
@@ -106,14 +141,7 @@ void RemoteSystem::open_record_writers(int min_readers) {
 
 RemoteSystem::~RemoteSystem() {
   const auto started = std::chrono::steady_clock::now();
-  views_.reset();
-  poses_.reset();
-  records_.reset();
-  episodes_.reset();
-  tokenizer_.reset();
-  memory_.reset();
-  backbone_.reset();
-  participant_.reset();
+  leave();
   log_line("uniwm-planner", "left the domain in " + seconds_since(started) + " s");
 }
 

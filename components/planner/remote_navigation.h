@@ -6,6 +6,7 @@
 // `uniwm navigate --remote` and the uniwm-planner node both use it, for benchmark episodes
 // (navigate_remote) and for navigation requests from outside clients (navigation_service.h).
 #include <CLI/CLI.hpp>
+#include <chrono>
 #include <memory>
 #include <nlohmann/json.hpp>
 
@@ -27,10 +28,15 @@ struct RemoteNavigationOptions {
 void add_remote_options(CLI::App& cmd, RemoteNavigationOptions& o);
 
 // The planner's side of the system: one participant, the remote components and the record
-// writers. The constructor waits for the backbone and the memory store. `bundle` is the model
+// writers. The constructor waits for the backbone and the memory store, and for the recorders
+// asked for (rejoining the domain with a new participant when they do not match). `bundle` is the model
 // with the run's overrides applied: its memory settings are what the store must fuse with.
 class RemoteSystem {
  public:
+  // Recorders asked for but not matched this long (writers replaced meanwhile): rejoin the
+  // domain with a new participant.
+  static constexpr std::chrono::milliseconds kRejoinAfter{15000};
+
   RemoteSystem(const planner::ModelBundle& bundle, const RemoteNavigationOptions& options);
   // Logs how long leaving the domain took (deleting a writer waits for its readers' acknowledgements).
   ~RemoteSystem();
@@ -45,6 +51,8 @@ class RemoteSystem {
 
  private:
   void control(const planner::EpisodeRecord& record, std::uint8_t command);
+  void join(const planner::ModelBundle& bundle, const RemoteNavigationOptions& options);
+  void leave();
   bool wait_for_recorders(int n, std::chrono::milliseconds wait);
   void open_record_writers(int min_readers);
 

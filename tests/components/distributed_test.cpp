@@ -75,7 +75,8 @@ class Distributed : public NodeSuite {
     return {backbone, store, log};
   }
   NodeProcess& navigate(const fs::path& out, const std::vector<std::string>& extra = {}, const std::string& args = "") {
-    std::vector<std::string> argv = {UNIWM_CLI, "navigate", "--remote", "--discovery-timeout", "20", "--resend-after", "3"};
+    std::vector<std::string> argv = {UNIWM_CLI, "navigate", "--remote", "--resend-after", "3"};
+    if (std::find(extra.begin(), extra.end(), "--discovery-timeout") == extra.end()) argv.insert(argv.end(), {"--discovery-timeout", "20"});
     std::istringstream words(args.empty() ? common_args(out) : args);
     for (std::string w; words >> w;) argv.push_back(w);
     for (auto& a : dds_args()) argv.push_back(a);
@@ -123,6 +124,37 @@ class Distributed : public NodeSuite {
   }
 
 };
+
+// A planner that waits for a recorder which does not come rejoins the domain with a new
+// participant (the repair of an authentication that stalled for good), finds its servers again,
+// and records every step once the recorder is there.
+TEST_F(Distributed, APlannerWhoseRecorderNeverMatchesRejoinsTheDomainAndRecordsEveryStep) {
+  start_services();
+  const fs::path out = work_->path() / "remote";
+  NodeProcess& nav = navigate(out, {"--wait-recorders", "1", "--discovery-timeout", "60"});
+  ASSERT_TRUE(nav.wait_for_output("rejoining the domain with a new participant", std::chrono::seconds(40))) << nav.output();
+  const fs::path rec = work_->path() / "recording";
+  NodeProcess& logger = start("logger", {"--out", rec.string()}, "logger.log");
+  ASSERT_TRUE(nav.wait_exit(std::chrono::seconds(120))) << nav.output();
+  ASSERT_EQ(nav.exit_code(), 0) << nav.output();
+  expect_same_as_reference(out);
+  const std::string said = nav.output();
+  auto count = [&](const std::string& text) {
+    int n = 0;
+    for (auto at = said.find(text); at != std::string::npos; at = said.find(text, at + 1)) ++n;
+    return n;
+  };
+  EXPECT_GE(count("found uniwm-backbone"), 2) << said;  // joined, then rejoined
+  EXPECT_GE(count("found uniwm-memory"), 2) << said;
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  logger.stop();
+  const auto mcap = recording::read_mcap(rec / "uniwm.mcap");
+  std::size_t steps = 0, recorded = 0;
+  for (const auto& e : episodes_of(out)) steps += e["actions"].size();
+  for (const auto& m : mcap.messages) recorded += mcap.channels.at(m.channel_id).topic == "uniwm/trajectory";
+  EXPECT_GT(steps, 0u);
+  EXPECT_EQ(recorded, steps);
+}
 
 TEST_F(Distributed, RolloutIsBitIdenticalToInProcessRecordedToMcapAndReplayed) {
   const fs::path rec = work_->path() / "recording";
