@@ -33,36 +33,27 @@ void add_remote_options(CLI::App& cmd, RemoteNavigationOptions& o) {
 }
 
 RemoteSystem::RemoteSystem(const planner::ModelBundle& bundle, const RemoteNavigationOptions& o) {
-  const auto started = std::chrono::steady_clock::now();
-  join(bundle, o);
-  if (o.recorders <= 0) return;
   const auto wait = std::chrono::milliseconds(static_cast<long>(o.discovery_seconds * 1000));
-  const auto deadline = started + wait;
-  // Replacing writers repairs an endpoint pair that never matched; a participant pair whose
-  // authentication stalled (docs/RELIABILITY.md: one side dropped the other's fresh handshake
-  // after a lease expiry) stays stalled until one side is a new participant. Before any episode
-  // nothing has been written, so leaving the domain loses nothing.
+  const auto deadline = std::chrono::steady_clock::now() + wait;
+  // Replacing endpoints repairs an endpoint pair that never matched; a participant pair whose
+  // secure handshake stalled (docs/RELIABILITY.md) stays stalled until one side is a new
+  // participant. Before any episode nothing has been written, so leaving the domain loses nothing.
   for (;;) {
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
-    if (wait_for_recorders(o.recorders, std::min<std::chrono::milliseconds>(kRejoinAfter, left))) return;
-    if (std::chrono::steady_clock::now() >= deadline)
-      throw Error(std::to_string(o.recorders) + " recorder(s) asked for (--wait-recorders), " + std::to_string(views_->matched()) +
-                  " matched on domain " + std::to_string(o.participant.domain) + " within " +
-                  std::to_string(static_cast<int>(o.discovery_seconds)) + " s (readers of the episodes, records, poses, views: " +
-                  std::to_string(episodes_->matched()) + ", " + std::to_string(records_->matched()) + ", " +
-                  std::to_string(poses_->matched()) + ", " + std::to_string(views_->matched()) + ")");
-    log_line("uniwm-planner", "recorders: fewer than " + std::to_string(o.recorders) + " after " +
-                                  std::to_string(static_cast<int>(std::chrono::duration_cast<std::chrono::seconds>(kRejoinAfter).count())) +
-                                  " s; rejoining the domain with a new participant");
-    leave();
     join(bundle, o);
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    const bool last_try = left <= kRejoinAfter;  // decided before the wait, which may end a tick short of the deadline
+    const std::optional<Missing> missing = wait_until_complete(o, std::min<std::chrono::milliseconds>(kRejoinAfter, left));
+    if (!missing) return;
+    if (last_try)
+      throw Error(missing->what + " within " + std::to_string(static_cast<int>(o.discovery_seconds)) + " s (" + missing->detail + ")");
+    log_line("uniwm-planner", missing->what + " after " + std::to_string(std::chrono::duration_cast<std::chrono::seconds>(kRejoinAfter).count()) +
+                                  " s (" + missing->detail + "): rejoining the domain with a new participant");
+    leave();
   }
 }
 
-// A participant, the remote components and the record writers; waits for the backbone and the
-// memory store.
+// A participant, the remote components and the record writers.
 void RemoteSystem::join(const planner::ModelBundle& bundle, const RemoteNavigationOptions& o) {
-  const auto started = std::chrono::steady_clock::now();
   const int heads = bundle.model->config().num_key_value_heads;
   CallOptions call;
   call.timeout = std::chrono::milliseconds(static_cast<long>(o.call_timeout_seconds * 1000));
@@ -78,17 +69,27 @@ void RemoteSystem::join(const planner::ModelBundle& bundle, const RemoteNavigati
   backbone_->client().set_event_log([log](const std::string& m) { log("backbone: " + m); });
   memory_->client().set_event_log([log](const std::string& m) { log("memory: " + m); });
   tokenizer_->client().set_event_log([log](const std::string& m) { log("tokenizer: " + m); });
-  const auto wait = std::chrono::milliseconds(static_cast<long>(o.discovery_seconds * 1000));
+}
+
+// Waits up to `wait` for the backbone, the memory store and the recorders asked for; says what
+// is still missing.
+std::optional<RemoteSystem::Missing> RemoteSystem::wait_until_complete(const RemoteNavigationOptions& o, std::chrono::milliseconds wait) {
+  const auto started = std::chrono::steady_clock::now(), deadline = started + wait;
+  auto left = [&] { return std::max(std::chrono::milliseconds(0), std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now())); };
+  const std::string domain = " on domain " + std::to_string(o.participant.domain);
   // Each server found is logged with the time it took: under load, discovery is where a start
   // spends its time.
-  auto require = [&](auto& client, const char* node) {
-    if (!client.wait_for_server(wait))
-      throw Error(std::string("no ") + node + " answered on domain " + std::to_string(o.participant.domain) + " within " +
-                  std::to_string(static_cast<int>(o.discovery_seconds)) + " s (" + client.describe_servers() + ")");
-    log("found " + std::string(node) + " " + seconds_since(started) + " s after joining the domain (" + client.describe_servers() + ")");
+  auto find = [&](auto& client, const std::string& node) -> std::optional<Missing> {
+    if (!client.wait_for_server(left())) return Missing{"no " + node + " answered" + domain, client.describe_servers()};
+    log_line("uniwm-planner", "found " + node + " " + seconds_since(started) + " s after joining the domain (" + client.describe_servers() + ")");
+    return std::nullopt;
   };
-  require(backbone_->client(), "uniwm-backbone");
-  require(memory_->client(), "uniwm-memory");
+  if (auto m = find(backbone_->client(), "uniwm-backbone")) return m;
+  if (auto m = find(memory_->client(), "uniwm-memory")) return m;
+  if (o.recorders <= 0 || wait_for_recorders(o.recorders, left())) return std::nullopt;
+  return Missing{std::to_string(o.recorders) + " recorder(s) asked for (--wait-recorders), " + std::to_string(views_->matched()) + " matched" + domain,
+                 "readers of the episodes, records, poses, views: " + std::to_string(episodes_->matched()) + ", " +
+                     std::to_string(records_->matched()) + ", " + std::to_string(poses_->matched()) + ", " + std::to_string(views_->matched())};
 }
 
 // Deletes the endpoints before their participant, writers first.

@@ -8,6 +8,8 @@
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <memory>
+#include <optional>
+#include <string>
 #include <nlohmann/json.hpp>
 
 #include "Ros2MsgsPubSubTypes.h"
@@ -28,13 +30,13 @@ struct RemoteNavigationOptions {
 void add_remote_options(CLI::App& cmd, RemoteNavigationOptions& o);
 
 // The planner's side of the system: one participant, the remote components and the record
-// writers. The constructor waits for the backbone and the memory store, and for the recorders
-// asked for (rejoining the domain with a new participant when they do not match). `bundle` is the model
+// writers. The constructor waits for the backbone, the memory store and the recorders asked for,
+// rejoining the domain with a new participant each kRejoinAfter that one is missing. `bundle` is the model
 // with the run's overrides applied: its memory settings are what the store must fuse with.
 class RemoteSystem {
  public:
-  // Recorders asked for but not matched this long (writers replaced meanwhile): rejoin the
-  // domain with a new participant.
+  // A server or a recorder asked for not matched this long (endpoints replaced meanwhile):
+  // rejoin the domain with a new participant.
   static constexpr std::chrono::milliseconds kRejoinAfter{15000};
 
   RemoteSystem(const planner::ModelBundle& bundle, const RemoteNavigationOptions& options);
@@ -51,7 +53,11 @@ class RemoteSystem {
 
  private:
   void control(const planner::EpisodeRecord& record, std::uint8_t command);
+  struct Missing {
+    std::string what, detail;  // "no uniwm-memory answered on domain 7", who matched so far
+  };
   void join(const planner::ModelBundle& bundle, const RemoteNavigationOptions& options);
+  std::optional<Missing> wait_until_complete(const RemoteNavigationOptions& options, std::chrono::milliseconds wait);
   void leave();
   bool wait_for_recorders(int n, std::chrono::milliseconds wait);
   void open_record_writers(int min_readers);
