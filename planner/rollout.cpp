@@ -121,8 +121,6 @@ RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore
   // The official code re-reads each view before it becomes the current one: the start once, an
   // imagined view twice (sanitised once as generated, once when the prompt encodes it again).
   const bool official = ctx.prompt_template == PromptTemplate::Official;
-  if (official && !ctx.images)
-    throw Error("rollout: the official template re-reads every view through the image tokenizer, and none was given");
   auto reread = [&](std::vector<int> view, int times) { return reread_view(ctx, std::move(view), times); };
   RolloutResult r;
   r.poses.push_back(in.start_pose);
