@@ -534,11 +534,18 @@ TEST_F(Distributed, ASendHeldUpByADeadReadersHistoryIsTriedAgainUntilItDrains) {
 // while a call waits for its answer is not a new server: the call is not re-issued, K/V blocks
 // and all, at each logger restart. A real replacement still is (the failover tests above).
 TEST_F(Distributed, ARecorderJoiningMidCallIsNotANewServer) {
+  // The handler holds the call until the recorder has matched (and a little longer, for the
+  // client to hear of it): a fixed hold let a loaded machine match the recorder only after the
+  // answer, and the test then tested nothing.
+  std::atomic<components::Reader<uniwm::msg::MemoryRequestPubSubType>*> joined{nullptr};
   components::Participant serving_side(in_process_options(domain_, "test-server"));
   std::atomic<int> handled{0};
   MemoryServer server(serving_side, "uniwm/test", [&](const uniwm::msg::MemoryRequest& rq, std::vector<worldmodel::LayerKv>&& kv) {
     ++handled;
-    std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // the recorder joins meanwhile
+    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+    while (std::chrono::steady_clock::now() < until && !(joined.load() && joined.load()->matched() > 0))
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
     return answer_with_layer_count(rq, std::move(kv));
   });
   const Serving serving(server);
@@ -553,8 +560,11 @@ TEST_F(Distributed, ARecorderJoiningMidCallIsNotANewServer) {
     recorder = std::make_unique<components::Participant>(in_process_options(domain_, "test-recorder"));
     recorded = std::make_unique<components::Reader<uniwm::msg::MemoryRequestPubSubType>>(*recorder, "rq/uniwm/testRequest",
                                                                                           components::Channel::Control);
+    joined = recorded.get();
   });
   auto [rq, blocks, o] = small_request(client);
+  o.timeout = std::chrono::seconds(40);
+  o.resend_after = std::chrono::seconds(30);  // a slow match must not look like a lost answer
   const auto got = client.call(rq, blocks, o);
   joins.join();
   EXPECT_EQ(got.reply.error(), "layers 3");
