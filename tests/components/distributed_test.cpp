@@ -543,8 +543,11 @@ TEST_F(Distributed, ARecorderJoiningMidCallIsNotANewServer) {
   MemoryServer server(serving_side, "uniwm/test", [&](const uniwm::msg::MemoryRequest& rq, std::vector<worldmodel::LayerKv>&& kv) {
     ++handled;
     const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(20);
-    while (std::chrono::steady_clock::now() < until && !(joined.load() && joined.load()->matched() > 0))
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    auto recorder_matched = [&] {
+      const auto* reader = joined.load();
+      return reader && reader->matched() > 0;
+    };
+    while (std::chrono::steady_clock::now() < until && !recorder_matched()) std::this_thread::sleep_for(std::chrono::milliseconds(50));
     std::this_thread::sleep_for(std::chrono::milliseconds(500));
     return answer_with_layer_count(rq, std::move(kv));
   });

@@ -80,7 +80,7 @@ TEST(Quantize, Int8FolderOfTheDefaultModelLoadsAsItIsAndKeepsItsPredictions) {
   // near-tied codes, where any rounding flips the argmax (all positions: 0.85 for the session-20
   // and session-23 defaults); where the reference is decisive, int8 must pick as it does.
   // Decisive: a lead of 1 logit, over twice the largest int8 logit error bench/dtype_accuracy measured (0.43);
-  // at 0.5 the session-23 default flipped 6 of 230 positions, each within its rounding.
+  // at a lead of 0.5 the session-23 default's int8 copy picked otherwise at 6 of 230 positions.
   const auto [agreement, decisive] = decisive_top1_agreement(want, got, 1.0f);
   EXPECT_GE(decisive, 50) << "too few decisive positions to judge";
   EXPECT_GE(agreement, 0.99) << "over " << decisive << " decisive positions; all positions: " << top1_agreement(want, got);
