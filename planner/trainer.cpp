@@ -25,11 +25,16 @@ namespace fs = std::filesystem;
 using json = nlohmann::json;
 using namespace worldmodel;
 
+bool is_world_draw(double planner_share, int b) {
+  const double s = 1.0 - planner_share;
+  return std::floor((b + 1) * s) > std::floor(b * s);
+}
+
 TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
   if (!j.is_object()) throw Error(where + ": training config is not a JSON object");
   reject_unknown_keys(j, {"data", "test_fraction", "split_seed", "image_tokenizer", "tokenizer", "model", "prompt_template", "text_vocab",
                           "steps", "batch", "optimizer", "loss", "augment", "distance", "planner_only", "roles", "step_strategy", "lora",
-                          "init_from", "seed", "threads", "compute", "out", "checkpoint_every", "memory", "image_embeddings"},
+                          "init_from", "planner_share", "seed", "threads", "compute", "out", "checkpoint_every", "memory", "image_embeddings"},
                       where);
   TrainConfig c;
   try {
@@ -67,7 +72,7 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
     if (j.contains("loss")) {
       const json& l = j["loss"];
       reject_unknown_keys(l, {"plan", "world", "label_smoothing", "stop_decision", "stop_vs_move", "turn_sign", "turn_threshold", "lateral_sign",
-                               "lateral_threshold", "image_code_ce", "changed_code_weight"},
+                               "lateral_threshold", "image_code_ce", "changed_code_weight", "action_bin_sigma"},
                         where, "loss");
       c.loss.plan = l.value("plan", c.loss.plan);
       c.loss.world = l.value("world", c.loss.world);
@@ -80,10 +85,12 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
       c.loss.lateral_threshold = l.value("lateral_threshold", c.loss.lateral_threshold);
       c.loss.image_code_ce = l.value("image_code_ce", c.loss.image_code_ce);
       c.loss.changed_code_weight = l.value("changed_code_weight", c.loss.changed_code_weight);
+      c.loss.action_bin_sigma = l.value("action_bin_sigma", c.loss.action_bin_sigma);
     }
     if (j.contains("augment")) c.augment = Augmentation::from_json(j["augment"], where);
     c.distance = j.value("distance", c.distance);
     c.planner_only = j.value("planner_only", c.planner_only);
+    c.planner_share = j.value("planner_share", c.planner_share);
     c.roles = j.value("roles", c.roles);
     if (j.contains("step_strategy")) c.step_strategy = step_strategy_from(j["step_strategy"].get<std::string>(), where + ": field 'step_strategy'");
     if (j.contains("lora") && !j["lora"].is_null()) {
@@ -108,6 +115,9 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
   if (c.steps < 1 || c.batch < 1) throw Error(where + ": 'steps' and 'batch' must be positive");
   if (c.roles != "both" && c.roles != "planner" && c.roles != "world")
     throw Error(where + ": field 'roles' must be both, planner or world");
+  if (!(c.planner_share > 0.0 && c.planner_share < 1.0))
+    throw Error(where + ": field 'planner_share' must be above 0 and below 1, got " + std::to_string(c.planner_share) +
+                " (use 'roles' to train one role alone)");
   if (c.planner_only && c.roles == "world") throw Error(where + ": 'planner_only' (the direct policy) cannot train the world role");
   if (c.step_strategy == StepStrategy::PredictBoth && (c.planner_only || c.roles != "both"))
     throw Error(where + ": field 'step_strategy' predict_both trains both roles in one sample; it cannot go with 'planner_only' or 'roles' " + c.roles);
@@ -116,7 +126,7 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
                                     {"stop_decision", c.loss.stop_decision}, {"stop_vs_move", c.loss.stop_vs_move}, {"turn_sign", c.loss.turn_sign},
                                     {"turn_threshold", c.loss.turn_threshold}, {"lateral_sign", c.loss.lateral_sign},
                                     {"lateral_threshold", c.loss.lateral_threshold}, {"image_code_ce", c.loss.image_code_ce},
-                                    {"changed_code_weight", c.loss.changed_code_weight}})
+                                    {"changed_code_weight", c.loss.changed_code_weight}, {"action_bin_sigma", c.loss.action_bin_sigma}})
     if (!std::isfinite(value) || value < 0) throw Error(where + ": field 'loss." + name + "' must be a finite number >= 0, got " + std::to_string(value));
   if (!(c.loss.changed_code_weight > 0)) throw Error(where + ": field 'loss.changed_code_weight' must be > 0");
   if (c.image_embeddings != "random" && c.image_embeddings != "codebook")
@@ -138,8 +148,8 @@ json TrainConfig::to_json() const {
             {"optimizer", {{"lr", optimizer.lr}, {"beta1", optimizer.beta1}, {"beta2", optimizer.beta2}, {"eps", optimizer.eps},
                            {"weight_decay", optimizer.weight_decay}, {"clip_norm", optimizer.clip_norm},
                            {"warmup_steps", optimizer.warmup_steps}, {"min_lr_ratio", optimizer.min_lr_ratio}}},
-            {"loss", {{"plan", loss.plan}, {"world", loss.world}, {"label_smoothing", loss.label_smoothing}, {"stop_decision", loss.stop_decision}, {"stop_vs_move", loss.stop_vs_move}, {"turn_sign", loss.turn_sign}, {"turn_threshold", loss.turn_threshold}, {"lateral_sign", loss.lateral_sign}, {"lateral_threshold", loss.lateral_threshold}, {"image_code_ce", loss.image_code_ce}, {"changed_code_weight", loss.changed_code_weight}}},
-            {"augment", augment.to_json()}, {"distance", distance}, {"planner_only", planner_only}, {"roles", roles}, {"step_strategy", to_string(step_strategy)}, {"init_from", init_from}, {"image_embeddings", image_embeddings}, {"seed", seed},
+            {"loss", {{"plan", loss.plan}, {"world", loss.world}, {"label_smoothing", loss.label_smoothing}, {"stop_decision", loss.stop_decision}, {"stop_vs_move", loss.stop_vs_move}, {"turn_sign", loss.turn_sign}, {"turn_threshold", loss.turn_threshold}, {"lateral_sign", loss.lateral_sign}, {"lateral_threshold", loss.lateral_threshold}, {"image_code_ce", loss.image_code_ce}, {"changed_code_weight", loss.changed_code_weight}, {"action_bin_sigma", loss.action_bin_sigma}}},
+            {"augment", augment.to_json()}, {"distance", distance}, {"planner_only", planner_only}, {"planner_share", planner_share}, {"roles", roles}, {"step_strategy", to_string(step_strategy)}, {"init_from", init_from}, {"image_embeddings", image_embeddings}, {"seed", seed},
             {"threads", threads}, {"compute", worldmodel::to_string(compute)}, {"out", out}, {"checkpoint_every", checkpoint_every}, {"memory", memory.to_json()}};
   j["lora"] = lora ? json{{"rank", lora->rank}, {"alpha", lora->alpha}, {"adapt_o_proj", lora->adapt_o_proj}} : json(nullptr);
   return j;
@@ -275,13 +285,13 @@ struct BatchLosses {
   long tokens = 0;
 };
 
-// One optimizer step's gradients: the batch alternates planner and world-model draws.
+// One optimizer step's gradients: planner and world-model draws as world_draw spreads them.
 BatchLosses accumulate_batch(const TrainConfig& c, SampleStream& stream, const Transformer& transformer, TrainingState& st,
                              ParameterSet& grads, int step) {
   BatchLosses l;
   for (int b = 0; b < c.batch; ++b) {
     const long k = static_cast<long>(step) * c.batch + b;
-    const bool world = !stream.has_planner_samples() || (stream.has_world_samples() && b % 2 == 1);
+    const bool world = !stream.has_planner_samples() || (stream.has_world_samples() && is_world_draw(c.planner_share, b));
     const TrainingSequence seq = stream.next(k, world);
     const auto v = forward_backward(transformer, st.lora ? &*st.lora : nullptr, seq.tokens, seq.loss,
                                     st.lora ? Gradients{nullptr, &grads, st.head_grad_view ? &*st.head_grad_view : nullptr}

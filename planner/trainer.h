@@ -29,7 +29,11 @@ struct TrainConfig {
   std::string prompt_template = "compact";
   int text_vocab = 320;
   int steps = 1000;
-  int batch = 8;                         // sequences per optimizer step, half planner and half world model
+  int batch = 8;                         // sequences per optimizer step
+  // Share of each batch's draws that are planner samples when both roles train; the others are
+  // world-model samples, spread evenly through the batch. 0.5: the two in turn, as every model
+  // before session 24.
+  double planner_share = 0.5;
   worldmodel::AdamWConfig optimizer;
   LossWeights loss;
   Augmentation augment;                  // goal relabelling and current-observation noise (off by default)
@@ -60,6 +64,11 @@ struct TrainConfig {
   static TrainConfig from_json(const nlohmann::json& j, const std::string& where);
   nlohmann::json to_json() const;
 };
+
+// Whether draw b of a batch is a world-model sample when both roles train: the world-model
+// share 1 - planner_share, spread evenly (the draws where floor((b + 1)(1 - share)) steps up),
+// so 0.5 gives the two in turn.
+bool is_world_draw(double planner_share, int b);
 
 struct TrainProgress {
   int step = 0, steps = 0;

@@ -1,5 +1,6 @@
 #include "planner/training_sequences.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "planner/action_prompt.h"
@@ -50,6 +51,35 @@ void add_sign_decision(TrainingSequence& seq, const ModelBundle& m, int first, i
   seq.loss.decisions.push_back({Segment{bins.offset, half}, Segment{bins.offset + half, half}, {{first + dim, value > 0, 1.0f}}, weight});
 }
 
+// The targets of one action dimension's bin cross-entropy at `position`: the recorded bin alone
+// when sigma is 0, else every bin within four sigmas with the mass a Gaussian of sd sigma bins
+// around the recorded value puts on its interval (a bin of index i covers [i b, (i + 1) b) on the
+// positive side and (-(i + 1) b, -i b] on the negative one: bin_of's floor), normalised to 1.
+std::vector<LossTarget> action_bin_targets(const ModelBundle& m, const ActionBin& recorded, double value, int position, float sigma) {
+  const auto& bins = m.vocab.actions();
+  const int dim = recorded.dim;
+  if (sigma <= 0) return {{position, m.vocab.action_token(recorded), 1.0f}};
+  const double b = bins.config().bin_size, sd = sigma * b;
+  const double v = std::clamp(value, -bins.config().dims.at(dim).range, bins.config().dims.at(dim).range);
+  const auto cdf = [&](double x) { return 0.5 * std::erfc(-(x - v) / (sd * std::sqrt(2.0))); };
+  const int reach = static_cast<int>(std::ceil(4.0 * sigma)) + 1;
+  std::vector<LossTarget> targets;
+  double total = 0;
+  for (int side = 0; side < 2; ++side) {
+    const bool negative = side == 1;
+    const int centre = static_cast<int>(std::floor(std::abs(v) / b)) * ((v < 0) == negative ? 1 : -1);  // may be past 0 on this side
+    for (int i = std::max(0, centre - reach); i <= std::min(bins.bins_per_sign(dim) - 1, centre + reach); ++i) {
+      const double lo = negative ? -(i + 1) * b : i * b, hi = negative ? -i * b : (i + 1) * b;
+      const double mass = cdf(hi) - cdf(lo);
+      if (mass < 1e-6) continue;
+      targets.push_back({position, m.vocab.action_token({dim, negative, i}), static_cast<float>(mass)});
+      total += mass;
+    }
+  }
+  for (auto& t : targets) t.weight = static_cast<float>(t.weight / total);
+  return targets;
+}
+
 }  // namespace
 
 TrainingSequence planner_sequence(const ModelBundle& m, CodeCache& codes, const dataset::PlannerSample& s, const LossWeights& w,
@@ -74,9 +104,9 @@ TrainingSequence planner_sequence(const ModelBundle& m, CodeCache& codes, const 
   const auto bins = m.vocab.actions().encode(std::vector<double>(s.action.data(), s.action.data() + s.action.size()));
   const int dims = static_cast<int>(bins.size());
   for (int d = 0; d < dims; ++d) {
-    const int id = m.vocab.action_token(bins[d]);
-    seq.tokens.push_back(id);
-    seq.loss.restricted.push_back({m.vocab.action_dim(d), {{first + d, id, 1.0f}}, w.plan / dims, w.label_smoothing});
+    seq.tokens.push_back(m.vocab.action_token(bins[d]));
+    seq.loss.restricted.push_back({m.vocab.action_dim(d), action_bin_targets(m, bins[d], s.action[d], first + d, w.action_bin_sigma), w.plan / dims,
+                                   w.label_smoothing});
   }
   add_sign_decision(seq, m, first, dims - 1, s.action[dims - 1], w.turn_threshold, w.plan * w.turn_sign);
   if (dims > 2) add_sign_decision(seq, m, first, 1, s.action[1], w.lateral_threshold, w.plan * w.lateral_sign);

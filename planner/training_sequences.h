@@ -59,6 +59,13 @@ struct LossWeights {
   // every target weighs the same learns to copy: its open-loop rollouts stand still
   // (docs/RESULTS.md, session 21). 1: every code alike, as every model before.
   float changed_code_weight = 1.0f;
+  // Standard deviation, in bins, of the Gaussian that spreads each action dimension's target
+  // over its neighbouring bins (the "HL-Gauss" form of classification as regression: each bin
+  // gets the Gaussian's mass over its interval). One-hot bins of 0.01 teach the order of the
+  // bins nowhere, so every bin learns from its own samples alone, and the planner's expected
+  // dyaw stayed as far from the recorded one as always going straight (docs/RESULTS.md,
+  // session 24). 0: one-hot, as every model before.
+  float action_bin_sigma = 0.0f;
 };
 
 struct TrainingSequence {

@@ -4,8 +4,10 @@
 For each variant: SR by how much the recorded path turns (the heading change from start to
 goal), beside the SR of driving straight ahead for the recorded path's length (a blind policy
 that knows the distance); then SR and stop rate of the tasks cut short by a trajectory's end
-(fewer steps than the longest task), which a rollout can only win by stopping. The success radius
-is the mean recorded step length, as in `uniwm eval`.
+(fewer steps than the longest task), which a rollout can only win by stopping; last, how well the
+first move, the one decided on the real start view in both loops, follows the recorded first
+move and the bearing of the goal (Pearson correlations of dy and dyaw). The success radius is the
+mean recorded step length, as in `uniwm eval`.
 
   tools/task_breakdown.py build/eval-v2/MODEL/in-domain/trajectories.jsonl
 """
@@ -26,6 +28,34 @@ def straight_reaches(gt, radius):
     x = gt[0][0] + length * math.cos(gt[0][2])
     y = gt[0][1] + length * math.sin(gt[0][2])
     return math.dist((x, y), gt[-1][:2]) < radius
+
+
+def first_move(r):
+    """The predicted and the recorded first move in the start pose's frame (dy, dyaw), and the
+    goal's bearing from the start; None when the rollout stopped at once."""
+    gt, pr = r["ground_truth"], r["predicted"]
+    if len(gt) < 2 or len(pr) < 2:
+        return None
+    x0, y0, yaw0 = gt[0]
+
+    def local(p):
+        dx, dy = p[0] - x0, p[1] - y0
+        turn = math.atan2(math.sin(p[2] - yaw0), math.cos(p[2] - yaw0))
+        return -math.sin(yaw0) * dx + math.cos(yaw0) * dy, turn, math.atan2(-math.sin(yaw0) * dx + math.cos(yaw0) * dy,
+                                                                              math.cos(yaw0) * dx + math.sin(yaw0) * dy)
+
+    p_dy, p_dyaw, _ = local(pr[1])
+    g_dy, g_dyaw, _ = local(gt[1])
+    return p_dy, p_dyaw, g_dy, g_dyaw, local(gt[-1])[2]
+
+
+def correlation(a, b):
+    n = len(a)
+    ma, mb = sum(a) / n, sum(b) / n
+    va, vb = sum((x - ma) ** 2 for x in a), sum((y - mb) ** 2 for y in b)
+    if va == 0 or vb == 0:
+        return float("nan")
+    return sum((x - ma) * (y - mb) for x, y in zip(a, b)) / math.sqrt(va * vb)
 
 
 def main():
@@ -65,6 +95,11 @@ def main():
         if short:
             print(f"cut short by the trajectory's end: {len(short)} tasks, SR {sum(r['success'] for r in short) / len(short):.3f}, "
                   f"stopped {sum(r['stopped'] for r in short) / len(short):.3f}")
+        moves = [m for m in map(first_move, rs) if m is not None]
+        if len(moves) > 2:
+            col = list(zip(*moves))
+            print(f"first move ({len(moves)} tasks), correlation with the recorded one: dy {correlation(col[0], col[2]):.3f}, "
+                  f"dyaw {correlation(col[1], col[3]):.3f}; its dyaw with the goal's bearing {correlation(col[1], col[4]):.3f}")
 
 
 if __name__ == "__main__":

@@ -9,6 +9,11 @@ view) through 16 image tokens each; a CNN on the pixels bounds what that planner
 from this much data.
 
     /usr/bin/python3 tools/turn_observability.py data/bench/corridor data/bench/office ...
+
+With --regress the same CNN regresses every step's move in the robot's frame (dx, dy, dyaw) from
+the two views and reports, on held-out trajectories, the Pearson correlation of its dy and dyaw
+with the recorded ones: over all steps, and over the first step of each task (the move a rollout
+decides on the real start view, which tools/task_breakdown.py reads for a model).
 """
 import argparse
 import glob
@@ -88,6 +93,68 @@ def turning_steps(folders, turn, tokenizer=None):
     return x, torch.tensor(labels), torch.tensor(held_out)
 
 
+def all_steps(folders, tokenizer=None, limit=None):
+    """Every step's (current, goal) views, its move in the current pose's frame (dx, dy, dyaw),
+    whether its trajectory is held out and whether it is a task's first step."""
+    views, moves, held_out, first = [], [], [], []
+    for folder in folders:
+        task = task_steps_of(folder)
+        for d in sorted(glob.glob(os.path.join(folder, "*", "traj_data.pkl")))[:limit]:
+            d = os.path.dirname(d)
+            data = pickle.load(open(os.path.join(d, "traj_data.pkl"), "rb"))
+            yaw = np.asarray(data["yaw"], dtype=float).reshape(-1)
+            xy = np.asarray(data["position"], dtype=float).reshape(-1, 2)
+            frames = [io.imread(os.path.join(d, f"{k}.png"))[:, :, :3] for k in range(len(yaw))]
+            if tokenizer is not None:
+                frames = [reconstruct(f, *tokenizer) for f in frames]
+            index = int(d.rsplit("_", 1)[-1])
+            for k in range(len(yaw) - 1):
+                goal = min(len(yaw) - 1, (k // task + 1) * task) if task else len(yaw) - 1
+                c, s = np.cos(yaw[k]), np.sin(yaw[k])
+                step = xy[k + 1] - xy[k]
+                dyaw = (yaw[k + 1] - yaw[k] + np.pi) % (2 * np.pi) - np.pi
+                views.append(np.concatenate([frames[k], frames[goal]], axis=2))
+                moves.append([c * step[0] + s * step[1], -s * step[0] + c * step[1], dyaw])
+                held_out.append(index % 10 == 0)
+                first.append(k % task == 0 if task else k == 0)
+    x = torch.tensor(np.stack(views)).permute(0, 3, 1, 2).float() / 255
+    return x, torch.tensor(moves).float(), torch.tensor(held_out), torch.tensor(first)
+
+
+def cnn(size, outputs):
+    side = size // 8
+    return nn.Sequential(nn.Conv2d(6, 32, 5, 2, 2), nn.ReLU(), nn.Conv2d(32, 64, 3, 2, 1), nn.ReLU(), nn.Conv2d(64, 64, 3, 2, 1),
+                         nn.ReLU(), nn.Flatten(), nn.Linear(64 * side * side, 128), nn.ReLU(), nn.Linear(128, outputs))
+
+
+def correlation(a, b):
+    return float(np.corrcoef(a.numpy(), b.numpy())[0, 1])
+
+
+def regress(a, tokenizer):
+    x, y, test, first = all_steps(a.data, tokenizer, a.max_trajectories)
+    if x.shape[-1] != a.size:
+        x = nn.functional.adaptive_avg_pool2d(x, a.size)
+    train = ~test
+    print(f"steps {len(y)}: train {int(train.sum())}, held out {int(test.sum())} ({int((test & first).sum())} first steps of tasks)")
+    xt, yt, xh, yh, fh = x[train], y[train], x[test], y[test], first[test]
+    mean, scale = yt.mean(0), yt.std(0)
+    net = cnn(a.size, 3)
+    opt = torch.optim.Adam(net.parameters(), 1e-3)
+    for epoch in range(a.epochs):
+        order = torch.randperm(len(yt))
+        for i in range(0, len(order), 64):
+            b = order[i:i + 64]
+            loss = nn.functional.smooth_l1_loss(net(xt[b]), (yt[b] - mean) / scale)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        with torch.no_grad():
+            p = net(xh) * scale + mean
+        print(f"epoch {epoch + 1}: held-out correlation dy {correlation(p[:, 1], yh[:, 1]):.3f}, dyaw {correlation(p[:, 2], yh[:, 2]):.3f}; "
+              f"first steps of tasks dy {correlation(p[fh, 1], yh[fh, 1]):.3f}, dyaw {correlation(p[fh, 2], yh[fh, 2]):.3f}", flush=True)
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("data", nargs="+")
@@ -96,16 +163,20 @@ def main():
     p.add_argument("--epochs", type=int, default=30)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--tokenizer", help="a patch_vq image_tokenizer.safetensors: read the frames through its codes")
+    p.add_argument("--regress", action="store_true", help="regress every step's move instead of classifying the turn's side")
+    p.add_argument("--max-trajectories", type=int, help="read at most this many trajectories of each dataset")
     a = p.parse_args()
     torch.manual_seed(a.seed)
-    x, y, test = turning_steps(a.data, a.turn, read_codebook(a.tokenizer) if a.tokenizer else None)
+    tokenizer = read_codebook(a.tokenizer) if a.tokenizer else None
+    if a.regress:
+        regress(a, tokenizer)
+        return
+    x, y, test = turning_steps(a.data, a.turn, tokenizer)
     if x.shape[-1] != a.size:
         x = nn.functional.adaptive_avg_pool2d(x, a.size)
     train = ~test
     print(f"turning steps {len(y)}: train {int(train.sum())}, held out {int(test.sum())}, left share {float(y.float().mean()):.3f}")
-    side = a.size // 8
-    net = nn.Sequential(nn.Conv2d(6, 32, 5, 2, 2), nn.ReLU(), nn.Conv2d(32, 64, 3, 2, 1), nn.ReLU(), nn.Conv2d(64, 64, 3, 2, 1),
-                        nn.ReLU(), nn.Flatten(), nn.Linear(64 * side * side, 128), nn.ReLU(), nn.Linear(128, 2))
+    net = cnn(a.size, 2)
     opt = torch.optim.Adam(net.parameters(), 1e-3)
     xt, yt, xh, yh = x[train], y[train], x[test], y[test]
     for epoch in range(a.epochs):

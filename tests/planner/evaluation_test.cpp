@@ -305,5 +305,37 @@ TEST_F(RolloutTest, AnEpisodeSheetShowsTheSeenAndImaginedViewsOfEachStep) {
   EXPECT_EQ(cv::norm(cell(0, 0), enlarged(goal), cv::NORM_INF), 0.0);
 }
 
+// tools/task_breakdown.py reads an eval's trajectories.jsonl. Its first-move line correlates the
+// first predicted move with the recorded one in the start pose's frame: a rollout whose first
+// move is the recorded one, halved, correlates 1.000 in dy and dyaw, whatever each start pose.
+// A line that is not a trajectory record is refused with its file and line.
+TEST(TaskBreakdown, TheFirstMoveIsReadInTheStartPosesFrame) {
+  test::TempDir dir;
+  const auto file = dir.path() / "trajectories.jsonl";
+  {
+    std::ofstream out(file);
+    for (int i = 0; i < 6; ++i) {
+      const double yaw0 = 0.9 * i - 2.0, dy = 0.05 * (i % 3) - 0.04, dyaw = 0.1 * ((i * 7) % 5) - 0.2;
+      auto at = [&](double forward, double side, double turn) {
+        return nlohmann::json::array({1.0 + forward * std::cos(yaw0) - side * std::sin(yaw0), 2.0 + forward * std::sin(yaw0) + side * std::cos(yaw0),
+                                      yaw0 + turn});
+      };
+      nlohmann::json r{{"variant", "uniwm/none"}, {"success", i % 2 == 0}, {"stopped", false},
+                       {"ground_truth", {at(0, 0, 0), at(0.5, dy, dyaw), at(1.0, 3 * dy, 2 * dyaw)}},
+                       {"predicted", {at(0, 0, 0), at(0.5, dy / 2, dyaw / 2), at(1.0, dy, dyaw)}}};
+      out << r.dump() << "\n";
+    }
+  }
+  const std::string tool = std::string(UNIWM_PYTHON) + " " + UNIWM_SOURCE_DIR + "/tools/task_breakdown.py ";
+  const auto r = test::run_command(tool + file.string() + " 2>&1");
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_NE(r.out.find("uniwm/none: 6 tasks, SR 0.500"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("first move (6 tasks), correlation with the recorded one: dy 1.000, dyaw 1.000"), std::string::npos) << r.out;
+  std::ofstream(file, std::ios::app) << "{\"variant\": \"uniwm/none\"}\n";
+  const auto bad = test::run_command(tool + file.string() + " 2>&1");
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_NE(bad.out.find(file.string() + ":7: not a trajectory record"), std::string::npos) << bad.out;
+}
+
 }  // namespace
 }  // namespace uniwm::planner

@@ -180,6 +180,67 @@ TEST_F(TrainerTest, PromptsHaveThePaperOrderAndTheCurrentSpan) {
   EXPECT_GT(both, 0);
 }
 
+TEST_F(TrainerTest, ActionBinSigmaSpreadsEachTargetOverItsNeighbouringBins) {
+  auto c = config("sigma", 2);
+  c["loss"] = {{"action_bin_sigma", 2.0}};
+  train(TrainConfig::from_json(c, "sigma"));  // trains with the spread targets
+  const ModelBundle m = ModelBundle::load(dir_->path() / "sigma");
+  CodeCache codes(*m.images);
+  const auto eps = dataset::load_episodes(dir_->path() / "park");
+  LossWeights spread;
+  spread.action_bin_sigma = 2.0f;
+  const double b = m.vocab.actions().config().bin_size;
+  int checked = 0;
+  for (const auto& s : dataset::planner_samples(eps[0])) {
+    if (s.stop) continue;
+    const auto one_hot = planner_sequence(m, codes, s, LossWeights{});
+    const auto q = planner_sequence(m, codes, s, spread);
+    EXPECT_EQ(q.tokens, one_hot.tokens) << "the spread changes the targets' weights, not the sequence";
+    ASSERT_EQ(q.loss.restricted.size(), 3u);
+    for (int d = 0; d < 3; ++d) {
+      ASSERT_EQ(one_hot.loss.restricted[d].targets.size(), 1u);
+      const auto& recorded = one_hot.loss.restricted[d].targets[0];
+      const auto& t = q.loss.restricted[d].targets;
+      ASSERT_GT(t.size(), 5u) << "dimension " << d;
+      double total = 0, mean = 0, best = 0;
+      int best_id = -1;
+      for (const auto& x : t) {
+        EXPECT_EQ(x.position, recorded.position);
+        EXPECT_TRUE(m.vocab.action_dim(d).contains(x.target));
+        EXPECT_GT(x.weight, 0.0f);
+        total += x.weight;
+        const auto bin = m.vocab.action_bin(x.target);
+        mean += x.weight * (bin.negative ? -1 : 1) * (bin.index + 0.5) * b;  // the bin's centre
+        if (x.weight > best) best = x.weight, best_id = x.target;
+      }
+      EXPECT_NEAR(total, 1.0, 1e-5);
+      EXPECT_NEAR(mean, s.action[d], 0.6 * b) << "dimension " << d << ": the spread is centred on the recorded value";
+      const auto peak = m.vocab.action_bin(best_id), rec = m.vocab.action_bin(recorded.target);
+      EXPECT_LE(std::abs((peak.negative ? -1 : 1) * peak.index - (rec.negative ? -1 : 1) * rec.index), 1) << "dimension " << d;
+    }
+    ++checked;
+  }
+  EXPECT_GT(checked, 3);
+  c["loss"] = {{"action_bin_sigma", -1.0}};
+  EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json"), Error, "cfg.json: field 'loss.action_bin_sigma' must be a finite number >= 0");
+}
+
+TEST(TrainerBatch, ThePlannerShareSpreadsTheWorldModelDrawsEvenly) {
+  for (int b = 0; b < 64; ++b) EXPECT_EQ(is_world_draw(0.5, b), b % 2 == 1) << "0.5 is the two in turn, as before";
+  int world = 0, run = 0, longest_run = 0;
+  for (int b = 0; b < 16; ++b) {
+    world += is_world_draw(0.75, b);
+    run = is_world_draw(0.75, b) ? 0 : run + 1;
+    longest_run = std::max(longest_run, run);
+  }
+  EXPECT_EQ(world, 4);
+  EXPECT_EQ(longest_run, 3) << "three planner draws, then a world-model draw";
+  for (double bad : {0.0, 1.0, -0.2, 1.5}) {
+    nlohmann::json c = {{"data", {"d"}}, {"out", "o"}, {"planner_share", bad}};
+    EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json"), Error, "cfg.json: field 'planner_share' must be above 0 and below 1");
+  }
+}
+
 TEST_F(TrainerTest, AugmentedTrainingIsDeterministicResumableAndDiffersFromPlain) {
   auto augmented = [&](const std::string& out) {
     auto c = config(out, 4);
