@@ -1,5 +1,7 @@
 #include "planner/trainer.h"
 
+#include "planner/image_pixel_map.h"
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -34,7 +36,8 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
   if (!j.is_object()) throw Error(where + ": training config is not a JSON object");
   reject_unknown_keys(j, {"data", "test_fraction", "split_seed", "image_tokenizer", "tokenizer", "model", "prompt_template", "text_vocab",
                           "steps", "batch", "optimizer", "loss", "augment", "distance", "planner_only", "roles", "step_strategy", "lora",
-                          "init_from", "planner_share", "seed", "threads", "compute", "out", "checkpoint_every", "memory", "image_embeddings"},
+                          "init_from", "planner_share", "seed", "threads", "compute", "out", "checkpoint_every", "memory", "image_embeddings",
+                          "image_pixel_map_lr"},
                       where);
   TrainConfig c;
   try {
@@ -103,6 +106,7 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
     }
     c.init_from = j.value("init_from", c.init_from);
     c.image_embeddings = j.value("image_embeddings", c.image_embeddings);
+    c.image_pixel_map_lr = j.value("image_pixel_map_lr", c.image_pixel_map_lr);
     c.seed = j.value("seed", c.seed);
     c.threads = j.value("threads", c.threads);
     if (j.contains("compute")) c.compute = parse_matmul_precision(j["compute"].get<std::string>(), where + ": field 'compute'");
@@ -133,6 +137,9 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
     throw Error(where + ": field 'image_embeddings' must be random or codebook, got '" + c.image_embeddings + "'");
   if (c.image_embeddings != "random" && !c.init_from.empty())
     throw Error(where + ": field 'image_embeddings' sets up a new model; it cannot go with 'init_from' " + c.init_from);
+  if (!std::isfinite(c.image_pixel_map_lr) || c.image_pixel_map_lr < 0)
+    throw Error(where + ": field 'image_pixel_map_lr' must be a finite number >= 0, got " + std::to_string(c.image_pixel_map_lr));
+  if (c.image_pixel_map_lr > 0 && c.lora) throw Error(where + ": field 'image_pixel_map_lr' trains embed_tokens; it cannot go with 'lora'");
   if (c.lora && c.init_from.empty()) throw Error(where + ": LoRA training needs 'init_from' (a base model folder)");
   parse_prompt_template(c.prompt_template);
   c.optimizer.total_steps = c.steps;
@@ -149,7 +156,7 @@ json TrainConfig::to_json() const {
                            {"weight_decay", optimizer.weight_decay}, {"clip_norm", optimizer.clip_norm},
                            {"warmup_steps", optimizer.warmup_steps}, {"min_lr_ratio", optimizer.min_lr_ratio}}},
             {"loss", {{"plan", loss.plan}, {"world", loss.world}, {"label_smoothing", loss.label_smoothing}, {"stop_decision", loss.stop_decision}, {"stop_vs_move", loss.stop_vs_move}, {"turn_sign", loss.turn_sign}, {"turn_threshold", loss.turn_threshold}, {"lateral_sign", loss.lateral_sign}, {"lateral_threshold", loss.lateral_threshold}, {"image_code_ce", loss.image_code_ce}, {"changed_code_weight", loss.changed_code_weight}, {"action_bin_sigma", loss.action_bin_sigma}}},
-            {"augment", augment.to_json()}, {"distance", distance}, {"planner_only", planner_only}, {"planner_share", planner_share}, {"roles", roles}, {"step_strategy", to_string(step_strategy)}, {"init_from", init_from}, {"image_embeddings", image_embeddings}, {"seed", seed},
+            {"augment", augment.to_json()}, {"distance", distance}, {"planner_only", planner_only}, {"planner_share", planner_share}, {"roles", roles}, {"step_strategy", to_string(step_strategy)}, {"init_from", init_from}, {"image_embeddings", image_embeddings}, {"image_pixel_map_lr", image_pixel_map_lr}, {"seed", seed},
             {"threads", threads}, {"compute", worldmodel::to_string(compute)}, {"out", out}, {"checkpoint_every", checkpoint_every}, {"memory", memory.to_json()}};
   j["lora"] = lora ? json{{"rank", lora->rank}, {"alpha", lora->alpha}, {"adapt_o_proj", lora->adapt_o_proj}} : json(nullptr);
   return j;
@@ -225,6 +232,7 @@ struct TrainingState {
   std::optional<ParameterSet> head, head_grads;
   std::optional<MatrixMap> head_grad_view;
   std::optional<AdamW> head_optimizer;
+  std::optional<ImagePixelMap> pixel_map;
   int start_step = 0;
   bool finished = false;  // a LoRA run that merged and exported already
   ParameterSet& trained(ModelBundle& b) { return lora ? lora->params() : b.model->weights(); }
@@ -275,6 +283,12 @@ TrainingState training_state(const TrainConfig& c, ModelBundle& bundle, bool res
   if (anole) {
     train_head(s, *bundle.model, c.optimizer);
     if (resume) s.head_optimizer->load(out / kHeadOptimizer);
+  }
+  if (c.image_pixel_map_lr > 0) {
+    AdamWConfig map_optimizer = c.optimizer;
+    map_optimizer.lr = static_cast<float>(c.image_pixel_map_lr);
+    s.pixel_map.emplace(bundle.images->codebook(), bundle.vocab.image(), bundle.model->config().hidden_size, map_optimizer);
+    if (resume) s.pixel_map->load(out);
   }
   return s;
 }
@@ -327,6 +341,7 @@ void save_checkpoint(const fs::path& out, const TrainConfig& c, const ModelBundl
     if (st.lora) PeftAdapter::save(out, *st.lora, c.init_from);
     bundle.save(out);
   }
+  if (st.pixel_map) st.pixel_map->save(out);
   st.optimizer->save(out / "optimizer.safetensors");
   write_state(out, step, c, false);
 }
@@ -370,6 +385,7 @@ TrainProgress train(const TrainConfig& c, const std::function<void(const TrainPr
     const BatchLosses l = accumulate_batch(c, stream, transformer, st, grads, step);
     scale_in_place(grads, 1.0f / static_cast<float>(c.batch));
     st.optimizer->step(trained, grads);
+    if (st.pixel_map) st.pixel_map->step(grads, trained);
     if (st.head) {
       scale_in_place(*st.head_grads, 1.0f / static_cast<float>(c.batch));
       st.head_optimizer->step(*st.head, *st.head_grads);

@@ -52,6 +52,10 @@ struct TrainConfig {
   // other row), or "codebook": a fixed random projection of each code's patch pixels, so that
   // codes that look alike start alike (the backbone learns ids otherwise, none related).
   std::string image_embeddings = "random";
+  // > 0: the image-code rows of embed_tokens train as a free row plus a linear map of the code's
+  // patch pixels shared by all codes (planner/image_pixel_map.h), the map under its own AdamW of
+  // this peak learning rate (the optimizer's other settings). 0: off, as every model before.
+  double image_pixel_map_lr = 0.0;
   std::uint64_t seed = 0;
   int threads = 2;
   // What the products compute in: f32 (the reference) or bf16 (mixed precision: BF16 products

@@ -13,7 +13,11 @@ from this much data.
 With --regress the same CNN regresses every step's move in the robot's frame (dx, dy, dyaw) from
 the two views and reports, on held-out trajectories, the Pearson correlation of its dy and dyaw
 with the recorded ones: over all steps, and over the first step of each task (the move a rollout
-decides on the real start view, which tools/task_breakdown.py reads for a model).
+decides on the real start view, which tools/task_breakdown.py reads for a model). With --codes
+(and --tokenizer) the regressor reads code ids instead of pixels, as the backbone does: each code
+an embedding, the (current, goal) pair of each of the 4 x 4 patches a column of a small
+convolution; "free" embeddings are learnt per id, "pixels" adds to each a linear map of the
+code's patch pixels shared by all codes (planner/image_pixel_map.h trains the backbone so).
 """
 import argparse
 import glob
@@ -93,9 +97,10 @@ def turning_steps(folders, turn, tokenizer=None):
     return x, torch.tensor(labels), torch.tensor(held_out)
 
 
-def all_steps(folders, tokenizer=None, limit=None):
-    """Every step's (current, goal) views, its move in the current pose's frame (dx, dy, dyaw),
-    whether its trajectory is held out and whether it is a task's first step."""
+def all_steps(folders, tokenizer=None, limit=None, ids_of=None):
+    """Every step's (current, goal) views (their code ids when ids_of, a tokenizer, is given),
+    its move in the current pose's frame (dx, dy, dyaw), whether its trajectory is held out and
+    whether it is a task's first step."""
     views, moves, held_out, first = [], [], [], []
     for folder in folders:
         task = task_steps_of(folder)
@@ -107,18 +112,50 @@ def all_steps(folders, tokenizer=None, limit=None):
             frames = [io.imread(os.path.join(d, f"{k}.png"))[:, :, :3] for k in range(len(yaw))]
             if tokenizer is not None:
                 frames = [reconstruct(f, *tokenizer) for f in frames]
+            if ids_of is not None:
+                frames = [code_ids(f, *ids_of) for f in frames]
             index = int(d.rsplit("_", 1)[-1])
             for k in range(len(yaw) - 1):
                 goal = min(len(yaw) - 1, (k // task + 1) * task) if task else len(yaw) - 1
                 c, s = np.cos(yaw[k]), np.sin(yaw[k])
                 step = xy[k + 1] - xy[k]
                 dyaw = (yaw[k + 1] - yaw[k] + np.pi) % (2 * np.pi) - np.pi
-                views.append(np.concatenate([frames[k], frames[goal]], axis=2))
+                views.append(np.stack([frames[k], frames[goal]]) if ids_of is not None else np.concatenate([frames[k], frames[goal]], axis=2))
                 moves.append([c * step[0] + s * step[1], -s * step[0] + c * step[1], dyaw])
                 held_out.append(index % 10 == 0)
                 first.append(k % task == 0 if task else k == 0)
-    x = torch.tensor(np.stack(views)).permute(0, 3, 1, 2).float() / 255
+    x = torch.tensor(np.stack(views)).long() if ids_of is not None else torch.tensor(np.stack(views)).permute(0, 3, 1, 2).float() / 255
     return x, torch.tensor(moves).float(), torch.tensor(held_out), torch.tensor(first)
+
+
+def code_ids(frame, codebook, size, patch):
+    """The frame's code ids, as reconstruct() picks them."""
+    h = frame.shape[0]
+    k = h // size
+    small = np.rint(frame.reshape(size, k, size, k, 3).astype(np.float64).mean(axis=(1, 3))) / 255.0
+    g = size // patch
+    patches = small.reshape(g, patch, g, patch, 3).transpose(0, 2, 1, 3, 4).reshape(g * g, -1).astype(np.float32)
+    return ((codebook ** 2).sum(1)[None, :] - 2.0 * patches @ codebook.T).argmin(1)
+
+
+class CodeReader(nn.Module):
+    """A convolution over the grid of (current, goal) code embeddings."""
+
+    def __init__(self, codebook, grid, pixels, width=64):
+        super().__init__()
+        self.grid, self.pixels = grid, pixels
+        self.register_buffer("patches", torch.tensor(codebook))
+        self.embed = nn.Embedding(len(codebook), width)
+        self.map = nn.Linear(codebook.shape[1], width)
+        self.body = nn.Sequential(nn.Conv2d(2 * width, 128, 3, 1, 1), nn.ReLU(), nn.Conv2d(128, 128, 3, 1, 1), nn.ReLU(), nn.Flatten(),
+                                  nn.Linear(128 * grid * grid, 128), nn.ReLU(), nn.Linear(128, 3))
+
+    def forward(self, ids):
+        e = self.embed(ids)
+        if self.pixels:
+            e = e + self.map(self.patches[ids])
+        n = ids.shape[0]
+        return self.body(e.reshape(n, 2, self.grid, self.grid, -1).permute(0, 1, 4, 2, 3).reshape(n, -1, self.grid, self.grid))
 
 
 def cnn(size, outputs):
@@ -132,14 +169,14 @@ def correlation(a, b):
 
 
 def regress(a, tokenizer):
-    x, y, test, first = all_steps(a.data, tokenizer, a.max_trajectories)
-    if x.shape[-1] != a.size:
+    x, y, test, first = all_steps(a.data, None if a.codes else tokenizer, a.max_trajectories, tokenizer if a.codes else None)
+    if not a.codes and x.shape[-1] != a.size:
         x = nn.functional.adaptive_avg_pool2d(x, a.size)
     train = ~test
     print(f"steps {len(y)}: train {int(train.sum())}, held out {int(test.sum())} ({int((test & first).sum())} first steps of tasks)")
     xt, yt, xh, yh, fh = x[train], y[train], x[test], y[test], first[test]
     mean, scale = yt.mean(0), yt.std(0)
-    net = cnn(a.size, 3)
+    net = CodeReader(tokenizer[0], tokenizer[1] // tokenizer[2], a.codes == "pixels") if a.codes else cnn(a.size, 3)
     opt = torch.optim.Adam(net.parameters(), 1e-3)
     for epoch in range(a.epochs):
         order = torch.randperm(len(yt))
@@ -165,7 +202,10 @@ def main():
     p.add_argument("--tokenizer", help="a patch_vq image_tokenizer.safetensors: read the frames through its codes")
     p.add_argument("--regress", action="store_true", help="regress every step's move instead of classifying the turn's side")
     p.add_argument("--max-trajectories", type=int, help="read at most this many trajectories of each dataset")
+    p.add_argument("--codes", choices=["free", "pixels"], help="with --regress and --tokenizer: read code ids, not pixels")
     a = p.parse_args()
+    if a.codes and not (a.regress and a.tokenizer):
+        p.error("--codes needs --regress and --tokenizer")
     torch.manual_seed(a.seed)
     tokenizer = read_codebook(a.tokenizer) if a.tokenizer else None
     if a.regress:

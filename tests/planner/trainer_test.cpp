@@ -1,4 +1,5 @@
 #include "planner/trainer.h"
+#include "planner/image_pixel_map.h"
 
 #include <gtest/gtest.h>
 
@@ -223,6 +224,79 @@ TEST_F(TrainerTest, ActionBinSigmaSpreadsEachTargetOverItsNeighbouringBins) {
   EXPECT_GT(checked, 3);
   c["loss"] = {{"action_bin_sigma", -1.0}};
   EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json"), Error, "cfg.json: field 'loss.action_bin_sigma' must be a finite number >= 0");
+}
+
+// The pixel map's step: P learns from the image rows' gradient through the codes' pixels, and
+// its change moves every image row by x[code] dP^T: codes with the same patch move alike, rows
+// outside the image ids stay as they were.
+TEST(ImagePixelMap, ItsChangeMovesCodesThatLookAlikeAlike) {
+  const int hidden = 4, text = 3;
+  worldmodel::Codebook codebook(5, 6);
+  codebook << 0.1, 0.2, 0.3, 0.4, 0.5, 0.6,  //
+      0.9, 0.8, 0.7, 0.6, 0.5, 0.4,          //
+      0.1, 0.2, 0.3, 0.4, 0.5, 0.6,          // the same patch as code 0
+      0.5, 0.5, 0.0, 0.0, 1.0, 1.0,          //
+      0.3, 0.1, 0.4, 0.1, 0.5, 0.9;
+  worldmodel::ParameterSet weights, grads;
+  weights.declare("model.embed_tokens.weight", {text + 5, hidden});
+  weights.allocate();
+  grads = weights.zeros_like();
+  for (std::size_t i = 0; i < weights.size(); ++i) weights.data()[i] = 0.01f * static_cast<float>(i % 7);
+  for (std::size_t i = 0; i < grads.size(); ++i) grads.data()[i] = 0.1f * std::sin(static_cast<float>(i));
+  worldmodel::AdamWConfig opt;
+  opt.lr = 0.01f;
+  opt.warmup_steps = 0;
+  opt.weight_decay = 0.0f;
+  ImagePixelMap map(codebook, {text, 5}, hidden, opt);
+  const worldmodel::RowMatrix before = weights.matrix("model.embed_tokens.weight");
+  map.step(grads, weights);
+  const worldmodel::RowMatrix after = weights.matrix("model.embed_tokens.weight");
+  EXPECT_EQ(after.topRows(text), before.topRows(text)) << "text rows are not image codes";
+  const worldmodel::RowMatrix moved = after - before;
+  EXPECT_LT((moved.row(text + 0) - moved.row(text + 2)).norm(), 1e-7) << "the same patch, the same change";
+  EXPECT_GT(moved.row(text + 1).norm(), 1e-4);
+  // P's first AdamW step is -lr * sign of its gradient, sum over codes of dL/dE[code] x[code]^T.
+  const Eigen::RowVectorXf mean = codebook.colwise().mean();
+  worldmodel::RowMatrix x = codebook.rowwise() - mean;
+  x /= std::sqrt(x.squaredNorm() / 5.0);
+  const worldmodel::RowMatrix g = grads.matrix("model.embed_tokens.weight").bottomRows(5).transpose() * x;
+  const auto p = map.map().matrix("image_pixel_map");
+  for (int r = 0; r < hidden; ++r)
+    for (int c = 0; c < 6; ++c)
+      if (std::abs(g(r, c)) > 1e-3) EXPECT_NEAR(p(r, c), g(r, c) > 0 ? -0.01 : 0.01, 1e-4) << r << ", " << c;
+  EXPECT_LT((moved.bottomRows(5) - x * worldmodel::RowMatrix(p).transpose()).norm(), 1e-6) << "the rows move by x P^T (P started at 0)";
+  EXPECT_THROW_WITH(ImagePixelMap(codebook, {text, 4}, hidden, opt), Error, "the codebook has 5 codes, the vocabulary 4 image tokens");
+}
+
+// Training with the map: a resumed run continues it exactly (P and its optimizer beside the
+// checkpoint), the saved model is a plain model (the map folded into embed_tokens), and a resume
+// that asks for the map from a checkpoint trained without it is refused naming the file.
+TEST_F(TrainerTest, ThePixelMapTrainsResumesExactlyAndFoldsIntoTheModel) {
+  auto c = config("pm_a", 4);
+  c["image_pixel_map_lr"] = 0.003;
+  train(TrainConfig::from_json(c, "pm_a"));
+  EXPECT_TRUE(fs::exists(dir_->path() / "pm_a" / ImagePixelMap::kFile));
+  auto k = c;
+  k["out"] = (dir_->path() / "pm_b").string();
+  struct Killed {};
+  EXPECT_THROW(train(TrainConfig::from_json(k, "pm_b"), [](const TrainProgress& p) {
+                 if (p.step == 3) throw Killed{};
+               }),
+               Killed);
+  train(TrainConfig::from_json(k, "pm_b"));
+  EXPECT_TRUE(same_bytes(dir_->path() / "pm_a" / "model.safetensors", dir_->path() / "pm_b" / "model.safetensors"));
+  EXPECT_TRUE(same_bytes(dir_->path() / "pm_a" / ImagePixelMap::kFile, dir_->path() / "pm_b" / ImagePixelMap::kFile));
+  auto plain = config("pm_c", 4);
+  train(TrainConfig::from_json(plain, "pm_c"));
+  EXPECT_FALSE(same_bytes(dir_->path() / "pm_a" / "model.safetensors", dir_->path() / "pm_c" / "model.safetensors")) << "the map changed training";
+  const ModelBundle m = ModelBundle::load(dir_->path() / "pm_a");
+  EXPECT_EQ(m.model->config().vocab_size, m.vocab.size());
+  auto more = plain;
+  more["steps"] = 6;
+  more["image_pixel_map_lr"] = 0.003;
+  EXPECT_THROW_WITH(train(TrainConfig::from_json(more, "pm_c")), Error, "image_pixel_map.safetensors is missing");
+  c["image_pixel_map_lr"] = -1.0;
+  EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json"), Error, "cfg.json: field 'image_pixel_map_lr' must be a finite number >= 0");
 }
 
 TEST(TrainerBatch, ThePlannerShareSpreadsTheWorldModelDrawsEvenly) {
