@@ -830,6 +830,15 @@ TEST_F(Distributed, ALoggerKilledMidEpisodeLeavesARecordingReadableUpToTheKillAn
   const fs::path log = start_services().memory_log;
   NodeProcess& nav = navigate(work_->path() / "remote");
   ASSERT_TRUE(wait_for_appends(log, 3, std::chrono::seconds(60))) << nav.output();
+  // The kill comes once this logger has recorded part of the episode: on a loaded machine it
+  // can match the request topic only after the first appends (session 23 saw it record none).
+  const auto recorded_a_request = [&] {
+    return fs::exists(rec / "uniwm.mcap") && recording_summary(rec / "uniwm.mcap").count("rq/uniwm/backboneRequest") > 0;
+  };
+  const auto record_deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  while (!recorded_a_request() && std::chrono::steady_clock::now() < record_deadline && !nav.wait_exit(std::chrono::milliseconds(200))) {
+  }
+  ASSERT_TRUE(recorded_a_request()) << "the logger recorded no backbone request before the episodes ended\n" << nav.output() << who();
   first.kill_hard();
   NodeProcess& second = start("logger", {"--out", rec.string()}, "logger2.log");
   // A late joiner gets the records so far only from writers still alive: it must have matched
