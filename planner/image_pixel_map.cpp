@@ -62,7 +62,7 @@ void ImagePixelMap::save(const std::filesystem::path& dir) const {
 void ImagePixelMap::load(const std::filesystem::path& dir) {
   const std::filesystem::path file = dir / kFile;
   if (!std::filesystem::exists(file))
-    throw Error("image pixel map: " + file.string() + " is missing (the checkpoint was not trained with 'image_pixel_map')");
+    throw Error("image pixel map: " + file.string() + " is missing (the checkpoint was trained without 'image_pixel_map_lr')");
   const SafetensorsFile f(file);
   f.expect_shape(kMap, map_.info(kMap).shape);
   const auto values = f.read_f32(kMap);

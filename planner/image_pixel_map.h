@@ -4,7 +4,7 @@
 // codebook vector. Ids alone tell the backbone nothing of what a code looks like, so each of
 // the 1024 rows learns from its own occurrences only; through P, codes that look alike move
 // alike (docs/RESULTS.md, session 24: a reader of code ids regresses the move better with the
-// map than without). Only the optimisation changes: the saved model holds E itself, P folded
+// map than without; a 3,000-step fine-tune of the default with it did not). Only the optimisation changes: the saved model holds E itself, P folded
 // in, so inference and the architecture are unchanged; P is kept beside the checkpoint to resume.
 #include <filesystem>
 #include <optional>

@@ -1,7 +1,5 @@
 #include "planner/trainer.h"
 
-#include "planner/image_pixel_map.h"
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -10,6 +8,7 @@
 #include <numeric>
 #include <random>
 
+#include "planner/image_pixel_map.h"
 #include "planner/sample_stream.h"
 #include "planner/sim_views.h"
 #include "worldmodel/peft_adapter.h"
@@ -299,7 +298,7 @@ struct BatchLosses {
   long tokens = 0;
 };
 
-// One optimizer step's gradients: planner and world-model draws as world_draw spreads them.
+// One optimizer step's gradients: planner and world-model draws as is_world_draw spreads them.
 BatchLosses accumulate_batch(const TrainConfig& c, SampleStream& stream, const Transformer& transformer, TrainingState& st,
                              ParameterSet& grads, int step) {
   BatchLosses l;

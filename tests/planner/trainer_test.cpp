@@ -263,7 +263,9 @@ TEST(ImagePixelMap, ItsChangeMovesCodesThatLookAlikeAlike) {
   const auto p = map.map().matrix("image_pixel_map");
   for (int r = 0; r < hidden; ++r)
     for (int c = 0; c < 6; ++c)
-      if (std::abs(g(r, c)) > 1e-3) EXPECT_NEAR(p(r, c), g(r, c) > 0 ? -0.01 : 0.01, 1e-4) << r << ", " << c;
+      if (std::abs(g(r, c)) > 1e-3) {
+        EXPECT_NEAR(p(r, c), g(r, c) > 0 ? -0.01 : 0.01, 1e-4) << r << ", " << c;
+      }
   EXPECT_LT((moved.bottomRows(5) - x * worldmodel::RowMatrix(p).transpose()).norm(), 1e-6) << "the rows move by x P^T (P started at 0)";
   EXPECT_THROW_WITH(ImagePixelMap(codebook, {text, 4}, hidden, opt), Error, "the codebook has 5 codes, the vocabulary 4 image tokens");
 }
