@@ -39,10 +39,11 @@ def first_move(r):
     x0, y0, yaw0 = gt[0]
 
     def local(p):
+        """(sideways offset, heading change, bearing) of pose p seen from the start pose."""
         dx, dy = p[0] - x0, p[1] - y0
-        turn = math.atan2(math.sin(p[2] - yaw0), math.cos(p[2] - yaw0))
-        return -math.sin(yaw0) * dx + math.cos(yaw0) * dy, turn, math.atan2(-math.sin(yaw0) * dx + math.cos(yaw0) * dy,
-                                                                              math.cos(yaw0) * dx + math.sin(yaw0) * dy)
+        forward = math.cos(yaw0) * dx + math.sin(yaw0) * dy
+        side = -math.sin(yaw0) * dx + math.cos(yaw0) * dy
+        return side, math.atan2(math.sin(p[2] - yaw0), math.cos(p[2] - yaw0)), math.atan2(side, forward)
 
     p_dy, p_dyaw, _ = local(pr[1])
     g_dy, g_dyaw, _ = local(gt[1])

@@ -49,9 +49,9 @@ def read_codebook(path):
     return codebook, int(meta["image_size"]), int(meta["patch_size"])
 
 
-def reconstruct(frame, codebook, size, patch):
-    """The frame as the tokenizer gives it back: area-resized to size (square frames whose side is
-    a multiple of size), every patch replaced by its nearest code vector."""
+def code_ids(frame, codebook, size, patch):
+    """The frame's code ids: area-resized to size (square frames whose side is a multiple of
+    size), each patch's nearest code vector."""
     h, w, _ = frame.shape
     if h != w or h % size:
         raise SystemExit(f"frame of {w} x {h}: --tokenizer needs square frames with a side that is a multiple of {size}")
@@ -59,8 +59,13 @@ def reconstruct(frame, codebook, size, patch):
     small = np.rint(frame.reshape(size, k, size, k, 3).astype(np.float64).mean(axis=(1, 3))) / 255.0
     g = size // patch
     patches = small.reshape(g, patch, g, patch, 3).transpose(0, 2, 1, 3, 4).reshape(g * g, -1).astype(np.float32)
-    scores = (codebook ** 2).sum(1)[None, :] - 2.0 * patches @ codebook.T
-    rebuilt = codebook[scores.argmin(1)].reshape(g, g, patch, patch, 3).transpose(0, 2, 1, 3, 4).reshape(size, size, 3)
+    return ((codebook ** 2).sum(1)[None, :] - 2.0 * patches @ codebook.T).argmin(1)
+
+
+def reconstruct(frame, codebook, size, patch):
+    """The frame as the tokenizer gives it back: every patch replaced by its code's vector."""
+    g = size // patch
+    rebuilt = codebook[code_ids(frame, codebook, size, patch)].reshape(g, g, patch, patch, 3).transpose(0, 2, 1, 3, 4).reshape(size, size, 3)
     return np.clip(np.rint(rebuilt * 255.0), 0, 255).astype(np.uint8)
 
 
@@ -126,16 +131,6 @@ def all_steps(folders, tokenizer=None, limit=None, ids_of=None):
                 first.append(k % task == 0 if task else k == 0)
     x = torch.tensor(np.stack(views)).long() if ids_of is not None else torch.tensor(np.stack(views)).permute(0, 3, 1, 2).float() / 255
     return x, torch.tensor(moves).float(), torch.tensor(held_out), torch.tensor(first)
-
-
-def code_ids(frame, codebook, size, patch):
-    """The frame's code ids, as reconstruct() picks them."""
-    h = frame.shape[0]
-    k = h // size
-    small = np.rint(frame.reshape(size, k, size, k, 3).astype(np.float64).mean(axis=(1, 3))) / 255.0
-    g = size // patch
-    patches = small.reshape(g, patch, g, patch, 3).transpose(0, 2, 1, 3, 4).reshape(g * g, -1).astype(np.float32)
-    return ((codebook ** 2).sum(1)[None, :] - 2.0 * patches @ codebook.T).argmin(1)
 
 
 class CodeReader(nn.Module):
