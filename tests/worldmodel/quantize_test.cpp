@@ -5,8 +5,8 @@
 
 #include <gtest/gtest.h>
 
-#include <algorithm>
-#include <limits>
+#include <cmath>
+#include <functional>
 #include <utility>
 
 #include <nlohmann/json.hpp>
@@ -34,22 +34,17 @@ RowMatrix logits_of(const Model& m, int tokens) {
   return Transformer(m).forward(ids, cache);
 }
 
-// Top-1 agreement over the positions where the reference is decisive: its best logit beats the
-// runner-up by at least `margin`. Returns the agreement and how many positions were decisive.
-std::pair<double, int> decisive_top1_agreement(const RowMatrix& reference, const RowMatrix& other, float margin) {
-  int decisive = 0, same = 0;
+// The share of positions where `other`'s top-1 token is one the reference rates within
+// `tolerance` logits of its own best: a swap between near-tied tokens passes, a pick the
+// reference rates clearly worse does not.
+double near_top1_agreement(const RowMatrix& reference, const RowMatrix& other, float tolerance) {
+  int near = 0;
   for (Eigen::Index t = 0; t < reference.rows(); ++t) {
-    Eigen::Index a = 0, b = 0;
-    const float best = reference.row(t).maxCoeff(&a);
-    float second = -std::numeric_limits<float>::infinity();
-    for (Eigen::Index j = 0; j < reference.cols(); ++j)
-      if (j != a) second = std::max(second, reference(t, j));
-    if (best - second < margin) continue;
-    ++decisive;
+    Eigen::Index b = 0;
     other.row(t).maxCoeff(&b);
-    same += a == b;
+    near += reference(t, b) >= reference.row(t).maxCoeff() - tolerance;
   }
-  return {decisive ? static_cast<double>(same) / decisive : 0.0, decisive};
+  return static_cast<double>(near) / static_cast<double>(reference.rows());
 }
 
 TEST(Quantize, Int8FolderOfTheDefaultModelLoadsAsItIsAndKeepsItsPredictions) {
@@ -77,13 +72,13 @@ TEST(Quantize, Int8FolderOfTheDefaultModelLoadsAsItIsAndKeepsItsPredictions) {
   const double mean_error = (got - want).cwiseAbs().mean();
   EXPECT_LT(mean_error, 0.02 * spread) << "mean |logit difference| " << mean_error << ", spread " << spread;
   // On such sequences a model trained with the image codes' cross-entropy spreads its mass over
-  // near-tied codes, where any rounding flips the argmax (all positions: 0.85 for the session-20
-  // and session-23 defaults); where the reference is decisive, int8 must pick as it does.
-  // Decisive: a lead of 1 logit, over twice the largest int8 logit error bench/dtype_accuracy measured (0.43);
-  // at a lead of 0.5 the session-23 default's int8 copy picked otherwise at 6 of 230 positions.
-  const auto [agreement, decisive] = decisive_top1_agreement(want, got, 1.0f);
-  EXPECT_GE(decisive, 50) << "too few decisive positions to judge";
-  EXPECT_GE(agreement, 0.99) << "over " << decisive << " decisive positions; all positions: " << top1_agreement(want, got);
+  // near-tied codes, where any rounding can swap the argmax (all positions: 0.85 for the
+  // session-20 and session-23 defaults, 0.988 for session 25's, whose logits are flatter). So
+  // int8's pick is judged by how the reference rates it: within 1 logit of its best, over twice
+  // the largest int8 logit error bench/dtype_accuracy measured (0.43). At 0.5 the session-23
+  // default's copy fell below it at 7 of 500 positions.
+  const double near = near_top1_agreement(want, got, 1.0f);
+  EXPECT_GE(near, 0.99) << "int8 picks near the reference's best at " << near << " of the positions; same top-1: " << top1_agreement(want, got);
 }
 
 TEST(Quantize, Bf16FolderHoldsOnlyBf16AndLoads) {
