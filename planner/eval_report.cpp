@@ -6,6 +6,7 @@
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
+#include "planner/orderings.h"
 #include "worldmodel/atomic_write.h"
 #include "worldmodel/json_file.h"
 
@@ -55,7 +56,8 @@ void add_pooled_intervals(json& pooled, const std::map<std::string, std::vector<
 
 json pooled_metrics(const json& metrics) {
   json pooled = json::object();
-  for (auto it = metrics.begin(); it != metrics.end(); ++it)
+  for (auto it = metrics.begin(); it != metrics.end(); ++it) {
+    if (it.key() == kOrderingsKey) continue;
     for (auto v = it.value().begin(); v != it.value().end(); ++v) {
       if (v.key() == "imagination") continue;
       json& p = pooled[v.key()];
@@ -66,6 +68,7 @@ json pooled_metrics(const json& metrics) {
                             "collisions_per_episode"})
         if (v.value().contains(k)) p[std::string("sum_") + k] = p.value(std::string("sum_") + k, 0.0) + n * v.value()[k].get<double>();
     }
+  }
   for (auto v = pooled.begin(); v != pooled.end(); ++v) {
     json out = {{"episodes", v.value()["episodes"]}};
     const double n = v.value()["episodes"].get<double>();
@@ -86,7 +89,8 @@ std::string markdown_table(const json& metrics, bool with_imagination) {
   std::ostringstream md;
   md << "| dataset | variant | episodes | SR [95 % CI] | stopped | ATE (m) | RPE trans (m) | RPE rot | final distance (m) | s / trajectory |\n"
         "|---|---|---|---|---|---|---|---|---|---|\n";
-  for (auto it = metrics.begin(); it != metrics.end(); ++it)
+  for (auto it = metrics.begin(); it != metrics.end(); ++it) {
+    if (it.key() == kOrderingsKey) continue;
     for (auto v = it.value().begin(); v != it.value().end(); ++v) {
       if (v.key() == "imagination") continue;
       const json& m = v.value();
@@ -96,11 +100,12 @@ std::string markdown_table(const json& metrics, bool with_imagination) {
          << m["rpe_translation"].get<double>() << " | " << m["rpe_rotation"].get<double>() << " | " << m["final_distance"].get<double>()
          << " | " << m["seconds_per_trajectory"].get<double>() << " |\n";
     }
+  }
   if (with_imagination)
     md << "\n| dataset | frames | SSIM 1-step | PSNR 1-step | SSIM @5 | PSNR @5 | tokenizer SSIM | tokenizer PSNR | SSIM, copying the current view | "
           "codes as real, 1-step | codes as real, copying the current view | distinct codes, 1-step / real |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (auto it = metrics.begin(); it != metrics.end(); ++it) {
-    if (!it.value().contains("imagination")) continue;
+    if (it.key() == kOrderingsKey || !it.value().contains("imagination")) continue;
     const json& im = it.value()["imagination"];
     md << std::fixed << std::setprecision(3) << "| " << it.key() << " | " << im["frames"].get<int>() << " | " << im["ssim_1"].get<double>()
        << " | " << im["psnr_1"].get<double>() << " | " << (im.contains("ssim_5") ? im["ssim_5"].get<double>() : 0.0) << " | "
@@ -109,6 +114,7 @@ std::string markdown_table(const json& metrics, bool with_imagination) {
        << im.value("copy_current_code_agreement", 0.0) << " | " << std::setprecision(1) << im.value("distinct_codes_1", 0.0) << " / "
        << im.value("distinct_codes_real", 0.0) << " |\n";
   }
+  if (metrics.contains(kOrderingsKey)) md << "\n" << orderings_table(metrics[kOrderingsKey]);
   return md.str();
 }
 

@@ -12,6 +12,9 @@
 
 namespace uniwm::planner {
 
+// metrics.json's entry that holds the paper's orderings (planner/orderings.h), beside the datasets.
+constexpr const char* kOrderingsKey = "orderings";
+
 // Means over a variant's episodes on one dataset, in episode order, with 95 % bootstrap
 // intervals of SR and ATE (sr_ci95, ate_ci95).
 nlohmann::json variant_metrics(const std::vector<EpisodeRecord>& records, bool closed_loop);

@@ -10,6 +10,7 @@
 #include "planner/eval_report.h"
 #include "planner/imagination_eval.h"
 #include "planner/local_components.h"
+#include "planner/orderings.h"
 #include "planner/sim_views.h"
 #include "worldmodel/error.h"
 #include "worldmodel/transformer.h"
@@ -176,6 +177,8 @@ json evaluate(const EvalConfig& c, const EvalModels& models, const EvalComponent
     metrics["pooled"] = pooled_metrics(metrics);
     add_pooled_intervals(metrics["pooled"], by_variant);
   }
+  // The paper's claims, each as a paired difference over every task of the split.
+  if (json order = orderings(by_variant); !order.empty()) metrics[kOrderingsKey] = order;
   write_report(c.out, metrics, settings_of(c, models), c.image_episodes > 0);
   return metrics;
 }

@@ -112,6 +112,13 @@ TEST_F(RolloutTest, EvaluationWritesEveryReport) {
     EXPECT_GT(r["seconds_per_trajectory"].get<double>(), 0.0);
   }
   EXPECT_TRUE(m["campus"]["uniwm/intra+cross/closed-loop"].contains("collisions_per_episode"));
+  // The paper's memory orderings, paired over the split's tasks, in metrics.json and table.md.
+  ASSERT_TRUE(m.contains(kOrderingsKey));
+  ASSERT_EQ(m[kOrderingsKey].size(), 2u) << m[kOrderingsKey].dump();
+  EXPECT_EQ(m[kOrderingsKey][0]["better"], "uniwm/intra+cross");
+  EXPECT_EQ(m[kOrderingsKey][1]["worse"], "uniwm/none");
+  EXPECT_EQ(m[kOrderingsKey][1]["tasks"], 1);
+  EXPECT_NE(test::read_bytes(dir_->path() / "eval" / "table.md").find("| uniwm/intra > uniwm/none | 1 |"), std::string::npos);
   EXPECT_GT(m["campus"]["imagination"]["tokenizer_psnr"].get<double>(), m["campus"]["imagination"]["psnr_1"].get<double>() - 50);
   // The code metrics: shares in [0, 1]; a view of n codes holds 1 to n distinct ones.
   const auto& im = m["campus"]["imagination"];
