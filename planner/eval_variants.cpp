@@ -1,5 +1,7 @@
 #include "planner/eval_variants.h"
 
+#include <algorithm>
+
 #include "planner/evaluation.h"
 #include "worldmodel/error.h"
 
@@ -98,8 +100,11 @@ RolloutConfig rollout_config(const ModelBundle& m, MemoryMode memory, int max_st
 std::vector<Variant> build_variants(const EvalConfig& c, const EvalModels& m) {
   if (c.memory_modes.empty()) throw UsageError("eval: --memory names no variant (none, intra, intra+cross)");
   std::vector<Variant> variants;
-  for (const auto& mode : c.memory_modes)
+  for (const auto& mode : c.memory_modes) {
+    // A variant's episodes are keyed by its name: one twice would merge them.
+    if (std::count(c.memory_modes.begin(), c.memory_modes.end(), mode) > 1) throw UsageError("eval: --memory names '" + mode + "' twice");
     variants.push_back({"uniwm/" + mode, &m.main, rollout_config(m.main, parse_memory_mode(mode), c.max_steps)});
+  }
   if (c.closed_loop) {
     Variant v = variants.back();
     v.name += "/closed-loop";

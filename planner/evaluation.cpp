@@ -136,7 +136,13 @@ json evaluate(const EvalConfig& c, const EvalModels& models, const EvalComponent
   set_num_threads(c.threads);
   const std::vector<Variant> variants = build_variants(c, models);
   std::vector<Dataset> datasets;
-  for (const auto& d : c.data) datasets.push_back({fs::path(d).filename().string(), eval_episodes(d, c), generator_of(d)});
+  for (const auto& d : c.data) {
+    const std::string name = fs::path(d).filename().string();
+    // Rows and paired orderings are keyed by the folder's name: two of one name would merge.
+    for (const Dataset& seen : datasets)
+      if (seen.name == name) throw UsageError("eval: two --data folders are named '" + name + "' (" + d + "): each dataset's name must be unique");
+    datasets.push_back({name, eval_episodes(d, c), generator_of(d)});
+  }
   fs::create_directories(c.out);
   std::ofstream trajectories(fs::path(c.out) / "trajectories.jsonl");
   json metrics = json::object();

@@ -150,6 +150,11 @@ TEST_F(RolloutTest, EvaluationWritesEveryReport) {
   c.model = (dir_->path() / "m").string();
   c.data = {(dir_->path() / "nowhere").string()};
   EXPECT_THROW_WITH(evaluate(c), Error, "not a dataset folder");
+  c.data = {(dir_->path() / "campus").string(), (dir_->path() / "campus").string()};
+  EXPECT_THROW_WITH(evaluate(c), Error, "two --data folders are named 'campus'");
+  c.data = {(dir_->path() / "campus").string()};
+  c.memory_modes = {"none", "intra", "none"};
+  EXPECT_THROW_WITH(evaluate(c), Error, "--memory names 'none' twice");
 }
 
 // Two datasets without imagination metrics: pooled rows, no imagination table; the stop
