@@ -99,6 +99,9 @@ std::vector<std::pair<std::string, std::string>> paper_orderings(const std::vect
   for (const char* v : {"uniwm/intra+cross", "uniwm/intra", "uniwm/none", "direct-policy"})
     if (present(v)) chain.push_back(v);
   for (std::size_t i = 1; i < chain.size(); ++i) pairs.emplace_back(chain[i - 1], chain[i]);
+  // The paper's headline, the fullest memory run against the direct policy, when the chain
+  // joins them only through other variants.
+  if (chain.size() > 2 && chain.back() == "direct-policy") pairs.emplace_back(chain.front(), chain.back());
   const std::string both = "predict-both/";
   for (const std::string& v : variants)
     if (v.rfind(both, 0) == 0 && present("uniwm/" + v.substr(both.size()))) pairs.emplace_back("uniwm/" + v.substr(both.size()), v);

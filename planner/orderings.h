@@ -43,7 +43,8 @@ nlohmann::json compare_paired(const std::vector<TaskOutcome>& a, const std::vect
 std::string verdict(const nlohmann::json& ci95);
 
 // The paper's orderings among the variants named, as (better, worse) pairs: each present
-// variant of intra+cross > intra > none > direct policy against the next present one;
+// variant of intra+cross > intra > none > direct policy against the next present one, and the
+// first of them against the direct policy when others lie between;
 // interleaving against predict-both with the same memory (open and closed loop); the unified
 // model against the separate planner + world-model pair (both without memory).
 std::vector<std::pair<std::string, std::string>> paper_orderings(const std::vector<std::string>& variants);

@@ -68,6 +68,9 @@ TEST(Orderings, ThePapersOrderingsAmongTheVariantsRun) {
             (Pairs{{"uniwm/intra+cross", "direct-policy"},
                    {"uniwm/intra+cross", "predict-both/intra+cross"},
                    {"uniwm/intra+cross/closed-loop", "predict-both/intra+cross/closed-loop"}}));
+  // The fullest memory run also meets the direct policy itself.
+  EXPECT_EQ(paper_orderings({"uniwm/none", "uniwm/intra+cross", "direct-policy"}),
+            (Pairs{{"uniwm/intra+cross", "uniwm/none"}, {"uniwm/none", "direct-policy"}, {"uniwm/intra+cross", "direct-policy"}}));
   EXPECT_EQ(paper_orderings({"uniwm/none", "separate-pair"}), (Pairs{{"uniwm/none", "separate-pair"}}));
   EXPECT_TRUE(paper_orderings({"uniwm/intra+cross", "uniwm/intra+cross/closed-loop"}).empty());
 }
