@@ -4,7 +4,6 @@
 
 #include "cli/commands.h"
 #include "planner/trainer.h"
-#include "worldmodel/json_file.h"
 
 namespace uniwm::cli {
 
@@ -14,7 +13,7 @@ void add_train_command(CLI::App& app, Action& run) {
   cmd->add_option("--config", *path, "training config .json")->required()->check(CLI::ExistingFile);
   cmd->callback([&run, path] {
     run = [path] {
-      const auto config = planner::TrainConfig::from_json(worldmodel::read_json_file(*path, "training config"), *path);
+      const auto config = planner::TrainConfig::read(*path);
       const auto p = planner::train(config, [](const planner::TrainProgress& p) {
         std::cerr << "\rstep " << p.step << "/" << p.steps << "  plan " << p.plan_loss << "  world " << p.world_loss << "  "
                   << static_cast<int>(p.tokens_per_second) << " tok/s  ETA " << static_cast<int>(p.eta_seconds) << " s   "

@@ -26,6 +26,19 @@ namespace fs = std::filesystem;
 using json = nlohmann::json;
 using namespace worldmodel;
 
+TrainConfig TrainConfig::read(const fs::path& path) {
+  return from_json(read_json_file(path, "training config"), path.string());
+}
+
+ModelConfig TrainConfig::new_model_config(int vocab_size) const {
+  json mc = model;
+  mc["vocab_size"] = vocab_size;
+  for (const char* f : {"hidden_size", "intermediate_size", "num_hidden_layers", "num_attention_heads"})
+    if (!mc.contains(f)) throw Error("train: field 'model." + std::string(f) + "' is missing");
+  if (!mc.contains("max_position_embeddings")) mc["max_position_embeddings"] = 1024;
+  return ModelConfig::from_json(mc, "train config model");
+}
+
 bool is_world_draw(double planner_share, int b) {
   const double s = 1.0 - planner_share;
   return std::floor((b + 1) * s) > std::floor(b * s);
@@ -207,12 +220,7 @@ ModelBundle new_model(const TrainConfig& c, const std::vector<dataset::Episode>&
   const PromptTemplate t = parse_prompt_template(c.prompt_template);
   BpeTokenizer text = BpeTokenizer::train(prompt_corpus(train_eps, t), c.text_vocab);
   Vocabulary vocab = Vocabulary::compose(text.vocab_size(), images->codebook_size());
-  json mc = c.model;
-  mc["vocab_size"] = vocab.size();
-  for (const char* f : {"hidden_size", "intermediate_size", "num_hidden_layers", "num_attention_heads"})
-    if (!mc.contains(f)) throw Error("train: field 'model." + std::string(f) + "' is missing");
-  if (!mc.contains("max_position_embeddings")) mc["max_position_embeddings"] = 1024;
-  const ModelConfig config = ModelConfig::from_json(mc, "train config model");
+  const ModelConfig config = c.new_model_config(vocab.size());
   ModelBundle b{std::move(vocab), std::move(text), images, std::make_unique<Model>(Model::random(config, c.seed))};
   if (c.image_embeddings == "codebook") init_image_rows_from_codebook(*b.model, b.vocab, images->codebook(), c.seed);
   b.prompt_template = t;

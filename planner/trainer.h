@@ -13,6 +13,7 @@
 #include "planner/step_strategy.h"
 #include "planner/training_sequences.h"
 #include "worldmodel/lora.h"
+#include "worldmodel/model_config.h"
 #include "worldmodel/optimizer.h"
 #include "worldmodel/patch_vq_tokenizer.h"
 #include "worldmodel/weight_matrix.h"
@@ -66,7 +67,12 @@ struct TrainConfig {
   memory::MemoryConfig memory;
 
   static TrainConfig from_json(const nlohmann::json& j, const std::string& where);
+  // The config in a JSON file; errors name the file and the field.
+  static TrainConfig read(const std::filesystem::path& path);
   nlohmann::json to_json() const;
+  // A new model's architecture: 'model' completed with the vocabulary's size (known only once
+  // the tokenizers are learnt) and the default context; errors name the missing field.
+  worldmodel::ModelConfig new_model_config(int vocab_size) const;
 };
 
 // Whether draw b of a batch is a world-model sample when both roles train: the world-model

@@ -8,8 +8,6 @@
 #include <vector>
 
 #include "planner/trainer.h"
-#include "worldmodel/json_file.h"
-#include "worldmodel/model_config.h"
 #include "worldmodel/prompt.h"
 
 namespace {
@@ -27,12 +25,7 @@ std::vector<fs::path> shipped_configs() {
 // The model part as the trainer completes it (the vocabulary comes from the data).
 void expect_model_parses(const planner::TrainConfig& c, const std::string& where) {
   if (!c.init_from.empty()) return;  // the architecture is the initial model's
-  nlohmann::json model = c.model;
-  for (const char* field : {"hidden_size", "intermediate_size", "num_hidden_layers", "num_attention_heads"})
-    EXPECT_TRUE(model.contains(field)) << where << ": model." << field << " is missing";
-  model["vocab_size"] = 2048;
-  if (!model.contains("max_position_embeddings")) model["max_position_embeddings"] = 1024;
-  EXPECT_NO_THROW(worldmodel::ModelConfig::from_json(model, where)) << where;
+  EXPECT_NO_THROW(c.new_model_config(2048)) << where;
 }
 
 TEST(ShippedConfigs, EveryTrainingConfigParses) {
@@ -41,7 +34,7 @@ TEST(ShippedConfigs, EveryTrainingConfigParses) {
   for (const auto& path : paths) {
     SCOPED_TRACE(path.string());
     planner::TrainConfig c;
-    ASSERT_NO_THROW(c = planner::TrainConfig::from_json(worldmodel::read_json_file(path, "training config"), path.string()));
+    ASSERT_NO_THROW(c = planner::TrainConfig::read(path));
     EXPECT_FALSE(c.out.empty());
     EXPECT_NO_THROW(worldmodel::parse_prompt_template(c.prompt_template));
     expect_model_parses(c, path.string());
@@ -52,7 +45,7 @@ TEST(ShippedConfigs, EveryTrainingConfigParses) {
 TEST(ShippedConfigs, NoTwoConfigsWriteTheSameFolder) {
   std::map<std::string, fs::path> by_out;
   for (const auto& path : shipped_configs()) {
-    const auto c = planner::TrainConfig::from_json(worldmodel::read_json_file(path, "training config"), path.string());
+    const auto c = planner::TrainConfig::read(path);
     const auto [it, fresh] = by_out.emplace(c.out, path);
     EXPECT_TRUE(fresh) << path << " and " << it->second << " both write " << c.out;
   }

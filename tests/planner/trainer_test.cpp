@@ -604,6 +604,13 @@ TEST_F(TrainerTest, BadConfigsFailBeforeAnyWork) {
   c = config("f", 1);
   c["model"].erase("hidden_size");
   EXPECT_THROW_WITH(train(TrainConfig::from_json(c, "cfg.json")), Error, "'model.hidden_size' is missing");
+  EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json").new_model_config(300), Error, "'model.hidden_size' is missing");
+  EXPECT_EQ(TrainConfig::from_json(config("f", 1), "cfg.json").new_model_config(300).vocab_size, 300);
+  EXPECT_THROW_WITH(TrainConfig::read(dir_->path() / "no_such.json"), Error, "no_such.json");
+  {
+    std::ofstream(dir_->path() / "typo.json") << R"({"data": ["d"], "out": "o", "stpes": 3})";
+    EXPECT_THROW_WITH(TrainConfig::read(dir_->path() / "typo.json"), Error, "typo.json: unknown field 'stpes'");
+  }
   c = config("f", 1);
   c["lora"] = {{"rank", 2}};
   EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json"), Error, "init_from");
