@@ -21,6 +21,10 @@ void add_image_decoding_options(CLI::App& cmd, worldmodel::DecodingOverrides& o)
   cmd.add_option("--image-top-k", o.top_k, "the image substep's top-k (default: as the actions)")->check(CLI::NonNegativeNumber);
   cmd.add_option("--image-top-p", o.top_p, "the image substep's top-p (the official code: 0.9; default: as the actions)")
       ->check(CLI::Range(0.0, 1.0));
+  cmd.add_option_function<std::string>(
+      "--image-code-choice", [&o](const std::string& name) { o.codes = worldmodel::code_choice_from(name, "--image-code-choice"); },
+      "how greedy decoding picks an imagined view's code: mode, or nearest_mean (the code nearest the expected codebook vector) "
+      "(default: the model's decoding.image_code_choice)");
 }
 
 void add_memory_options(CLI::App& cmd, memory::MemoryOverrides& o) {

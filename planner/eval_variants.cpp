@@ -34,7 +34,7 @@ void check_pair(const ModelBundle& planner, const ModelBundle& world, const std:
 void apply_overrides(ModelBundle& m, const EvalConfig& c, const std::string& who) {
   c.decoding.apply(m.decoding);
   if (m.image_decoding) c.decoding.apply(*m.image_decoding);  // what a command line sets holds for both substeps
-  if (c.image_decoding.temperature || c.image_decoding.top_k || c.image_decoding.top_p) {
+  if (c.image_decoding.temperature || c.image_decoding.top_k || c.image_decoding.top_p || c.image_decoding.codes) {
     if (!m.image_decoding) m.image_decoding = m.decoding;
     c.image_decoding.apply(*m.image_decoding);
   }

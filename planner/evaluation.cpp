@@ -112,6 +112,7 @@ json settings_of(const EvalConfig& c, const EvalModels& m) {
           {"training_split", c.training_split},
           {"stop_threshold", m.main.decoding.stop_threshold},
           {"bin_choice", worldmodel::to_string(m.main.decoding.bins)},
+          {"image_code_choice", worldmodel::to_string(m.main.image_decoding.value_or(m.main.decoding).codes)},
           {"sampling",
            {{"temperature", m.main.decoding.sampling.temperature},
             {"top_k", m.main.decoding.sampling.top_k},

@@ -45,13 +45,15 @@ std::vector<int> LocalBackbone::generate_after(std::span<const int> rest, KvCach
     // action ends at <reserved08706> or </s> (train.py's stopping criteria), the view at </s>
     // or after its image.
     const bool view = role == Role::Image;
+    if (view && decoding.codes != CodeChoice::Mode)
+      throw Error("image code choice " + to_string(decoding.codes) + ": the official template's interleaved generation decodes codes by mode only");
     const std::vector<int> stops = view ? std::vector<int>{vocab_.eos()} : std::vector<int>{vocab_.end_of_turn(), vocab_.eos()};
     return worldmodel::generate(transformer_, cache, rest, InterleavedConstraint(vocab_, image_tokens_, max_new, stops, view), sampler,
                                 memory, max_new);
   }
   if (role == Role::Action)
     return worldmodel::generate(transformer_, cache, rest, ActionConstraint(vocab_, decoding.stop_threshold, decoding.bins), sampler, memory);
-  return worldmodel::generate(transformer_, cache, rest, ImageConstraint(vocab_, image_tokens_), sampler, memory);
+  return worldmodel::generate(transformer_, cache, rest, ImageConstraint(vocab_, image_tokens_, decoding.codes, codebook_), sampler, memory);
 }
 
 std::vector<LayerKv> PairBackbone::extract(std::span<const int>, Segment, std::span<const int>, bool) {

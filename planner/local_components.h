@@ -16,15 +16,19 @@ class LocalBackbone final : public Backbone {
       : transformer_(model), vocab_(vocab), image_tokens_(image_tokens) {}
   // A model folder's backbone: its model, vocabulary, image length, prompt template, adapter.
   explicit LocalBackbone(const ModelBundle& b)
-      : LocalBackbone(*b.model, b.vocab, b.images->tokens_per_image(), b.prompt_template, b.lora ? &*b.lora : nullptr) {}
+      : LocalBackbone(*b.model, b.vocab, b.images->tokens_per_image(), b.prompt_template, b.lora ? &*b.lora : nullptr,
+                      &b.images->codebook()) {}
   // With the model's prompt template (the official one decodes actions as free text, as the
-  // official code does) and an unmerged LoRA adapter when given.
+  // official code does), an unmerged LoRA adapter when given, and the image tokenizer's
+  // codebook (for the nearest_mean image code choice).
   LocalBackbone(const worldmodel::Model& model, const worldmodel::Vocabulary& vocab, int image_tokens,
-                worldmodel::PromptTemplate prompt_template, const worldmodel::LoraAdapters* lora)
+                worldmodel::PromptTemplate prompt_template, const worldmodel::LoraAdapters* lora,
+                const worldmodel::Codebook* codebook = nullptr)
       : transformer_(lora ? worldmodel::Transformer(model, *lora) : worldmodel::Transformer(model)),
         vocab_(vocab),
         image_tokens_(image_tokens),
-        official_(prompt_template == worldmodel::PromptTemplate::Official) {}
+        official_(prompt_template == worldmodel::PromptTemplate::Official),
+        codebook_(codebook) {}
   std::vector<worldmodel::LayerKv> extract(std::span<const int> prompt, worldmodel::Segment span, std::span<const int> layers,
                                            bool published_quirks) override;
   std::vector<int> generate(std::span<const int> prompt, Role role, const worldmodel::DecodingSettings& decoding,
@@ -41,6 +45,7 @@ class LocalBackbone final : public Backbone {
   const worldmodel::Vocabulary& vocab_;
   int image_tokens_;
   bool official_ = false;
+  const worldmodel::Codebook* codebook_ = nullptr;
   // Runs what follows the reused prefix (already in `cache`) and decodes the role's output.
   std::vector<int> generate_after(std::span<const int> rest, worldmodel::KvCache& cache, Role role, const worldmodel::DecodingSettings& decoding,
                                   const worldmodel::AttentionMemory* memory, int max_new);

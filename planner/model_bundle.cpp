@@ -112,12 +112,15 @@ ModelBundle ModelBundle::load_folder(const fs::path& dir, const ModelLoadOptions
       b.step_strategy = step_strategy_from(j.at("step_strategy").get<std::string>(), (dir / "uniwm.json").string() + ": field 'step_strategy'");
     if (j.contains("decoding")) {
       const auto& d = j.at("decoding");
-      worldmodel::reject_unknown_keys(d, {"stop_threshold", "bin_choice"}, (dir / "uniwm.json").string(), "decoding");
+      worldmodel::reject_unknown_keys(d, {"stop_threshold", "bin_choice", "image_code_choice"}, (dir / "uniwm.json").string(), "decoding");
       b.decoding.stop_threshold = d.value("stop_threshold", 0.5);
       if (!(b.decoding.stop_threshold > 0.0 && b.decoding.stop_threshold < 1.0))
         throw Error((dir / "uniwm.json").string() + ": field 'decoding.stop_threshold' must be inside (0, 1)");
       if (d.contains("bin_choice"))
         b.decoding.bins = worldmodel::bin_choice_from(d.at("bin_choice").get<std::string>(), (dir / "uniwm.json").string() + ": field 'decoding.bin_choice'");
+      if (d.contains("image_code_choice"))
+        b.decoding.codes = worldmodel::code_choice_from(d.at("image_code_choice").get<std::string>(),
+                                                        (dir / "uniwm.json").string() + ": field 'decoding.image_code_choice'");
     }
   } catch (const nlohmann::json::exception& e) {
     throw Error((dir / "uniwm.json").string() + ": " + e.what());
@@ -150,7 +153,10 @@ void ModelBundle::save(const fs::path& dir) const {
                             {"memory", memory.to_json()},
                             {"step_length", step_length},
                             {"step_strategy", to_string(step_strategy)},
-                            {"decoding", {{"stop_threshold", decoding.stop_threshold}, {"bin_choice", worldmodel::to_string(decoding.bins)}}}};
+                            {"decoding",
+                             {{"stop_threshold", decoding.stop_threshold},
+                              {"bin_choice", worldmodel::to_string(decoding.bins)},
+                              {"image_code_choice", worldmodel::to_string(decoding.codes)}}}};
   worldmodel::write_json_file(dir / "uniwm.json", j);
 }
 

@@ -50,7 +50,8 @@ struct ModelBundle {
   double step_length = 1.0;  // metres per normalised unit of the training data (informative)
   // uniwm.json decoding: stop_threshold (Stop when its probability against moving exceeds it;
   // 0.5, plain argmax, when absent) and bin_choice (how a bin is picked inside an action
-  // dimension; "mode" when absent). Sampling stays greedy unless a run overrides it.
+  // dimension; "mode" when absent) and image_code_choice (how an imagined view's code is picked:
+  // worldmodel/code_choice.h; "mode" when absent). Sampling stays greedy unless a run overrides it.
   worldmodel::DecodingSettings decoding;
   // step_strategy: how the model was trained to predict a step ("interleave" when absent).
   StepStrategy step_strategy = StepStrategy::Interleave;

@@ -15,6 +15,7 @@ add_library(uniwm_worldmodel STATIC
   cpu_features.cpp
   dtype.cpp
   generation.cpp
+  code_choice.cpp
   image_io.cpp
   image_tokenizer.cpp
   int8_quantization.cpp

@@ -55,6 +55,7 @@ std::string to_string(BinChoice choice) {
 void DecodingOverrides::apply(DecodingSettings& d) const {
   if (stop_threshold) d.stop_threshold = *stop_threshold;
   if (bins) d.bins = *bins;
+  if (codes) d.codes = *codes;
   if (temperature) d.sampling.temperature = *temperature;
   if (top_p) d.sampling.top_p = *top_p;
   if (top_k) d.sampling.top_k = *top_k;
@@ -140,6 +141,26 @@ std::optional<int> ActionConstraint::choose(std::span<const float> logits, std::
 bool ActionConstraint::done(std::span<const int> generated) const {
   if (!generated.empty() && generated[0] == vocab_.stop()) return true;
   return static_cast<int>(generated.size()) >= vocab_.actions().dims();
+}
+
+ImageConstraint::ImageConstraint(const Vocabulary& vocab, int image_tokens, CodeChoice codes, const Codebook* codebook)
+    : vocab_(vocab), n_(image_tokens), codes_(codes), codebook_(codebook) {
+  if (codes == CodeChoice::Mode) return;
+  if (!codebook) throw Error("image code choice " + to_string(codes) + " needs the image tokenizer's codebook, and none was given");
+  if (codebook->rows() != vocab.image().size)
+    throw Error("image code choice " + to_string(codes) + ": the codebook has " + std::to_string(codebook->rows()) +
+                " codes and the vocabulary " + std::to_string(vocab.image().size));
+}
+
+std::optional<int> ImageConstraint::choose(std::span<const float> logits, std::span<const int> generated) const {
+  const int i = static_cast<int>(generated.size());
+  if (codes_ == CodeChoice::Mode || i == 0 || i > n_) return std::nullopt;
+  const Segment s = vocab_.image();
+  if (s.offset + s.size > static_cast<int>(logits.size())) throw Error("image constraint: the logits row is shorter than the vocabulary");
+  // In code order: an Anole vocabulary numbers its image ids in another order than its codes.
+  std::vector<float> by_code(static_cast<std::size_t>(s.size));
+  for (int code = 0; code < s.size; ++code) by_code[static_cast<std::size_t>(code)] = logits[static_cast<std::size_t>(vocab_.image_token(code))];
+  return vocab_.image_token(nearest_expected_code(by_code, *codebook_));
 }
 
 AllowedIds ImageConstraint::allowed(std::span<const int> generated) const {

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "worldmodel/code_choice.h"
 #include "worldmodel/transformer.h"
 #include "worldmodel/vocabulary.h"
 
@@ -79,6 +80,7 @@ struct DecodingSettings {
   SamplingParams sampling;      // greedy by default
   double stop_threshold = 0.5;  // see ActionConstraint
   BinChoice bins = BinChoice::Mode;
+  CodeChoice codes = CodeChoice::Mode;  // the image substep's (see code_choice.h)
   // Throws naming the field as PREFIX.stop_threshold, PREFIX.sampling.top_p, ...
   void validate(const std::string& prefix) const;
   bool operator==(const DecodingSettings&) const = default;
@@ -88,6 +90,7 @@ struct DecodingSettings {
 struct DecodingOverrides {
   std::optional<double> stop_threshold;
   std::optional<BinChoice> bins;
+  std::optional<CodeChoice> codes;
   std::optional<float> temperature, top_p;
   std::optional<int> top_k;
   std::optional<std::uint64_t> seed;
@@ -114,16 +117,20 @@ class ActionConstraint final : public DecodingConstraint {
   BinChoice bins_;
 };
 
-// The image substep: begin-of-image, exactly n image codes, end-of-image.
+// The image substep: begin-of-image, exactly n image codes, end-of-image. NearestMean needs
+// the image tokenizer's codebook (one row per image code of the vocabulary).
 class ImageConstraint final : public DecodingConstraint {
  public:
-  ImageConstraint(const Vocabulary& vocab, int image_tokens) : vocab_(vocab), n_(image_tokens) {}
+  ImageConstraint(const Vocabulary& vocab, int image_tokens, CodeChoice codes = CodeChoice::Mode, const Codebook* codebook = nullptr);
   AllowedIds allowed(std::span<const int> generated) const override;
   bool done(std::span<const int> generated) const override;
+  std::optional<int> choose(std::span<const float> logits, std::span<const int> generated) const override;
 
  private:
   const Vocabulary& vocab_;
   int n_;
+  CodeChoice codes_;
+  const Codebook* codebook_;
 };
 
 // Hugging Face Chameleon's "interleaved-text-image" generation, which the official UniWM code

@@ -81,6 +81,8 @@ uniwm::msg::DecodingSettings to_msg(const worldmodel::DecodingSettings& d) {
   m.bin_choice(d.bins == worldmodel::BinChoice::Median ? uniwm::msg::BIN_CHOICE_MEDIAN
                : d.bins == worldmodel::BinChoice::Mean ? uniwm::msg::BIN_CHOICE_MEAN
                                                        : uniwm::msg::BIN_CHOICE_MODE);
+  m.image_code_choice(d.codes == worldmodel::CodeChoice::NearestMean ? uniwm::msg::IMAGE_CODE_CHOICE_NEAREST_MEAN
+                                                                     : uniwm::msg::IMAGE_CODE_CHOICE_MODE);
   return m;
 }
 
@@ -95,6 +97,12 @@ worldmodel::DecodingSettings from_msg(const uniwm::msg::DecodingSettings& m) {
     case uniwm::msg::BIN_CHOICE_MEAN: d.bins = worldmodel::BinChoice::Mean; break;
     default:
       throw Error("field 'decoding.bin_choice' " + std::to_string(m.bin_choice()) + " is not mode (0), median (1) or mean (2)");
+  }
+  switch (m.image_code_choice()) {
+    case uniwm::msg::IMAGE_CODE_CHOICE_MODE: d.codes = worldmodel::CodeChoice::Mode; break;
+    case uniwm::msg::IMAGE_CODE_CHOICE_NEAREST_MEAN: d.codes = worldmodel::CodeChoice::NearestMean; break;
+    default:
+      throw Error("field 'decoding.image_code_choice' " + std::to_string(m.image_code_choice()) + " is not mode (0) or nearest_mean (1)");
   }
   d.validate("decoding");
   return d;

@@ -257,9 +257,15 @@ TEST(Conversions, DecodingSettingsRoundTripEveryBinChoice) {
     d.stop_threshold = 0.4;
     EXPECT_EQ(components::from_msg(components::to_msg(d)), d) << worldmodel::to_string(bins);
   }
+  worldmodel::DecodingSettings nearest;
+  nearest.codes = worldmodel::CodeChoice::NearestMean;
+  EXPECT_EQ(components::from_msg(components::to_msg(nearest)), nearest);
   auto m = components::to_msg(worldmodel::DecodingSettings{});
   m.bin_choice(3);
   EXPECT_THROW_WITH(components::from_msg(m), Error, "decoding.bin_choice");
+  m = components::to_msg(worldmodel::DecodingSettings{});
+  m.image_code_choice(2);
+  EXPECT_THROW_WITH(components::from_msg(m), Error, "decoding.image_code_choice");
 }
 
 }  // namespace

@@ -227,6 +227,15 @@ TEST_F(RolloutTest, ImageSamplingOverridesReachTheImageSubstepOnly) {
   EXPECT_THROW_WITH(EvalModels::load(c), UsageError, "--image-top-p");
   // Without the options the image substep decodes as the actions do.
   EXPECT_FALSE(EvalModels::load(quick_eval("eval-image-sampling", 1)).main.image_decoding);
+  // --image-code-choice nearest_mean holds for the image substep alone, and is recorded.
+  EvalConfig n = quick_eval("eval-image-codes", 1);
+  n.image_decoding.codes = worldmodel::CodeChoice::NearestMean;
+  const EvalModels nm = EvalModels::load(n);
+  ASSERT_TRUE(nm.main.image_decoding);
+  EXPECT_EQ(nm.main.image_decoding->codes, worldmodel::CodeChoice::NearestMean);
+  EXPECT_EQ(nm.main.decoding.codes, worldmodel::CodeChoice::Mode);
+  evaluate(n, nm);
+  EXPECT_EQ(nlohmann::json::parse(test::read_bytes(dir_->path() / "eval-image-codes" / "settings.json"))["image_code_choice"], "nearest_mean");
 }
 
 // tools/eval_v2.sh, the benchmark's evaluation as RESULTS reports it: one table per split

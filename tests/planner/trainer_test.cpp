@@ -387,10 +387,19 @@ TEST_F(TrainerTest, StopThresholdIsAModelDecodingSetting) {
   settings["decoding"] = {{"bin_choice", "average"}};
   write(settings);
   EXPECT_THROW_WITH(ModelBundle::load(dir), Error, "decoding.bin_choice");
+  settings["decoding"] = {{"image_code_choice", "nearest_mean"}};
+  write(settings);
+  EXPECT_EQ(ModelBundle::load(dir).decoding.codes, worldmodel::CodeChoice::NearestMean);
+  ModelBundle::load(dir).save(dir_->path() / "thr4");
+  EXPECT_EQ(ModelBundle::load(dir_->path() / "thr4").decoding.codes, worldmodel::CodeChoice::NearestMean);
+  settings["decoding"] = {{"image_code_choice", "mean"}};
+  write(settings);
+  EXPECT_THROW_WITH(ModelBundle::load(dir), Error, "decoding.image_code_choice");
   settings.erase("decoding");  // folders written before the setting existed
   write(settings);
   EXPECT_DOUBLE_EQ(ModelBundle::load(dir).decoding.stop_threshold, 0.5);
   EXPECT_EQ(ModelBundle::load(dir).decoding.bins, worldmodel::BinChoice::Mode);
+  EXPECT_EQ(ModelBundle::load(dir).decoding.codes, worldmodel::CodeChoice::Mode);
   // The step strategy: interleave when absent (as written before it existed), kept on save,
   // and an unknown value names the field.
   EXPECT_EQ(settings["step_strategy"], "interleave");

@@ -123,6 +123,60 @@ TEST(Generation, ImageSubstepEmitsExactlyNCodesBetweenMarkers) {
   for (int i = 1; i <= 16; ++i) EXPECT_EQ(f.vocab.kind(out[i]), TokenKind::Image) << i;
 }
 
+// nearest_mean: the code nearest the expected codebook vector. Codes on a line (code k at k):
+// 40 % on code 2, 30 % on 12 and 30 % on 14 put the mean at 8.6, so code 9 where the mode
+// says 2; the markers and the positions outside the image stay the sampler's.
+TEST(Generation, NearestMeanCodeChoiceTakesTheCodeNearestTheExpectedVector) {
+  Fixture f;
+  Codebook line(16, 2);
+  for (int k = 0; k < 16; ++k) line.row(k) << static_cast<float>(k), 0.0f;
+  std::vector<float> logits(static_cast<std::size_t>(f.vocab.size()), -30.0f);
+  auto set = [&](int code, float p) { logits[static_cast<std::size_t>(f.vocab.image_token(code))] = std::log(p); };
+  set(2, 0.4f);
+  set(12, 0.3f);
+  set(14, 0.3f);
+  const std::vector<int> boi = {f.vocab.begin_image()};
+  EXPECT_FALSE(ImageConstraint(f.vocab, 4).choose(logits, boi).has_value());  // mode: the sampler's argmax
+  const ImageConstraint mean(f.vocab, 4, CodeChoice::NearestMean, &line);
+  EXPECT_EQ(mean.choose(logits, boi), f.vocab.image_token(9));
+  EXPECT_FALSE(mean.choose(logits, {}).has_value()) << "<boi> is not a code";
+  EXPECT_FALSE(mean.choose(logits, std::vector<int>(5, f.vocab.image_token(0))).has_value()) << "<eoi> is not a code";
+  // It is the code of least expected squared distance, checked by brute force on a 2-D book.
+  Codebook plane = Codebook::Random(16, 2);
+  std::vector<float> code_logits(16);
+  for (int k = 0; k < 16; ++k) code_logits[static_cast<std::size_t>(k)] = std::sin(1.7f * static_cast<float>(k));
+  double best = 1e30;
+  int best_code = -1;
+  for (int c = 0; c < 16; ++c) {
+    double risk = 0, mass = 0;
+    for (int k = 0; k < 16; ++k) {
+      const double p = std::exp(code_logits[static_cast<std::size_t>(k)]);
+      risk += p * (plane.row(c) - plane.row(k)).squaredNorm();
+      mass += p;
+    }
+    if (risk / mass < best) best = risk / mass, best_code = c;
+  }
+  EXPECT_EQ(nearest_expected_code(code_logits, plane), best_code);
+  // A whole image decodes with it, still exactly n codes between the markers.
+  const Transformer tf(f.model);
+  KvCache cache(f.model.config(), 128);
+  Sampler greedy(SamplingParams{});
+  const auto out = generate(tf, cache, kPrompt, ImageConstraint(f.vocab, 16, CodeChoice::NearestMean, &line), greedy);
+  ASSERT_EQ(out.size(), 18u);
+  EXPECT_EQ(out.front(), f.vocab.begin_image());
+  EXPECT_EQ(out.back(), f.vocab.end_image());
+  for (int i = 1; i <= 16; ++i) EXPECT_EQ(f.vocab.kind(out[i]), TokenKind::Image) << i;
+  // Without a codebook, or with one of another size, it says so at once.
+  EXPECT_THROW_WITH(ImageConstraint(f.vocab, 4, CodeChoice::NearestMean), Error, "needs the image tokenizer's codebook");
+  const Codebook half = plane.topRows(8);
+  EXPECT_THROW_WITH(ImageConstraint(f.vocab, 4, CodeChoice::NearestMean, &half), Error,
+                    "the codebook has 8 codes and the vocabulary 16");
+  EXPECT_THROW_WITH(nearest_expected_code(std::span<const float>(code_logits).first(8), plane), Error, "8 code logits for a codebook of 16");
+  EXPECT_EQ(code_choice_from("nearest_mean", "cfg"), CodeChoice::NearestMean);
+  EXPECT_EQ(to_string(CodeChoice::Mode), "mode");
+  EXPECT_THROW_WITH(code_choice_from("mean", "uniwm.json: field 'decoding.image_code_choice'"), Error, "decoding.image_code_choice");
+}
+
 // Hugging Face Chameleon's interleaved-text-image rules, position by position: free text without
 // image codes or <eoi>; <boi> only while a whole image still fits in max_new; then exactly n
 // codes and <eoi>; stop ids end the text, not an image.
