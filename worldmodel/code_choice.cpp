@@ -1,8 +1,6 @@
 #include "worldmodel/code_choice.h"
 
 #include <Eigen/Core>
-#include <algorithm>
-#include <cmath>
 
 #include "worldmodel/error.h"
 
