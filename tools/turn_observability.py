@@ -18,6 +18,9 @@ decides on the real start view, which tools/task_breakdown.py reads for a model)
 an embedding, the (current, goal) pair of each of the 4 x 4 patches a column of a small
 convolution; "free" embeddings are learnt per id, "pixels" adds to each a linear map of the
 code's patch pixels shared by all codes (planner/image_pixel_map.h trains the backbone so).
+With --context N the regressor also sees the N - 1 recorded views before the current one (the
+trajectory's first view where there are fewer): the paper's "context size", which shows the
+robot's last moves.
 """
 import argparse
 import glob
@@ -102,8 +105,8 @@ def turning_steps(folders, turn, tokenizer=None):
     return x, torch.tensor(labels), torch.tensor(held_out)
 
 
-def all_steps(folders, tokenizer=None, limit=None, ids_of=None):
-    """Every step's (current, goal) views (their code ids when ids_of, a tokenizer, is given),
+def all_steps(folders, tokenizer=None, limit=None, ids_of=None, context=1):
+    """Every step's (context views ending at the current one, goal) views (their code ids when ids_of, a tokenizer, is given),
     its move in the current pose's frame (dx, dy, dyaw), whether its trajectory is held out and
     whether it is a task's first step."""
     views, moves, held_out, first = [], [], [], []
@@ -125,7 +128,8 @@ def all_steps(folders, tokenizer=None, limit=None, ids_of=None):
                 c, s = np.cos(yaw[k]), np.sin(yaw[k])
                 step = xy[k + 1] - xy[k]
                 dyaw = (yaw[k + 1] - yaw[k] + np.pi) % (2 * np.pi) - np.pi
-                views.append(np.stack([frames[k], frames[goal]]) if ids_of is not None else np.concatenate([frames[k], frames[goal]], axis=2))
+                seen = [frames[max(0, j)] for j in range(k - context + 1, k + 1)] + [frames[goal]]
+                views.append(np.stack(seen) if ids_of is not None else np.concatenate(seen, axis=2))
                 moves.append([c * step[0] + s * step[1], -s * step[0] + c * step[1], dyaw])
                 held_out.append(index % 10 == 0)
                 first.append(k % task == 0 if task else k == 0)
@@ -134,15 +138,15 @@ def all_steps(folders, tokenizer=None, limit=None, ids_of=None):
 
 
 class CodeReader(nn.Module):
-    """A convolution over the grid of (current, goal) code embeddings."""
+    """A convolution over the grid of (context views, goal) code embeddings."""
 
-    def __init__(self, codebook, grid, pixels, width=64):
+    def __init__(self, codebook, grid, pixels, views=2, width=64):
         super().__init__()
-        self.grid, self.pixels = grid, pixels
+        self.grid, self.pixels, self.views = grid, pixels, views
         self.register_buffer("patches", torch.tensor(codebook))
         self.embed = nn.Embedding(len(codebook), width)
         self.map = nn.Linear(codebook.shape[1], width)
-        self.body = nn.Sequential(nn.Conv2d(2 * width, 128, 3, 1, 1), nn.ReLU(), nn.Conv2d(128, 128, 3, 1, 1), nn.ReLU(), nn.Flatten(),
+        self.body = nn.Sequential(nn.Conv2d(views * width, 128, 3, 1, 1), nn.ReLU(), nn.Conv2d(128, 128, 3, 1, 1), nn.ReLU(), nn.Flatten(),
                                   nn.Linear(128 * grid * grid, 128), nn.ReLU(), nn.Linear(128, 3))
 
     def forward(self, ids):
@@ -150,12 +154,12 @@ class CodeReader(nn.Module):
         if self.pixels:
             e = e + self.map(self.patches[ids])
         n = ids.shape[0]
-        return self.body(e.reshape(n, 2, self.grid, self.grid, -1).permute(0, 1, 4, 2, 3).reshape(n, -1, self.grid, self.grid))
+        return self.body(e.reshape(n, self.views, self.grid, self.grid, -1).permute(0, 1, 4, 2, 3).reshape(n, -1, self.grid, self.grid))
 
 
-def cnn(size, outputs):
+def cnn(size, outputs, views=2):
     side = size // 8
-    return nn.Sequential(nn.Conv2d(6, 32, 5, 2, 2), nn.ReLU(), nn.Conv2d(32, 64, 3, 2, 1), nn.ReLU(), nn.Conv2d(64, 64, 3, 2, 1),
+    return nn.Sequential(nn.Conv2d(3 * views, 32, 5, 2, 2), nn.ReLU(), nn.Conv2d(32, 64, 3, 2, 1), nn.ReLU(), nn.Conv2d(64, 64, 3, 2, 1),
                          nn.ReLU(), nn.Flatten(), nn.Linear(64 * side * side, 128), nn.ReLU(), nn.Linear(128, outputs))
 
 
@@ -164,14 +168,15 @@ def correlation(a, b):
 
 
 def regress(a, tokenizer):
-    x, y, test, first = all_steps(a.data, None if a.codes else tokenizer, a.max_trajectories, tokenizer if a.codes else None)
+    x, y, test, first = all_steps(a.data, None if a.codes else tokenizer, a.max_trajectories, tokenizer if a.codes else None,
+                              a.context)
     if not a.codes and x.shape[-1] != a.size:
         x = nn.functional.adaptive_avg_pool2d(x, a.size)
     train = ~test
     print(f"steps {len(y)}: train {int(train.sum())}, held out {int(test.sum())} ({int((test & first).sum())} first steps of tasks)")
     xt, yt, xh, yh, fh = x[train], y[train], x[test], y[test], first[test]
     mean, scale = yt.mean(0), yt.std(0)
-    net = CodeReader(tokenizer[0], tokenizer[1] // tokenizer[2], a.codes == "pixels") if a.codes else cnn(a.size, 3)
+    net = CodeReader(tokenizer[0], tokenizer[1] // tokenizer[2], a.codes == "pixels", a.context + 1) if a.codes else cnn(a.size, 3, a.context + 1)
     opt = torch.optim.Adam(net.parameters(), 1e-3)
     for epoch in range(a.epochs):
         order = torch.randperm(len(yt))
@@ -198,9 +203,12 @@ def main():
     p.add_argument("--regress", action="store_true", help="regress every step's move instead of classifying the turn's side")
     p.add_argument("--max-trajectories", type=int, help="read at most this many trajectories of each dataset")
     p.add_argument("--codes", choices=["free", "pixels"], help="with --regress and --tokenizer: read code ids, not pixels")
+    p.add_argument("--context", type=int, default=1, help="with --regress: views up to the current one (1: the current alone)")
     a = p.parse_args()
     if a.codes and not (a.regress and a.tokenizer):
         p.error("--codes needs --regress and --tokenizer")
+    if a.context < 1 or (a.context > 1 and not a.regress):
+        p.error("--context takes 1 or more, and more than 1 needs --regress")
     torch.manual_seed(a.seed)
     tokenizer = read_codebook(a.tokenizer) if a.tokenizer else None
     if a.regress:
