@@ -1,4 +1,6 @@
 // uniwm train --config FILE.json: interleaved UniWM training (see planner/trainer.h).
+#include <unistd.h>
+
 #include <fstream>
 #include <iostream>
 
@@ -14,12 +16,15 @@ void add_train_command(CLI::App& app, Action& run) {
   cmd->callback([&run, path] {
     run = [path] {
       const auto config = planner::TrainConfig::read(*path);
-      const auto p = planner::train(config, [](const planner::TrainProgress& p) {
-        std::cerr << "\rstep " << p.step << "/" << p.steps << "  plan " << p.plan_loss << "  world " << p.world_loss << "  "
-                  << static_cast<int>(p.tokens_per_second) << " tok/s  ETA " << static_cast<int>(p.eta_seconds) << " s   "
-                  << std::flush;
+      // On a terminal each step overwrites the last; into a file (a background run's log) each
+      // step is a line of its own, so that the log reads with tail, grep and awk.
+      const bool terminal = isatty(STDERR_FILENO) == 1;
+      const auto p = planner::train(config, [terminal](const planner::TrainProgress& p) {
+        std::cerr << (terminal ? "\r" : "") << "step " << p.step << "/" << p.steps << "  plan " << p.plan_loss << "  world "
+                  << p.world_loss << "  " << static_cast<int>(p.tokens_per_second) << " tok/s  ETA " << static_cast<int>(p.eta_seconds)
+                  << " s" << (terminal ? "   " : "\n") << std::flush;
       });
-      std::cerr << "\nwrote " << config.out << " (step " << p.step << ")\n";
+      std::cerr << (terminal ? "\n" : "") << "wrote " << config.out << " (step " << p.step << ")\n";
     };
   });
 }

@@ -161,5 +161,31 @@ TEST(Cli, SimGenerateThenDatasetStatsAndShow) {
   EXPECT_EQ(cv::imread((dir / "sheet.png").string()).rows, 5 * 32);
 }
 
+// A background run's log is read with tail and grep: into a file, each step is a line.
+TEST(Cli, TrainLogsOneLinePerStepIntoAFile) {
+  test::TempDir dir;
+  std::string err;
+  const auto data = (dir / "park").string();
+  ASSERT_EQ(run_cli("sim generate --style park --trajectories 3 --seed 3 --out " + data, dir, &err).exit_code, 0) << err;
+  const nlohmann::json config = {
+      {"data", {data}},
+      {"out", (dir / "model").string()},
+      {"tokenizer", {{"codebook_size", 16}, {"kmeans_iterations", 2}}},
+      {"model", {{"hidden_size", 32}, {"intermediate_size", 48}, {"num_hidden_layers", 1}, {"num_attention_heads", 2}}},
+      {"steps", 3},
+      {"batch", 2},
+      {"seed", 5},
+      {"threads", 1}};
+  test::write_bytes(dir / "train.json", config.dump());
+  ASSERT_EQ(run_cli("train --config " + (dir / "train.json").string(), dir, &err).exit_code, 0) << err;
+  EXPECT_EQ(err.find('\r'), std::string::npos) << err;
+  std::vector<std::string> steps;
+  std::istringstream lines(err);
+  for (std::string line; std::getline(lines, line);)
+    if (line.rfind("step ", 0) == 0) steps.push_back(line.substr(0, line.find(' ', 5)));
+  EXPECT_EQ(steps, (std::vector<std::string>{"step 1/3", "step 2/3", "step 3/3"})) << err;
+  EXPECT_NE(err.find("wrote " + (dir / "model").string() + " (step 3)\n"), std::string::npos) << err;
+}
+
 }  // namespace
 }  // namespace uniwm
