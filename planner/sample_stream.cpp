@@ -18,6 +18,7 @@ SampleStream::SampleStream(const TrainConfig& c, const ModelBundle& bundle, cons
       bundle_(bundle),
       relabel_(c.augment.subgoal_fraction > 0.0),
       both_in_one_(c.step_strategy == StepStrategy::PredictBoth),
+      outcome_(both_in_one_ || c.planner_outcome),
       distance_(worldmodel::codebook_distances(bundle.images->codebook(), c.distance == "squared")),
       codes_(*bundle.images),
       views_(c.data) {
@@ -109,9 +110,9 @@ TrainingSequence SampleStream::planner_sequence_at(long d) {
   std::optional<CurrentOverride> off = off_path_view(s, d);
   TrainingSequence seq = planner_sequence(bundle_, codes_, s, c_.loss, false,
                                           off ? *off : noisy_current(*s.episode, s.current, s.start, d, SampleSalt::PlannerCodeNoise));
-  // Predict both: the move's target is followed by the observation it leads to (an off-path
-  // view's move also ends at the next recorded pose).
-  if (both_in_one_ && !s.stop) append_image_target(seq, bundle_, codes_.codes(s.episode->frames.at(s.current + 1)), distance_, c_.loss);
+  // Predict both (or planner_outcome): the move's target is followed by the observation it leads
+  // to (an off-path view's move also ends at the next recorded pose).
+  if (outcome_ && !s.stop) append_image_target(seq, bundle_, codes_.codes(s.episode->frames.at(s.current + 1)), distance_, c_.loss);
   return seq;
 }
 

@@ -63,7 +63,7 @@ class SampleStream {
 
   const TrainConfig& c_;
   const ModelBundle& bundle_;
-  bool relabel_, both_in_one_;
+  bool relabel_, both_in_one_, outcome_;
   std::vector<dataset::PlannerSample> plan_, plan_sub_;
   // Planner and world-model samples of the tasks with imagined views, at frames after the start
   // (whole tasks: the views were imagined from each task's first frame).

@@ -47,6 +47,10 @@ struct TrainConfig {
   // interleave (UniWM: planner and world-model samples in turn) or predict_both (every sample
   // is a planner sample whose move is followed by the next observation's image tokens).
   StepStrategy step_strategy = StepStrategy::Interleave;
+  // With interleave: each planner sample's move is also followed by the view it leads to, as in
+  // predict both, while the world-model samples stay (a Stop, and a sample whose current view is
+  // imagined, carry none). The rollout is unchanged.
+  bool planner_outcome = false;
   std::optional<worldmodel::LoraConfig> lora;
   std::string init_from;                 // a model folder to start from (LoRA or fine-tuning)
   // How a new model's image-code rows of embed_tokens and lm_head start: "random" (like every

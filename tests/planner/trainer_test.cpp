@@ -9,6 +9,7 @@
 #include "../test_util.h"
 #include "planner_data.h"
 #include "planner/action_prompt.h"
+#include "planner/sample_stream.h"
 #include "planner/sim_views.h"
 #include "planner/action_probe.h"
 #include "planner/stop_probe.h"
@@ -478,6 +479,49 @@ TEST_F(TrainerTest, PredictBothSamplesCarryTheMoveAndTheNextView) {
   c.erase("planner_only");
   c["step_strategy"] = "alternate";
   EXPECT_THROW_WITH(TrainConfig::from_json(c, "cfg.json"), Error, "cfg.json: field 'step_strategy' must be interleave or predict_both");
+}
+
+// planner_outcome: interleave's planner samples carry the next view as predict both's do, and the
+// world-model samples stay.
+TEST_F(TrainerTest, PlannerOutcomeAddsTheNextViewToInterleavesMoves) {
+  train(TrainConfig::from_json(config("outcome0", 1), "outcome0"));
+  const ModelBundle m = ModelBundle::load(dir_->path() / "outcome0");
+  const auto eps = dataset::load_episodes(dir_->path() / "park");
+  auto with_outcome = [&](bool outcome) {
+    auto j = config("outcome", 2);
+    j["planner_outcome"] = outcome;
+    return TrainConfig::from_json(j, "outcome");
+  };
+  auto count = [&](const TrainConfig& c, bool world, int* ending_in_a_view) {
+    SampleStream stream(c, m, eps);
+    int with_image = 0;
+    for (long k = 0; k < 40; k += 2) {
+      const TrainingSequence seq = stream.next(k, world);
+      if (seq.loss.codebook.empty()) continue;
+      ++with_image;
+      *ending_in_a_view += seq.tokens.back() == m.vocab.end_image();
+    }
+    return with_image;
+  };
+  int ending = 0;
+  EXPECT_EQ(count(with_outcome(false), false, &ending), 0) << "interleave's planner samples carry no view";
+  const int moves_with_view = count(with_outcome(true), false, &ending);
+  EXPECT_GT(moves_with_view, 10) << "most of 20 planner samples are moves";
+  EXPECT_EQ(ending, moves_with_view) << "the next view closes the sample";
+  ending = 0;
+  EXPECT_EQ(count(with_outcome(true), true, &ending), 20) << "the world-model samples stay";
+
+  const TrainConfig c = with_outcome(true);
+  train(c);
+  EXPECT_EQ(nlohmann::json::parse(test::read_bytes(dir_->path() / "outcome" / "train_config.json"))["planner_outcome"], true);
+  EXPECT_EQ(ModelBundle::load(dir_->path() / "outcome").step_strategy, StepStrategy::Interleave) << "the rollout is unchanged";
+  auto j = config("outcome", 2);
+  j["planner_outcome"] = true;
+  j["step_strategy"] = "predict_both";
+  EXPECT_THROW_WITH(TrainConfig::from_json(j, "cfg.json"), Error, "cfg.json: field 'planner_outcome'");
+  j.erase("step_strategy");
+  j["planner_only"] = true;
+  EXPECT_THROW_WITH(TrainConfig::from_json(j, "cfg.json"), Error, "cannot go with 'step_strategy' interleave, 'planner_only'");
 }
 
 // loss.changed_code_weight weighs a world-model target code that differs from the current view's
