@@ -6,6 +6,7 @@
 
 #include "cli/commands.h"
 #include "planner/imagined_views.h"
+#include "planner/progress_line.h"
 
 namespace uniwm::cli {
 
@@ -22,10 +23,11 @@ void add_imagine_command(CLI::App& app, Action& run) {
   cmd->add_option("--threads", c->threads, "compute threads")->capture_default_str();
   cmd->callback([&run, c] {
     run = [c] {
-      const auto s = planner::imagine_training_views(*c, [](int done, int total) {
-        if (done % 20 == 0 || done == total) std::cerr << "\rimagined " << done << "/" << total << " tasks   " << std::flush;
+      planner::ProgressLine progress;
+      const auto s = planner::imagine_training_views(*c, [&progress](int done, int total) {
+        progress.update("imagined " + std::to_string(done) + "/" + std::to_string(total) + " tasks", done, total);
       });
-      std::cerr << "\n";
+      progress.finish();
       std::cout << nlohmann::json{{"tasks", s.tasks}, {"views", s.views}, {"tasks_without_view", s.tasks_without_view},
                                   {"seconds", s.seconds}, {"out", c->out}}.dump() << "\n";
     };

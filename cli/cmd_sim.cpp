@@ -5,6 +5,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "cli/commands.h"
+#include "planner/progress_line.h"
 #include "sim/generator.h"
 #include "worldmodel/error.h"
 
@@ -42,17 +43,16 @@ void add_sim_commands(CLI::App& app, Action& run) {
         if (o->format != "png" && o->format != "jpg") throw UsageError("--format must be png or jpg");
         o->cfg.format = o->format == "png" ? dataset::ImageFormat::Png : dataset::ImageFormat::Jpeg;
         const auto t0 = std::chrono::steady_clock::now();
-        int last_pct = -1;
+        planner::ProgressLine progress;
         sim::generate_dataset(o->cfg, o->out, [&](int done, int total) {
-          const int pct = 100 * done / total;
-          if (pct != last_pct && (pct % 10 == 0 || done == total)) {
-            const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-            std::cerr << "\r" << o->style << ": " << done << "/" << total << " trajectories, " << static_cast<int>(done / std::max(s, 1e-9))
-                      << "/s, ETA " << static_cast<int>(s / done * (total - done)) << " s" << std::flush;
-            last_pct = pct;
-          }
+          const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+          progress.update(o->style + ": " + std::to_string(done) + "/" + std::to_string(total) + " trajectories, " +
+                              std::to_string(static_cast<int>(done / std::max(s, 1e-9))) + "/s, ETA " +
+                              std::to_string(static_cast<int>(s / done * (total - done))) + " s",
+                          done, total);
         });
-        std::cerr << "\nwrote " << o->out << "\n";
+        progress.finish();
+        std::cerr << "wrote " << o->out << "\n";
       };
     });
   }

@@ -1,10 +1,10 @@
 // uniwm train --config FILE.json: interleaved UniWM training (see planner/trainer.h).
-#include <unistd.h>
-
 #include <fstream>
 #include <iostream>
+#include <sstream>
 
 #include "cli/commands.h"
+#include "planner/progress_line.h"
 #include "planner/trainer.h"
 
 namespace uniwm::cli {
@@ -16,15 +16,16 @@ void add_train_command(CLI::App& app, Action& run) {
   cmd->callback([&run, path] {
     run = [path] {
       const auto config = planner::TrainConfig::read(*path);
-      // On a terminal each step overwrites the last; into a file (a background run's log) each
-      // step is a line of its own, so that the log reads with tail, grep and awk.
-      const bool terminal = isatty(STDERR_FILENO) == 1;
-      const auto p = planner::train(config, [terminal](const planner::TrainProgress& p) {
-        std::cerr << (terminal ? "\r" : "") << "step " << p.step << "/" << p.steps << "  plan " << p.plan_loss << "  world "
-                  << p.world_loss << "  " << static_cast<int>(p.tokens_per_second) << " tok/s  ETA " << static_cast<int>(p.eta_seconds)
-                  << " s" << (terminal ? "   " : "\n") << std::flush;
+      // Every step is a line of its own in a log file (planner/progress_line.h).
+      planner::ProgressLine progress(planner::ProgressLine::InFile::EveryUpdate);
+      const auto p = planner::train(config, [&progress](const planner::TrainProgress& p) {
+        std::ostringstream line;
+        line << "step " << p.step << "/" << p.steps << "  plan " << p.plan_loss << "  world " << p.world_loss << "  "
+             << static_cast<int>(p.tokens_per_second) << " tok/s  ETA " << static_cast<int>(p.eta_seconds) << " s";
+        progress.update(line.str(), p.step, p.steps);
       });
-      std::cerr << (terminal ? "\n" : "") << "wrote " << config.out << " (step " << p.step << ")\n";
+      progress.finish();
+      std::cerr << "wrote " << config.out << " (step " << p.step << ")\n";
     };
   });
 }

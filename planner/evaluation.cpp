@@ -1,8 +1,9 @@
 #include "planner/evaluation.h"
 
+#include "planner/progress_line.h"
+
 #include <algorithm>
 #include <fstream>
-#include <iostream>
 #include <map>
 #include <opencv2/imgcodecs.hpp>
 
@@ -11,6 +12,7 @@
 #include "planner/imagination_eval.h"
 #include "planner/local_components.h"
 #include "planner/orderings.h"
+#include "planner/progress_line.h"
 #include "planner/sim_views.h"
 #include "worldmodel/error.h"
 #include "worldmodel/transformer.h"
@@ -148,6 +150,7 @@ json evaluate(const EvalConfig& c, const EvalModels& models, const EvalComponent
   std::ofstream trajectories(fs::path(c.out) / "trajectories.jsonl");
   json metrics = json::object();
   std::map<std::string, std::vector<EpisodeRecord>> by_variant;  // over every dataset, for the pooled intervals
+  ProgressLine progress;
   for (const Dataset& d : datasets) {
     // Frames are encoded once per model, not once per variant.
     std::map<const ModelBundle*, CodeCache> caches;
@@ -163,7 +166,8 @@ json evaluate(const EvalConfig& c, const EvalModels& models, const EvalComponent
         const EpisodeTask task{d.name, e, d.generator ? &*d.generator : nullptr};
         records.push_back(run_episode(v, task, parts.backbone(), parts.memory(), cache_for(*v.bundle), tokenizer_of(*v.bundle), parts.hooks()));
         trajectories << records.back().to_json().dump() << "\n";
-        std::cerr << "\r" << d.name << " " << v.name << ": " << records.size() << "/" << d.episodes.size() << " episodes   " << std::flush;
+        progress.update(d.name + " " + v.name + ": " + std::to_string(records.size()) + "/" + std::to_string(d.episodes.size()) + " episodes",
+                        static_cast<long long>(records.size()), static_cast<long long>(d.episodes.size()));
       }
       metrics[d.name][v.name] = variant_metrics(records, v.closed_loop);
       auto& all = by_variant[v.name];
@@ -178,7 +182,7 @@ json evaluate(const EvalConfig& c, const EvalModels& models, const EvalComponent
       metrics[d.name]["imagination"] = imagination(models.main, tokenizer_of(models.main), backbone, cache_for(models.main), d.episodes,
                                                    c.image_episodes, fs::path(c.out) / ("imagination_" + d.name + ".png"));
     }
-    std::cerr << "\n";
+    progress.finish();
   }
   if (datasets.size() > 1) {
     metrics["pooled"] = pooled_metrics(metrics);
