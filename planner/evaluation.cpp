@@ -1,7 +1,5 @@
 #include "planner/evaluation.h"
 
-#include "planner/progress_line.h"
-
 #include <algorithm>
 #include <fstream>
 #include <map>
