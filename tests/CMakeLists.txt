@@ -85,7 +85,7 @@ set(_campaign_dir "${CMAKE_CURRENT_BINARY_DIR}/memory_log_campaign_runs")
 add_test(NAME MemoryLogCampaign.KilledWritersAndDamagedCopiesLoseNoAcknowledgedEntry
          COMMAND bash -c "rm -rf '${_campaign_dir}' && '$<TARGET_FILE:memory_log_campaign>' kills '${_campaign_dir}' 40 1 && '$<TARGET_FILE:memory_log_campaign>' damage '${_campaign_dir}/memory-0.log' 300 1")
 set_tests_properties(MemoryLogCampaign.KilledWritersAndDamagedCopiesLoseNoAcknowledgedEntry PROPERTIES TIMEOUT 120)
-uniwm_test(planner_tests SOURCES planner/metrics_test.cpp planner/rollout_test.cpp planner/trainer_test.cpp planner/probes_test.cpp planner/augmentation_test.cpp planner/evaluation_test.cpp planner/official_style_test.cpp planner/imagined_views_test.cpp planner/orderings_test.cpp planner/shipped_configs_test.cpp planner/progress_line_test.cpp LIBS uniwm_planner uniwm_sim)
+uniwm_test(planner_tests SOURCES planner/metrics_test.cpp planner/rollout_test.cpp planner/trainer_test.cpp planner/probes_test.cpp planner/augmentation_test.cpp planner/evaluation_test.cpp planner/official_style_test.cpp planner/imagined_views_test.cpp planner/orderings_test.cpp planner/shipped_configs_test.cpp planner/progress_line_test.cpp planner/imagined_goal_copy_test.cpp LIBS uniwm_planner uniwm_sim)
 add_dependencies(planner_tests uniwm)
 
 # The distributed system: real node processes on loopback (a domain id per test).
