@@ -12,11 +12,12 @@ The real views are tokenized with `uniwm tokenizer encode` and the tokenizer giv
       --data-root data/v2 build/eval-v2/MODEL/in-domain/trajectories.jsonl
 """
 import argparse
-import json
 import random
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
+
+import trajectory_records
 
 
 def encode(uniwm, tokenizer, image):
@@ -33,7 +34,7 @@ def same_fraction(a, b):
 
 
 def full_length_open_loop(path):
-    rows = [json.loads(line) for line in open(path)]
+    rows = trajectory_records.load(path, ("variant", "dataset", "trajectory", "first_frame", "ground_truth", "stopped", "imagined"))
     longest = max(len(r["ground_truth"]) for r in rows)
     return [r for r in rows if "closed-loop" not in r["variant"] and len(r["ground_truth"]) == longest]
 

@@ -13,9 +13,10 @@ mean recorded step length, as in `uniwm eval`.
 """
 import argparse
 import collections
-import json
 import math
 import sys
+
+import trajectory_records
 
 
 def heading_change(gt):
@@ -64,17 +65,7 @@ def main():
     ap.add_argument("trajectories", help="trajectories.jsonl of a uniwm eval run")
     ap.add_argument("--bucket", type=float, default=0.25, help="width of the heading-change buckets (rad)")
     a = ap.parse_args()
-    rows = []
-    with open(a.trajectories) as f:
-        for n, line in enumerate(f, 1):
-            try:
-                r = json.loads(line)
-                _ = r["ground_truth"], r["success"], r["stopped"], r["variant"]
-            except (ValueError, KeyError) as e:
-                sys.exit(f"{a.trajectories}:{n}: not a trajectory record ({e})")
-            rows.append(r)
-    if not rows:
-        sys.exit(f"{a.trajectories}: no trajectory records")
+    rows = trajectory_records.load(a.trajectories, ("ground_truth", "success", "stopped", "variant"))
     steps = [math.dist(r["ground_truth"][i][:2], r["ground_truth"][i + 1][:2]) for r in rows for i in range(len(r["ground_truth"]) - 1)]
     radius = sum(steps) / len(steps)
     longest = max(len(r["ground_truth"]) - 1 for r in rows)

@@ -69,6 +69,14 @@ TEST(ImaginedGoalCopy, AnEarlyStopAfterImaginingTheGoalsViewScoresOne) {
   EXPECT_NE(r.out.find("did not stop (sample of 1): 1 episodes, last imagined view = goal's codes 1.000, = the real view's 1.000"),
             std::string::npos) << r.out;
 
+  // A line that is not a trajectory record is named by file and line.
+  const fs::path broken = dir.path() / "broken.jsonl";
+  fs::copy_file(file, broken);
+  std::ofstream(broken, std::ios::app) << "{\"variant\": \"uniwm/none\"}\n";
+  const auto torn = test::run_command(tool + broken.string() + " 2>&1");
+  EXPECT_NE(torn.exit_code, 0);
+  EXPECT_NE(torn.out.find(broken.string() + ":4: not a trajectory record"), std::string::npos) << torn.out;
+
   // A missing real view is named.
   fs::remove(frames / "3.png");
   const auto bad = test::run_command(tool + file.string() + " 2>&1");
