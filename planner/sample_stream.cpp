@@ -112,7 +112,9 @@ TrainingSequence SampleStream::planner_sequence_at(long d) {
                                           off ? *off : noisy_current(*s.episode, s.current, s.start, d, SampleSalt::PlannerCodeNoise));
   // Predict both (or planner_outcome): the move's target is followed by the observation it leads
   // to (an off-path view's move also ends at the next recorded pose).
-  if (outcome_ && !s.stop) append_image_target(seq, bundle_, codes_.codes(s.episode->frames.at(s.current + 1)), distance_, c_.loss);
+  const bool onto_goal = s.current + 1 == s.goal;
+  if (outcome_ && !s.stop && (both_in_one_ || c_.planner_outcome_at_goal || !onto_goal))
+    append_image_target(seq, bundle_, codes_.codes(s.episode->frames.at(s.current + 1)), distance_, c_.loss);
   return seq;
 }
 

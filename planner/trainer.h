@@ -51,6 +51,12 @@ struct TrainConfig {
   // predict both, while the world-model samples stay (a Stop, and a sample whose current view is
   // imagined, carry none). The rollout is unchanged.
   bool planner_outcome = false;
+  // With planner_outcome: whether the move onto the task's goal carries its outcome too, which is
+  // the goal's own view, already in the prompt. The Stop contrast makes that move a quarter of the
+  // planner draws, and so many targets that copy the prompt's goal view teach the world model to
+  // imagine the goal's view early, after which the planner rightly stops (docs/RESULTS.md,
+  // session 31). false: those moves carry none; the world-model samples still show the last step.
+  bool planner_outcome_at_goal = true;
   std::optional<worldmodel::LoraConfig> lora;
   std::string init_from;                 // a model folder to start from (LoRA or fine-tuning)
   // How a new model's image-code rows of embed_tokens and lm_head start: "random" (like every

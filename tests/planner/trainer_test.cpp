@@ -524,6 +524,41 @@ TEST_F(TrainerTest, PlannerOutcomeAddsTheNextViewToInterleavesMoves) {
   EXPECT_THROW_WITH(TrainConfig::from_json(j, "cfg.json"), Error, "cannot go with 'step_strategy' interleave, 'planner_only'");
 }
 
+// planner_outcome_at_goal false: the move onto the goal carries no outcome (it would be the goal's
+// own view, from the prompt), every other move still does. With every planner draw a Stop
+// contrast, each draw is the goal's Stop or the move onto it, so none carries a view.
+TEST_F(TrainerTest, PlannerOutcomeOffTheGoalDropsOnlyTheMoveOntoTheGoal) {
+  train(TrainConfig::from_json(config("off_goal0", 1), "off_goal0"));
+  const ModelBundle m = ModelBundle::load(dir_->path() / "off_goal0");
+  const auto eps = dataset::load_episodes(dir_->path() / "park");
+  auto stream_config = [&](bool at_goal, double stop_contrast) {
+    auto j = config("off_goal", 2);
+    j["planner_outcome"] = true;
+    j["planner_outcome_at_goal"] = at_goal;
+    j["augment"] = {{"stop_contrast", stop_contrast}};
+    return TrainConfig::from_json(j, "off_goal");
+  };
+  // Planner draws that end in a view, of the first `draws`.
+  auto views = [&](const TrainConfig& c, long draws) {
+    SampleStream stream(c, m, eps);
+    int with_view = 0;
+    for (long k = 0; k < 2 * draws; k += 2) with_view += !stream.next(k, false).loss.codebook.empty();
+    return with_view;
+  };
+  EXPECT_GT(views(stream_config(true, 1.0), 40), 5) << "the moves onto the goal carry the goal's view by default";
+  EXPECT_EQ(views(stream_config(false, 1.0), 40), 0) << "no move onto the goal carries a view";
+  const int all_views = views(stream_config(true, 0.0), 400), off_goal_views = views(stream_config(false, 0.0), 400);
+  EXPECT_GT(off_goal_views, 200) << "the other moves keep their outcome";
+  EXPECT_LT(off_goal_views, all_views) << "a trajectory's own last move drops its view too";
+  auto saved = config("x", 1);
+  saved["planner_outcome"] = true;
+  saved["planner_outcome_at_goal"] = false;
+  EXPECT_EQ(TrainConfig::from_json(saved, "x").to_json()["planner_outcome_at_goal"], false);
+  auto j = config("x", 1);
+  j["planner_outcome_at_goal"] = false;
+  EXPECT_THROW_WITH(TrainConfig::from_json(j, "cfg.json"), Error, "cfg.json: field 'planner_outcome_at_goal' is false but 'planner_outcome' is off");
+}
+
 // loss.changed_code_weight weighs a world-model target code that differs from the current view's
 // code at its position, in L_world and the image codes' cross-entropy alike; repeated codes keep 1.
 TEST_F(TrainerTest, ChangedCodesWeighMoreInTheWorldModelsLoss) {
