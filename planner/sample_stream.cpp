@@ -37,6 +37,7 @@ SampleStream::SampleStream(const TrainConfig& c, const ModelBundle& bundle, cons
       }
     if (worlds)
       for (const auto& s : dataset::world_model_samples(e)) {
+        if (!trains_world_target(s)) continue;
         world_.push_back(s);
         if (s.current > 0 && imagined_.view(e, s.current)) world_imagined_.push_back(s);
       }
@@ -45,9 +46,14 @@ SampleStream::SampleStream(const TrainConfig& c, const ModelBundle& bundle, cons
       if (plans)
         for (const auto& s : dataset::planner_samples(e, a, g)) add_planner(plan_sub_, s);
       if (worlds)
-        for (const auto& s : dataset::world_model_samples(e, a, g)) world_sub_.push_back(s);
+        for (const auto& s : dataset::world_model_samples(e, a, g))
+          if (trains_world_target(s)) world_sub_.push_back(s);
     }
   }
+}
+
+bool SampleStream::trains_world_target(const dataset::WorldModelSample& s) const {
+  return c_.world_target_at_goal || s.next != s.goal;
 }
 
 TrainingSequence SampleStream::next(long k, bool world) {

@@ -51,6 +51,7 @@ class SampleStream {
   TrainingSequence next(long k, bool world);
 
  private:
+  bool trains_world_target(const dataset::WorldModelSample& s) const;  // TrainConfig::world_target_at_goal
   TrainingSequence world_sequence_at(long draw);
   TrainingSequence planner_sequence_at(long draw);
   std::size_t pick(std::size_t n, long draw, SampleSalt salt);

@@ -47,7 +47,7 @@ bool is_world_draw(double planner_share, int b) {
 TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
   if (!j.is_object()) throw Error(where + ": training config is not a JSON object");
   reject_unknown_keys(j, {"data", "test_fraction", "split_seed", "image_tokenizer", "tokenizer", "model", "prompt_template", "text_vocab",
-                          "steps", "batch", "optimizer", "loss", "augment", "distance", "planner_only", "roles", "step_strategy", "planner_outcome", "planner_outcome_at_goal", "lora",
+                          "steps", "batch", "optimizer", "loss", "augment", "distance", "planner_only", "roles", "step_strategy", "planner_outcome", "planner_outcome_at_goal", "world_target_at_goal", "lora",
                           "init_from", "planner_share", "seed", "threads", "compute", "out", "checkpoint_every", "memory", "image_embeddings",
                           "image_pixel_map_lr"},
                       where);
@@ -110,6 +110,7 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
     if (j.contains("step_strategy")) c.step_strategy = step_strategy_from(j["step_strategy"].get<std::string>(), where + ": field 'step_strategy'");
     c.planner_outcome = j.value("planner_outcome", c.planner_outcome);
     c.planner_outcome_at_goal = j.value("planner_outcome_at_goal", c.planner_outcome_at_goal);
+    c.world_target_at_goal = j.value("world_target_at_goal", c.world_target_at_goal);
     if (j.contains("lora") && !j["lora"].is_null()) {
       LoraConfig lc;
       reject_unknown_keys(j["lora"], {"rank", "alpha", "adapt_o_proj"}, where, "lora");
@@ -144,6 +145,9 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
                 to_string(c.step_strategy) + ", 'planner_only' or 'roles' " + c.roles);
   if (!c.planner_outcome_at_goal && !c.planner_outcome)
     throw Error(where + ": field 'planner_outcome_at_goal' is false but 'planner_outcome' is off: it chooses which planner samples carry an outcome");
+  if (!c.world_target_at_goal && (c.step_strategy != StepStrategy::Interleave || c.planner_only || c.roles == "planner"))
+    throw Error(where + ": field 'world_target_at_goal' is false but this config trains no world-model samples (step_strategy " +
+                to_string(c.step_strategy) + ", roles " + c.roles + (c.planner_only ? ", planner_only" : "") + ")");
   if (c.distance != "euclidean" && c.distance != "squared") throw Error(where + ": field 'distance' must be euclidean or squared");
   for (const auto& [name, value] : {std::pair<const char*, float>{"plan", c.loss.plan}, {"world", c.loss.world}, {"label_smoothing", c.loss.label_smoothing},
                                     {"stop_decision", c.loss.stop_decision}, {"stop_vs_move", c.loss.stop_vs_move}, {"turn_sign", c.loss.turn_sign},
@@ -175,7 +179,7 @@ json TrainConfig::to_json() const {
                            {"weight_decay", optimizer.weight_decay}, {"clip_norm", optimizer.clip_norm},
                            {"warmup_steps", optimizer.warmup_steps}, {"min_lr_ratio", optimizer.min_lr_ratio}}},
             {"loss", {{"plan", loss.plan}, {"world", loss.world}, {"label_smoothing", loss.label_smoothing}, {"stop_decision", loss.stop_decision}, {"stop_vs_move", loss.stop_vs_move}, {"turn_sign", loss.turn_sign}, {"turn_threshold", loss.turn_threshold}, {"lateral_sign", loss.lateral_sign}, {"lateral_threshold", loss.lateral_threshold}, {"image_code_ce", loss.image_code_ce}, {"changed_code_weight", loss.changed_code_weight}, {"action_bin_sigma", loss.action_bin_sigma}}},
-            {"augment", augment.to_json()}, {"distance", distance}, {"planner_only", planner_only}, {"planner_share", planner_share}, {"roles", roles}, {"step_strategy", to_string(step_strategy)}, {"planner_outcome", planner_outcome}, {"planner_outcome_at_goal", planner_outcome_at_goal}, {"init_from", init_from}, {"image_embeddings", image_embeddings}, {"image_pixel_map_lr", image_pixel_map_lr}, {"seed", seed},
+            {"augment", augment.to_json()}, {"distance", distance}, {"planner_only", planner_only}, {"planner_share", planner_share}, {"roles", roles}, {"step_strategy", to_string(step_strategy)}, {"planner_outcome", planner_outcome}, {"planner_outcome_at_goal", planner_outcome_at_goal}, {"world_target_at_goal", world_target_at_goal}, {"init_from", init_from}, {"image_embeddings", image_embeddings}, {"image_pixel_map_lr", image_pixel_map_lr}, {"seed", seed},
             {"threads", threads}, {"compute", worldmodel::to_string(compute)}, {"out", out}, {"checkpoint_every", checkpoint_every}, {"memory", memory.to_json()}};
   j["lora"] = lora ? json{{"rank", lora->rank}, {"alpha", lora->alpha}, {"adapt_o_proj", lora->adapt_o_proj}} : json(nullptr);
   return j;

@@ -57,6 +57,10 @@ struct TrainConfig {
   // imagine the goal's view early, after which the planner rightly stops (docs/RESULTS.md,
   // session 31). false: those moves carry none; the world-model samples still show the last step.
   bool planner_outcome_at_goal = true;
+  // Whether the world-model samples of the step onto the goal train, whose target is the goal's
+  // view, already in the prompt: one target in ten that a copy of the prompt gets right. false:
+  // they are left out, so that no target of the world model can be read off the prompt.
+  bool world_target_at_goal = true;
   std::optional<worldmodel::LoraConfig> lora;
   std::string init_from;                 // a model folder to start from (LoRA or fine-tuning)
   // How a new model's image-code rows of embed_tokens and lm_head start: "random" (like every

@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <fstream>
 #include <set>
 
@@ -557,6 +558,49 @@ TEST_F(TrainerTest, PlannerOutcomeOffTheGoalDropsOnlyTheMoveOntoTheGoal) {
   auto j = config("x", 1);
   j["planner_outcome_at_goal"] = false;
   EXPECT_THROW_WITH(TrainConfig::from_json(j, "cfg.json"), Error, "cfg.json: field 'planner_outcome_at_goal' is false but 'planner_outcome' is off");
+}
+
+// world_target_at_goal false: no world-model draw's target is the goal's view (the one a copy of
+// the prompt gets right); with the default some are, in the whole trajectories and sub-segments.
+TEST_F(TrainerTest, WorldTargetOffTheGoalLeavesNoTargetThatThePromptHolds) {
+  train(TrainConfig::from_json(config("goal_free0", 1), "goal_free0"));
+  const ModelBundle m = ModelBundle::load(dir_->path() / "goal_free0");
+  const auto eps = dataset::load_episodes(dir_->path() / "park");
+  auto stream_config = [&](bool at_goal) {
+    auto j = config("goal_free", 2);
+    j["world_target_at_goal"] = at_goal;
+    j["augment"] = {{"subgoal_fraction", 0.5}};
+    return TrainConfig::from_json(j, "goal_free");
+  };
+  // The image blocks of a sequence, begin- and end-of-image markers excluded.
+  auto images = [&](const std::vector<int>& tokens) {
+    std::vector<std::vector<int>> blocks;
+    for (std::size_t i = 0; i < tokens.size(); ++i)
+      if (tokens[i] == m.vocab.begin_image()) {
+        blocks.emplace_back();
+        for (++i; i < tokens.size() && tokens[i] != m.vocab.end_image(); ++i) blocks.back().push_back(tokens[i]);
+      }
+    return blocks;
+  };
+  // World-model draws, of 300, whose target (the last image) repeats an image of the prompt.
+  auto copies = [&](const TrainConfig& c) {
+    SampleStream stream(c, m, eps);
+    int n = 0;
+    for (long k = 1; k < 600; k += 2) {
+      const auto blocks = images(stream.next(k, true).tokens);
+      EXPECT_GE(blocks.size(), 2u);
+      n += std::find(blocks.begin(), blocks.end() - 1, blocks.back()) != blocks.end() - 1;
+    }
+    return n;
+  };
+  EXPECT_GT(copies(stream_config(true)), 10) << "the steps onto the goal train by default";
+  EXPECT_EQ(copies(stream_config(false)), 0) << "no target is an image of the prompt";
+  EXPECT_EQ(stream_config(false).to_json()["world_target_at_goal"], false);
+  auto j = config("x", 1);
+  j["world_target_at_goal"] = false;
+  j["planner_only"] = true;
+  EXPECT_THROW_WITH(TrainConfig::from_json(j, "cfg.json"), Error,
+                    "cfg.json: field 'world_target_at_goal' is false but this config trains no world-model samples (step_strategy interleave, roles both, planner_only)");
 }
 
 // loss.changed_code_weight weighs a world-model target code that differs from the current view's
