@@ -9,6 +9,7 @@
 #include "cli/commands.h"
 #include "cli/io_util.h"
 #include "worldmodel/anole_layout.h"
+#include "worldmodel/average_folder.h"
 #include "worldmodel/error.h"
 #include "worldmodel/json_file.h"
 #include "worldmodel/peft_adapter.h"
@@ -18,7 +19,7 @@
 namespace uniwm::cli {
 
 void add_model_commands(CLI::App& app, Action& run) {
-  auto* group = app.add_subcommand("model", "Model folders: init, quantize");
+  auto* group = app.add_subcommand("model", "Model folders: init, quantize, average");
   group->require_subcommand(1);
   {
     auto* cmd = group->add_subcommand("init", "Write a model folder with random weights: this project's layout, or a Hugging Face Anole folder");
@@ -89,6 +90,27 @@ void add_model_commands(CLI::App& app, Action& run) {
       run = [o] {
         worldmodel::quantize_folder(o->in, o->out, o->dtype == "int8" ? worldmodel::DType::I8 : worldmodel::DType::BF16,
                                     static_cast<std::size_t>(o->shard_mb * 1e6));
+      };
+    });
+  }
+  {
+    auto* cmd = group->add_subcommand("average",
+                                       "Average model folders of one architecture and vocabulary tensor by tensor (checkpoints of one run, or "
+                                       "runs branched from one checkpoint) into a model folder");
+    struct Opts {
+      std::vector<std::string> in;
+      std::vector<double> weights;
+      std::string out;
+    };
+    auto o = std::make_shared<Opts>();
+    cmd->add_option("--in", o->in, "model folders (two or more)")->required()->check(CLI::ExistingDirectory);
+    cmd->add_option("--weights", o->weights, "one weight per --in folder (normalised; default: the plain mean)");
+    cmd->add_option("--out", o->out, "output folder")->required();
+    cmd->callback([&run, o] {
+      run = [o] {
+        if (o->in.size() < 2) throw UsageError("--in: give at least two model folders");
+        if (!o->weights.empty() && o->weights.size() != o->in.size()) throw UsageError("--weights: one weight per --in folder");
+        worldmodel::average_folders({o->in.begin(), o->in.end()}, o->out, o->weights);
       };
     });
   }

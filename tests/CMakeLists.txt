@@ -60,6 +60,7 @@ uniwm_test(worldmodel_tests
     worldmodel/backprop_test.cpp
     worldmodel/optimizer_test.cpp
     worldmodel/quantize_test.cpp
+    worldmodel/average_folder_test.cpp
     worldmodel/prefix_cache_test.cpp
     worldmodel/codebook_embeddings_test.cpp
   LIBS uniwm_worldmodel)

@@ -38,6 +38,7 @@ add_library(uniwm_worldmodel STATIC
   pillow_resample.cpp
   prompt.cpp
   quantize_folder.cpp
+  average_folder.cpp
   safetensors.cpp
   tensor_source.cpp
   transformer.cpp
