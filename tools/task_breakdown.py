@@ -6,8 +6,11 @@ goal), beside the SR of driving straight ahead for the recorded path's length (a
 that knows the distance); then SR and stop rate of the tasks cut short by a trajectory's end
 (fewer steps than the longest task), which a rollout can only win by stopping; last, how well the
 first move, the one decided on the real start view in both loops, follows the recorded first
-move and the bearing of the goal (Pearson correlations of dy and dyaw). The success radius is the
-mean recorded step length, as in `uniwm eval`.
+move and the bearing of the goal (Pearson correlations of dy and dyaw); then how much of the
+rollout's turning adds up, |sum of its heading changes| / sum of their sizes, beside the recorded
+path's (1: every step turns the same way, as a planner that never sees its turns take effect
+does), and the share of imagined views that repeat the view before them exactly (a frozen
+rollout). The success radius is the mean recorded step length, as in `uniwm eval`.
 
   tools/task_breakdown.py build/eval-v2/MODEL/in-domain/trajectories.jsonl
 """
@@ -51,6 +54,24 @@ def first_move(r):
     return p_dy, p_dyaw, g_dy, g_dyaw, local(gt[-1])[2]
 
 
+def turning_that_adds_up(poses):
+    """|sum of the heading changes| / sum of their sizes along a path; None if it never turns."""
+    turns = [math.atan2(math.sin(b[2] - a[2]), math.cos(b[2] - a[2])) for a, b in zip(poses, poses[1:])]
+    size = sum(abs(t) for t in turns)
+    return abs(sum(turns)) / size if size > 0 else None
+
+
+def mean_of(values):
+    values = [v for v in values if v is not None]
+    return sum(values) / len(values) if values else float("nan")
+
+
+def frozen_views(r):
+    """(imagined views that equal the one before, imagined views after the first)."""
+    views = r.get("imagined") or []
+    return sum(a == b for a, b in zip(views, views[1:])), max(len(views) - 1, 0)
+
+
 def correlation(a, b):
     n = len(a)
     ma, mb = sum(a) / n, sum(b) / n
@@ -92,6 +113,13 @@ def main():
             col = list(zip(*moves))
             print(f"first move ({len(moves)} tasks), correlation with the recorded one: dy {correlation(col[0], col[2]):.3f}, "
                   f"dyaw {correlation(col[1], col[3]):.3f}; its dyaw with the goal's bearing {correlation(col[1], col[4]):.3f}")
+        full = [r for r in rs if len(r["ground_truth"]) - 1 == longest]
+        print(f"turning that adds up, full-length tasks: rollout {mean_of(turning_that_adds_up(r['predicted']) for r in full):.3f}, "
+              f"recorded {mean_of(turning_that_adds_up(r['ground_truth']) for r in full):.3f}")
+        frozen = [frozen_views(r) for r in rs]
+        if sum(n for _, n in frozen):
+            print(f"imagined views equal to the one before: {sum(f for f, _ in frozen) / sum(n for _, n in frozen):.3f} "
+                  f"of {sum(n for _, n in frozen)}")
 
 
 if __name__ == "__main__":

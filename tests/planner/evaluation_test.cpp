@@ -329,6 +329,8 @@ TEST_F(RolloutTest, AnEpisodeSheetShowsTheSeenAndImaginedViewsOfEachStep) {
 // tools/task_breakdown.py reads an eval's trajectories.jsonl. Its first-move line correlates the
 // first predicted move with the recorded one in the start pose's frame: a rollout whose first
 // move is the recorded one, halved, correlates 1.000 in dy and dyaw, whatever each start pose.
+// The rollouts turn out and back (none of their turning adds up) where the recorded paths keep
+// turning one way (all of it does), and one imagined view in two repeats the one before.
 // A line that is not a trajectory record is refused with its file and line.
 TEST(TaskBreakdown, TheFirstMoveIsReadInTheStartPosesFrame) {
   test::TempDir dir;
@@ -343,7 +345,8 @@ TEST(TaskBreakdown, TheFirstMoveIsReadInTheStartPosesFrame) {
       };
       nlohmann::json r{{"variant", "uniwm/none"}, {"success", i % 2 == 0}, {"stopped", false},
                        {"ground_truth", {at(0, 0, 0), at(0.5, dy, dyaw), at(1.0, 3 * dy, 2 * dyaw)}},
-                       {"predicted", {at(0, 0, 0), at(0.5, dy / 2, dyaw / 2), at(1.0, dy, dyaw)}}};
+                       {"predicted", {at(0, 0, 0), at(0.5, dy / 2, dyaw / 2), at(1.0, dy, 0)}},
+                       {"imagined", {{1, 2}, {1, 2}, {3, 4}}}};
       out << r.dump() << "\n";
     }
   }
@@ -352,6 +355,8 @@ TEST(TaskBreakdown, TheFirstMoveIsReadInTheStartPosesFrame) {
   ASSERT_EQ(r.exit_code, 0) << r.out;
   EXPECT_NE(r.out.find("uniwm/none: 6 tasks, SR 0.500"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("first move (6 tasks), correlation with the recorded one: dy 1.000, dyaw 1.000"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("turning that adds up, full-length tasks: rollout 0.000, recorded 1.000"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("imagined views equal to the one before: 0.500 of 12"), std::string::npos) << r.out;
   std::ofstream(file, std::ios::app) << "{\"variant\": \"uniwm/none\"}\n";
   const auto bad = test::run_command(tool + file.string() + " 2>&1");
   EXPECT_NE(bad.exit_code, 0);
