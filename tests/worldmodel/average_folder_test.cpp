@@ -14,23 +14,14 @@
 #include "worldmodel/json_file.h"
 #include "worldmodel/model.h"
 #include "worldmodel/quantize_folder.h"
+#include "small_model.h"
 
 namespace uniwm::worldmodel {
 namespace {
 
 namespace fs = std::filesystem;
 
-ModelConfig tiny(int layers = 2) {
-  ModelConfig c;
-  c.vocab_size = 40;
-  c.hidden_size = 16;
-  c.intermediate_size = 24;
-  c.num_hidden_layers = layers;
-  c.num_attention_heads = 4;
-  c.num_key_value_heads = 2;
-  c.max_position_embeddings = 32;
-  return c;
-}
+ModelConfig tiny(int layers = 2) { return test_models::small(32, layers); }
 
 // A model folder as training leaves it: weights, an inference file, and training state.
 fs::path trained_folder(const fs::path& dir, std::uint64_t seed, const ModelConfig& c = tiny()) {

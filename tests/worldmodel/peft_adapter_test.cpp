@@ -11,23 +11,14 @@
 #include "worldmodel/model.h"
 #include "worldmodel/peft_adapter.h"
 #include "worldmodel/transformer.h"
+#include "small_model.h"
 
 namespace uniwm::worldmodel {
 namespace {
 
 namespace fs = std::filesystem;
 
-ModelConfig small(int hidden = 32) {
-  ModelConfig c;
-  c.vocab_size = 97;
-  c.hidden_size = hidden;
-  c.intermediate_size = 48;
-  c.num_hidden_layers = 2;
-  c.num_attention_heads = 4;
-  c.num_key_value_heads = 2;
-  c.max_position_embeddings = 64;
-  return c;
-}
+using test_models::small;
 
 const std::string kTokens = "0,17,5,3,96,44,2,101,105,60";  // 101 and 105: rows the adapter adds
 
