@@ -60,18 +60,19 @@ case "$command" in
       local name="$1"; shift
       "$nodes/$name" "$@" "${common[@]}" > "$run_dir/$name.log" 2>&1 &
       echo "$! $name" >> "$run_dir/pids"
-      for _ in $(seq 200); do
+      for _ in $(seq 400); do
         grep -q serving "$run_dir/$name.log" 2>/dev/null && return 0
         kill -0 "$!" 2>/dev/null || { echo "launch.sh: $name exited:" >&2; cat "$run_dir/$name.log" >&2; stop_all; exit 1; }
         sleep 0.1
       done
-      echo "launch.sh: $name did not start within 20 s" >&2; stop_all; exit 1
+      echo "launch.sh: $name did not start within 40 s" >&2; stop_all; exit 1
     }
     start_node uniwm-logger --out "$run_dir/recording"
     start_node uniwm-gateway --out "$run_dir/octomaps"
-    start_node uniwm-tokenizer --model "$model"
-    start_node uniwm-backbone --model "$model" --threads "$threads"
-    start_node uniwm-memory --model "$model" --log "$run_dir/memory.log"
+    # The servers answer once the logger hears their answers, so that the recording misses none.
+    start_node uniwm-tokenizer --model "$model" --wait-recorders 1
+    start_node uniwm-backbone --model "$model" --threads "$threads" --wait-recorders 1
+    start_node uniwm-memory --model "$model" --log "$run_dir/memory.log" --wait-recorders 1
     start_node uniwm-planner --serve --model "$model"
     echo "launch.sh: 6 nodes serving on domain $domain (logs and pids in $run_dir)"
     ;;

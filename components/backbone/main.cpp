@@ -1,6 +1,7 @@
 // uniwm-backbone: hosts the UniWM backbone; prefill/extract and generation for both roles.
 #include "components/backbone/backbone_service.h"
 #include "components/common/node_runtime.h"
+#include "components/common/server_start.h"
 #include "worldmodel/transformer.h"
 
 using namespace uniwm;
@@ -27,13 +28,16 @@ int main(int argc, char** argv) {
   app.add_option("--kv-cache-mb", cache_mb, "MiB of extracted K/V kept so that requests can refer to it")->capture_default_str();
   app.add_option("--threads", threads, "compute threads")->check(CLI::Range(1, 256));
   add_participant_options(app, po);
+  ServerStartOptions start;
+  add_server_start_options(app, start);
   return run_node("uniwm-backbone", app, argc, argv, [&] {
     worldmodel::set_num_threads(threads);
     load.adapter = adapter;
     const auto bundle = planner::ModelBundle::load(model, load);
     BackboneService service(bundle, cache_mb << 20);
-    Participant p(po);
-    BackboneServer server(p, kBackboneService, [&](const auto& rq, auto&& kv) { return service.handle(rq, std::move(kv)); });
-    serve_until_stopped("uniwm-backbone", server, "serving " + model + " on domain " + std::to_string(po.domain) + " with " + std::to_string(threads) + " threads");
+    auto joined = join_as_server<BackboneServer>("uniwm-backbone", po, start, [&](Participant& p) {
+      return std::make_unique<BackboneServer>(p, kBackboneService, [&](const auto& rq, auto&& kv) { return service.handle(rq, std::move(kv)); });
+    });
+    serve_until_stopped("uniwm-backbone", *joined.server, "serving " + model + " on domain " + std::to_string(po.domain) + " with " + std::to_string(threads) + " threads");
   });
 }

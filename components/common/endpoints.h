@@ -15,6 +15,7 @@
 #include <map>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <string>
 #include <thread>
 #include <utility>
@@ -71,6 +72,13 @@ class MatchedPeers {
   bool may_contain(const Prefix& p) const {
     std::lock_guard lock(mutex_);
     return coalesced_ > 0 || peers_.count(p) > 0;
+  }
+  // The participants with a matched endpoint here now.
+  std::set<Prefix> participants() const {
+    std::lock_guard lock(mutex_);
+    std::set<Prefix> out;
+    for (const auto& [p, n] : peers_) out.insert(p);
+    return out;
   }
   void subscribe(Listener f) {
     std::lock_guard lock(mutex_);
@@ -133,6 +141,9 @@ class Writer : private eprosima::fastdds::dds::DataWriterListener {
   void on_reader_matched(MatchedPeers::Listener f) { peers_.subscribe(std::move(f)); }
   // Whether a reader of participant p is (or may be) matched: a sample written now can reach it.
   bool may_reach(const eprosima::fastrtps::rtps::GuidPrefix_t& p) const { return peers_.may_contain(p); }
+  // The participants of the readers matched now, and the same for an error message.
+  std::set<MatchedPeers::Prefix> matched_participants() const { return peers_.participants(); }
+  std::string describe_matched() const { return peers_.describe(); }
   eprosima::fastdds::dds::DataWriter* get() const { return writer_; }
 
  private:
@@ -219,6 +230,9 @@ class Reader : private eprosima::fastdds::dds::DataReaderListener {
   // Called (from a DDS thread) each time a writer matches (true) or is unmatched (false), with
   // the writer's participant.
   void on_writer_matched(MatchedPeers::Listener f) { peers_.subscribe(std::move(f)); }
+  // The participants of the writers matched now, and the same for an error message.
+  std::set<MatchedPeers::Prefix> matched_participants() const { return peers_.participants(); }
+  std::string describe_matched() const { return peers_.describe(); }
   // Called (from a DDS thread) with the number of live writers each time it changes.
   void on_liveliness(std::function<void(int alive)> f) {
     std::lock_guard lock(mutex_);

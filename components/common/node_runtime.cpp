@@ -9,6 +9,7 @@
 #include <iostream>
 #include <mutex>
 
+#include "components/common/server_start.h"
 #include "worldmodel/error.h"
 
 namespace uniwm::components {
@@ -29,6 +30,17 @@ void add_participant_options(CLI::App& app, ParticipantOptions& o) {
   app.add_option("--qos-profiles", o.qos_profiles_file,
                  "Fast DDS XML file with the endpoint profiles uniwm_<channel>_writer/_reader (default: $UNIWM_QOS_PROFILES or deploy/fastdds/qos.xml)")
       ->check(CLI::ExistingFile);
+}
+
+void add_server_start_options(CLI::App& app, ServerStartOptions& o) {
+  app.add_option("--wait-recorders", o.recorders,
+                 "wait (up to --discovery-timeout) until this many recorders (uniwm-logger) have matched this "
+                 "server's answers before taking requests, so that a recording misses none")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  app.add_option("--discovery-timeout", o.discovery_seconds, "seconds to wait for the recorders of --wait-recorders")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
 }
 
 const std::atomic<bool>& stop_requested() { return g_stop; }

@@ -3,6 +3,7 @@
 // SIGINT/SIGTERM, one-line logging, and the exit codes (1 error, 2 usage).
 #include <CLI/CLI.hpp>
 #include <atomic>
+#include <chrono>
 #include <string>
 
 #include "components/common/participant.h"
@@ -10,6 +11,10 @@
 namespace uniwm::components {
 
 void add_participant_options(CLI::App& app, ParticipantOptions& o);
+// A node still missing a peer it waits for at its start this long (endpoints replaced meanwhile
+// where it can) leaves the domain and joins again as a new participant: under DDS Security two
+// participants have been seen never to authenticate (docs/RELIABILITY.md).
+inline constexpr std::chrono::milliseconds kRejoinDomainAfter{15000};
 // Set once SIGINT or SIGTERM arrives.
 const std::atomic<bool>& stop_requested();
 void install_stop_handlers();

@@ -330,6 +330,21 @@ class ServiceServer {
 
   const ServerLimits& limits() const { return limits_; }
 
+  // Recorders of this server's answers (a logger): participants whose readers of both the reply
+  // and the reply K/V topic have matched and that write no requests. A client counts for the
+  // moment before its request writer matches.
+  int recorders() const {
+    const auto kv = kv_out_.matched_participants(), clients = requests_.matched_participants();
+    int n = 0;
+    for (const auto& p : replies_.matched_participants()) n += kv.count(p) && !clients.count(p);
+    return n;
+  }
+  // Who matched the server's endpoints, for an error: "reply readers in pid 41; ...".
+  std::string describe_peers() const {
+    return "reply readers in " + replies_.describe_matched() + "; reply K/V readers in " + kv_out_.describe_matched() +
+           "; request writers in " + requests_.describe_matched();
+  }
+
   void run(const std::atomic<bool>& stop) {
     while (!stop) serve_one(std::chrono::milliseconds(100));
   }

@@ -1,6 +1,7 @@
 // uniwm-memory: the memory-bank store, the system of record for cross-step memory.
 #include "cli/eval_options.h"
 #include "components/common/node_runtime.h"
+#include "components/common/server_start.h"
 #include "components/memory/memory_service.h"
 #include "worldmodel/chameleon_vqgan.h"
 #include "worldmodel/json_file.h"
@@ -19,6 +20,8 @@ int main(int argc, char** argv) {
   memory::MemoryOverrides overrides;
   cli::add_memory_options(app, overrides);
   add_participant_options(app, po);
+  ServerStartOptions start;
+  add_server_start_options(app, start);
   return run_node("uniwm-memory", app, argc, argv, [&] {
     const std::filesystem::path dir(model);
     const auto config = worldmodel::ModelConfig::load(dir / "config.json");
@@ -32,8 +35,9 @@ int main(int argc, char** argv) {
     MemoryService service(log, memory_config, config.num_key_value_heads);
     log_line("uniwm-memory", "fusion settings: " + memory_config.describe());
     log_line("uniwm-memory", service.log().recovery().summary(log));
-    Participant p(po);
-    MemoryServer server(p, kMemoryService, [&](const auto& rq, auto&& kv) { return service.handle(rq, std::move(kv)); });
-    serve_until_stopped("uniwm-memory", server, "serving on domain " + std::to_string(po.domain));
+    auto joined = join_as_server<MemoryServer>("uniwm-memory", po, start, [&](Participant& p) {
+      return std::make_unique<MemoryServer>(p, kMemoryService, [&](const auto& rq, auto&& kv) { return service.handle(rq, std::move(kv)); });
+    });
+    serve_until_stopped("uniwm-memory", *joined.server, "serving on domain " + std::to_string(po.domain));
   });
 }

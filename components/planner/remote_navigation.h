@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 
 #include "Ros2MsgsPubSubTypes.h"
+#include "components/common/node_runtime.h"
 #include "components/common/remote_components.h"
 #include "planner/evaluation.h"
 #include "planner/model_bundle.h"
@@ -37,7 +38,7 @@ class RemoteSystem {
  public:
   // A server or a recorder asked for not matched this long (endpoints replaced meanwhile):
   // rejoin the domain with a new participant.
-  static constexpr std::chrono::milliseconds kRejoinAfter{15000};
+  static constexpr std::chrono::milliseconds kRejoinAfter = kRejoinDomainAfter;
 
   RemoteSystem(const planner::ModelBundle& bundle, const RemoteNavigationOptions& options);
   // Logs how long leaving the domain took (deleting a writer waits for its readers' acknowledgements).

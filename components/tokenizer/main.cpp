@@ -1,6 +1,7 @@
 // uniwm-tokenizer: image to code ids and back, text to ids and back, for the model folder's
 // tokenizers.
 #include "components/common/node_runtime.h"
+#include "components/common/server_start.h"
 #include "components/tokenizer/tokenizer_service.h"
 #include "worldmodel/transformer.h"
 
@@ -25,11 +26,14 @@ int main(int argc, char** argv) {
   app.add_option("--threads", threads, "compute threads (default: OpenMP's); give the planner's --threads for bit-identical views")
       ->check(CLI::Range(0, 256));
   add_participant_options(app, po);
+  ServerStartOptions start;
+  add_server_start_options(app, start);
   return run_node("uniwm-tokenizer", app, argc, argv, [&] {
     if (threads > 0) worldmodel::set_num_threads(threads);
     TokenizerService service(model, image_size, official_frames);
-    Participant p(po);
-    TokenizerServer server(p, kTokenizerService, [&](const auto& rq, auto&&) { return service.handle(rq); });
-    serve_until_stopped("uniwm-tokenizer", server, "serving " + model + " on domain " + std::to_string(po.domain));
+    auto joined = join_as_server<TokenizerServer>("uniwm-tokenizer", po, start, [&](Participant& p) {
+      return std::make_unique<TokenizerServer>(p, kTokenizerService, [&](const auto& rq, auto&&) { return service.handle(rq); });
+    });
+    serve_until_stopped("uniwm-tokenizer", *joined.server, "serving " + model + " on domain " + std::to_string(po.domain));
   });
 }

@@ -49,7 +49,8 @@ class Distributed : public NodeSuite {
   std::vector<std::string> dds_args() const {
     return {"--domain", std::to_string(domain_), "--profiles", kProfiles};
   }
-  NodeProcess& start(const std::string& node, std::vector<std::string> extra, const std::string& log) {
+  // Starts a node without waiting for it to serve.
+  NodeProcess& launch(const std::string& node, std::vector<std::string> extra, const std::string& log) {
     std::vector<std::string> argv = {kNodes + "/uniwm-" + node};
     if (node != "logger" && node != "gateway") argv.insert(argv.end(), {"--model", kModel});
     for (auto& a : dds_args()) argv.push_back(a);
@@ -57,6 +58,10 @@ class Distributed : public NodeSuite {
     nodes_.push_back(std::make_unique<NodeProcess>(argv, work_->path() / log));
     NodeProcess& p = *nodes_.back();
     EXPECT_TRUE(p.started());
+    return p;
+  }
+  NodeProcess& start(const std::string& node, std::vector<std::string> extra, const std::string& log) {
+    NodeProcess& p = launch(node, std::move(extra), log);
     EXPECT_TRUE(p.wait_for_output("serving", std::chrono::seconds(20))) << p.output();
     return p;
   }
@@ -124,6 +129,43 @@ class Distributed : public NodeSuite {
   }
 
 };
+
+// A server asked to wait for a recorder serves only once one has matched its answers, rejoining
+// the domain with a new participant while none has (the repair of an authentication that stalled
+// for good between it and the logger); the recording then holds its answers. Without a recorder
+// it gives up at --discovery-timeout, naming what it waited for.
+TEST_F(Distributed, AServerWaitingForARecorderServesOnceOneMatchesAndRejoinsUntilThen) {
+  NodeProcess& alone = launch("tokenizer", {"--wait-recorders", "1", "--discovery-timeout", "2"}, "alone.log");
+  ASSERT_TRUE(alone.wait_exit(std::chrono::seconds(30))) << alone.output();
+  EXPECT_EQ(alone.exit_code(), 1) << alone.output();
+  EXPECT_NE(alone.output().find("1 recorder(s) asked for (--wait-recorders), 0 matched on domain " + std::to_string(domain_) + " within 2 s"),
+            std::string::npos)
+      << alone.output();
+  EXPECT_EQ(alone.output().find("serving"), std::string::npos) << alone.output();
+
+  NodeProcess& backbone = launch("backbone", {"--threads", "1", "--wait-recorders", "1", "--discovery-timeout", "60"}, "backbone.log");
+  ASSERT_TRUE(backbone.wait_for_output("rejoining the domain with a new participant", std::chrono::seconds(40))) << backbone.output();
+  EXPECT_EQ(backbone.output().find("serving"), std::string::npos) << backbone.output();
+  const fs::path rec = work_->path() / "recording";
+  NodeProcess& logger = start("logger", {"--out", rec.string()}, "logger.log");
+  ASSERT_TRUE(backbone.wait_for_output("serving", std::chrono::seconds(30))) << backbone.output();
+  EXPECT_NE(backbone.output().find("1 recorder(s) matched"), std::string::npos) << backbone.output();
+  start("memory", {"--log", (work_->path() / "memory.log").string(), "--wait-recorders", "1"}, "memory.log.txt");
+  start("tokenizer", {"--wait-recorders", "1"}, "tokenizer.log");
+  const fs::path out = work_->path() / "remote";
+  NodeProcess& nav = navigate(out, {"--wait-recorders", "1"});
+  ASSERT_TRUE(nav.wait_exit(std::chrono::seconds(120))) << nav.output();
+  ASSERT_EQ(nav.exit_code(), 0) << nav.output();
+  expect_same_as_reference(out);
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  logger.stop();
+  const auto mcap = recording::read_mcap(rec / "uniwm.mcap");
+  std::map<std::string, int> per_topic;
+  for (const auto& m : mcap.messages) ++per_topic[mcap.channels.at(m.channel_id).topic];
+  EXPECT_GT(per_topic["rr/uniwm/backboneKv"], 0);
+  EXPECT_GT(per_topic["rr/uniwm/backboneReply"], 0);
+  EXPECT_GT(per_topic["rr/uniwm/tokenizerReply"], 0);
+}
 
 // A planner that waits for a recorder which does not come rejoins the domain with a new
 // participant (the repair of an authentication that stalled for good), finds its servers again,

@@ -54,13 +54,21 @@ class Security : public NodeSuite {
     if (node != "logger" && node != "gateway") argv.insert(argv.end(), {"--model", kModel});
     for (auto& a : extra) argv.push_back(a);
     NodeProcess& p = spawn(argv, profile, node + std::to_string(nodes_.size()) + ".log");
-    EXPECT_TRUE(p.wait_for_output("serving", std::chrono::seconds(30))) << p.output();
+    // Up to two rejoins of a server waiting for its recorder (server_start.h).
+    EXPECT_TRUE(p.wait_for_output("serving", std::chrono::seconds(45))) << p.output();
     return p;
   }
+  // Each serves once the secure logger has matched its answers (rejoining the domain until then),
+  // so that the recording holds them.
   void start_services(const std::string& backbone, const std::string& memory, const std::string& tokenizer) {
-    start("backbone", backbone, {"--threads", "1"});
-    start("memory", memory, {"--log", (work_->path() / "memory.log").string()});
-    start("tokenizer", tokenizer);
+    const std::vector<std::string> recorded = {"--wait-recorders", "1", "--discovery-timeout", "40"};
+    auto with = [&](std::vector<std::string> args) {
+      args.insert(args.end(), recorded.begin(), recorded.end());
+      return args;
+    };
+    start("backbone", backbone, with({"--threads", "1"}));
+    start("memory", memory, with({"--log", (work_->path() / "memory.log").string()}));
+    start("tokenizer", tokenizer, with({}));
   }
   NodeProcess& navigate(const fs::path& out, const std::string& profile, const std::vector<std::string>& extra = {}) {
     std::vector<std::string> argv = {UNIWM_CLI, "navigate", "--remote", "--resend-after", "3"};
