@@ -9,12 +9,12 @@ Prompt action_prompt(const Vocabulary& vocab, const BpeTokenizer& text, PromptTe
   PromptBuilder b(vocab, text);
   Prompt p;
   b.special(vocab.bos());
-  if (t == PromptTemplate::Compact) {
+  if (is_compact(t)) {
     b.text("act");
     b.image(in.start);
     b.image(in.goal);
     p.current_span = b.image(in.current);
-    b.text(format_pose(in.start_pose, t));
+    b.text(format_pose(prompt_pose(in, t), t));
   } else {
     b.text(
         "Task: Action Prediction\nDescription: Based on the current first-person observation, starting point observation "

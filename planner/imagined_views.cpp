@@ -147,6 +147,7 @@ ImagineSummary imagine_training_views(const ImagineConfig& c, const std::functio
     for (int t = 0; t < e.steps(); ++t) {
       const auto bins = m.vocab.actions().encode(std::vector<double>(e.actions[t].data(), e.actions[t].data() + 3));
       in.current = current;
+      in.current_pose = PosePrompt{e.poses[t].x, e.poses[t].y, e.poses[t].yaw};  // after the recorded actions so far
       const auto view = imagine_view(m, ctx, backbone, in, bins);
       if (!view) break;
       views.push_back(*view);

@@ -149,7 +149,7 @@ void ModelBundle::save(const fs::path& dir) const {
   const auto* patch = dynamic_cast<const worldmodel::PatchVqTokenizer*>(images.get());
   if (!patch) throw Error("model bundle: only patch_vq image tokenizers can be saved");
   patch->save(dir / "image_tokenizer.safetensors");
-  const nlohmann::json j = {{"prompt_template", prompt_template == worldmodel::PromptTemplate::Compact ? "compact" : "paper"},
+  const nlohmann::json j = {{"prompt_template", worldmodel::to_string(prompt_template)},
                             {"memory", memory.to_json()},
                             {"step_length", step_length},
                             {"step_strategy", to_string(step_strategy)},

@@ -134,6 +134,7 @@ RolloutResult rollout(const RolloutContext& ctx, Backbone& backbone, MemoryStore
     pin.goal = in.goal;
     pin.current = config.imagine ? std::span<const int>(current) : std::span<const int>(start_view);
     pin.start_pose = {in.start_pose.x, in.start_pose.y, in.start_pose.yaw};
+    pin.current_pose = PosePrompt{r.poses.back().x, r.poses.back().y, r.poses.back().yaw};  // dead-reckoned from the actions taken
     pin.dataset = in.dataset;
     const Prompt ap = action_prompt(ctx.vocab, ctx.text, ctx.prompt_template, pin);
 

@@ -93,7 +93,7 @@ TrainingSequence SampleStream::world_sequence_at(long d) {
   // with what its own rollout has drifted from.
   if (from_imagined_pool(d, SampleSalt::ImaginedWorldPool, world_imagined_.empty())) {
     const auto& s = world_imagined_[pick(world_imagined_.size(), d, SampleSalt::ImaginedWorldOrder)];
-    return world_sequence(bundle_, codes_, s, distance_, c_.loss, {*imagined_.view(*s.episode, s.current)});
+    return world_sequence(bundle_, codes_, s, distance_, c_.loss, {*imagined_.view(*s.episode, s.current), std::nullopt});
   }
   const bool sub = from_subgoal_pool(d, SampleSalt::WorldSubgoalPool, world_sub_.empty());
   const auto& pool = sub ? world_sub_ : world_;
@@ -106,7 +106,7 @@ TrainingSequence SampleStream::planner_sequence_at(long d) {
     dataset::PlannerSample s = plan_imagined_[pick(plan_imagined_.size(), d, SampleSalt::ImaginedOrder)];
     contrast_stop(s, d);
     const std::vector<int>* view = imagined_.view(*s.episode, s.current);  // none at the start (a Stop contrast's move of a one-step task)
-    return planner_sequence(bundle_, codes_, s, c_.loss, false, view ? CurrentOverride{*view} : CurrentOverride{});
+    return planner_sequence(bundle_, codes_, s, c_.loss, false, view ? CurrentOverride{*view, std::nullopt} : CurrentOverride{});
   }
   const bool sub = from_subgoal_pool(d, SampleSalt::PlannerSubgoalPool, plan_sub_.empty());
   const auto& pool = sub ? plan_sub_ : plan_;
@@ -169,7 +169,7 @@ std::optional<CurrentOverride> SampleStream::off_path_view(dataset::PlannerSampl
   const sim::CameraPose to{from.x + r * std::cos(angle), from.y + r * std::sin(angle), dataset::wrap_angle(p.yaw + turn)};
   const std::optional<cv::Mat> view = views_.render(e, from, to);
   if (!view) return std::nullopt;
-  CurrentOverride o{bundle_.images->encode(*view)};
+  CurrentOverride o{bundle_.images->encode(*view), worldmodel::PosePrompt{to.x / L, to.y / L, to.yaw}};
   if (c_.augment.perturbs()) perturb_codes(o.codes, neighbours_, c_.augment.current_code_noise, rng);
   if (c_.augment.stop_radius > 0.0) relabel_off_path(s, {to.x / L, to.y / L, to.yaw}, c_.augment.stop_radius / L);
   else if (!s.stop) s.action = dataset::relative_action({to.x / L, to.y / L, to.yaw}, e.poses[static_cast<std::size_t>(s.current) + 1]);

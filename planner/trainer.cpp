@@ -207,6 +207,16 @@ std::string prompt_corpus(const std::vector<dataset::Episode>& episodes, PromptT
   return s;
 }
 
+// A fine-tune keeps its base model's prompt template, except that 'compact_pose' may take a
+// compact model on (the same words, another pose in the pose slot).
+void adopt_prompt_template(const TrainConfig& c, ModelBundle& bundle) {
+  if (parse_prompt_template(c.prompt_template) != PromptTemplate::CompactPose || bundle.prompt_template == PromptTemplate::CompactPose) return;
+  if (bundle.prompt_template != PromptTemplate::Compact)
+    throw Error("train: field 'prompt_template' is compact_pose, which fine-tunes a compact model only; 'init_from' " + c.init_from +
+                " uses the " + to_string(bundle.prompt_template) + " template");
+  bundle.prompt_template = PromptTemplate::CompactPose;
+}
+
 void write_state(const fs::path& dir, int step, const TrainConfig& c, bool merged) {
   write_file_atomically(dir / "trainer_state.json",
                         [&](std::ostream& o) { o << json{{"step", step}, {"seed", c.seed}, {"lora_merged", merged}}.dump() << "\n"; });
@@ -383,6 +393,7 @@ TrainProgress train(const TrainConfig& c, const std::function<void(const TrainPr
                        : !c.init_from.empty() ? ModelBundle::load(c.init_from)
                                               : new_model(c, train_eps);
   if (resume && !anole) check_same_architecture(c, out);
+  if (!resume && !anole && !c.init_from.empty()) adopt_prompt_template(c, bundle);
   bundle.step_length = train_eps.front().step_length;
   bundle.step_strategy = c.step_strategy;
   TrainingState st = training_state(c, bundle, resume, out, anole);

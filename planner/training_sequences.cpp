@@ -23,6 +23,7 @@ PromptInputs prompt_inputs(CodeCache& codes, const dataset::Episode& e, int star
   in.goal = codes.codes(e.frames.at(goal));
   in.current = codes.codes(e.frames.at(current));
   in.start_pose = {e.poses.at(start).x, e.poses.at(start).y, e.poses.at(start).yaw};
+  in.current_pose = PosePrompt{e.poses.at(current).x, e.poses.at(current).y, e.poses.at(current).yaw};
   return in;
 }
 
@@ -86,6 +87,7 @@ TrainingSequence planner_sequence(const ModelBundle& m, CodeCache& codes, const 
                                   bool direct_policy, const CurrentOverride& current) {
   PromptInputs in = prompt_inputs(codes, *s.episode, s.start, s.goal, direct_policy ? s.start : s.current);
   if (!current.codes.empty()) in.current = current.codes;
+  if (current.pose) in.current_pose = current.pose;
   TrainingSequence seq;
   seq.tokens = action_prompt(m.vocab, m.text, m.prompt_template, in).tokens;
   if (m.prompt_template == PromptTemplate::Official) {  // "Stop" or "Move by dx: <..>, dy: <..>, dyaw: <..>"
@@ -122,6 +124,7 @@ TrainingSequence world_sequence(const ModelBundle& m, CodeCache& codes, const da
                                 const RowMatrix& distance, const LossWeights& w, const CurrentOverride& current) {
   PromptInputs in = prompt_inputs(codes, *s.episode, s.start, s.goal, s.current);
   if (!current.codes.empty()) in.current = current.codes;
+  if (current.pose) in.current_pose = current.pose;
   const auto bins = m.vocab.actions().encode(std::vector<double>(s.action.data(), s.action.data() + s.action.size()));
   TrainingSequence seq;
   seq.planner = false;

@@ -4,6 +4,7 @@
 // dimension's bins (averaged over the dimensions), or plain cross-entropy on Stop;
 // L_world = expected codebook distance over the image-code logits of the next frame (Eq. 6).
 #include <filesystem>
+#include <optional>
 #include <map>
 #include <vector>
 
@@ -80,6 +81,7 @@ worldmodel::PromptInputs prompt_inputs(CodeCache& codes, const dataset::Episode&
 // empty: the real frame.
 struct CurrentOverride {
   std::vector<int> codes;
+  std::optional<worldmodel::PosePrompt> pose;  // where that view is seen from, when not the recorded pose
 };
 
 // direct_policy: the baseline without imagination, whose current observation stays the start.

@@ -1,5 +1,6 @@
 #include "worldmodel/prompt.h"
 
+#include <cmath>
 #include <cstdio>
 
 #include "worldmodel/error.h"
@@ -11,7 +12,23 @@ PromptTemplate parse_prompt_template(const std::string& name) {
   if (name == "compact") return PromptTemplate::Compact;
   if (name == "paper") return PromptTemplate::Paper;
   if (name == "official") return PromptTemplate::Official;
-  throw Error("unknown prompt template '" + name + "' (compact, paper or official)");
+  if (name == "compact_pose") return PromptTemplate::CompactPose;
+  throw Error("unknown prompt template '" + name + "' (compact, compact_pose, paper or official)");
+}
+
+bool is_compact(PromptTemplate t) { return t == PromptTemplate::Compact || t == PromptTemplate::CompactPose; }
+
+PosePrompt prompt_pose(const PromptInputs& in, PromptTemplate t) {
+  if (t != PromptTemplate::CompactPose) return in.start_pose;
+  if (!in.current_pose) throw Error("prompt template compact_pose: the prompt inputs carry no current pose");
+  const PosePrompt& s = in.start_pose;
+  const PosePrompt& c = *in.current_pose;
+  const double dx = c.x - s.x, dy = c.y - s.y;
+  // What prints as "-0.00" is shown as 0: at the start, and wherever the start's frame leaves a
+  // rounding error, the prompt says "0.00".
+  auto shown = [](double v) { return std::abs(v) < 0.005 ? 0.0 : v; };
+  return {shown(std::cos(s.yaw) * dx + std::sin(s.yaw) * dy), shown(-std::sin(s.yaw) * dx + std::cos(s.yaw) * dy),
+          shown(std::remainder(c.yaw - s.yaw, 2.0 * M_PI))};
 }
 
 std::string to_string(PromptTemplate t) {
@@ -19,6 +36,7 @@ std::string to_string(PromptTemplate t) {
     case PromptTemplate::Compact: return "compact";
     case PromptTemplate::Paper: return "paper";
     case PromptTemplate::Official: return "official";
+    case PromptTemplate::CompactPose: return "compact_pose";
   }
   return "?";
 }
@@ -91,8 +109,8 @@ Prompt visualization_prompt(const Vocabulary& vocab, const BpeTokenizer& text, P
   PromptBuilder b(vocab, text);
   Prompt p;
   b.special(vocab.bos());
-  if (t == PromptTemplate::Compact) {
-    b.text("see").action(action).text(format_pose(in.start_pose, t));
+  if (is_compact(t)) {
+    b.text("see").action(action).text(format_pose(prompt_pose(in, t), t));
     b.image(in.start);
     b.image(in.goal);
     p.current_span = b.image(in.current);

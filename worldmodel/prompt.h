@@ -3,6 +3,7 @@
 // begin-/end-of-image tokens; the codes of the current observation (the third image) form the
 // span whose K/V the intra-step memory stores. Two templates: a compact one for models trained
 // from scratch, and the paper's full instruction text for an Anole-compatible model.
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -14,9 +15,16 @@ namespace uniwm::worldmodel {
 
 // Official: the authors' code's exact texts and image markers on a Hugging Face Anole folder
 // (official_prompt.h); the current span is the third image with its two markers.
-enum class PromptTemplate { Compact, Paper, Official };
+// CompactPose: the compact template with the pose slot holding the current pose in the start's
+// frame (recorded in training, dead-reckoned from the actions taken in a rollout) instead of the
+// start pose. A deviation from the paper: open loop, a view imagined from the last imagined one
+// cannot show a turn smaller than a code (docs/RESULTS.md, session 34), so the planner is told
+// how far it has turned and moved.
+enum class PromptTemplate { Compact, Paper, Official, CompactPose };
 std::string to_string(PromptTemplate t);
 PromptTemplate parse_prompt_template(const std::string& name);
+// Compact or CompactPose: the same words.
+bool is_compact(PromptTemplate t);
 
 struct PosePrompt {
   double x = 0, y = 0, yaw = 0;
@@ -27,7 +35,12 @@ struct PromptInputs {
   std::span<const int> start, goal, current;
   PosePrompt start_pose;
   std::string dataset;  // the official template's action ranges (official::ranges_for); empty: the defaults
+  std::optional<PosePrompt> current_pose;  // where the current view is seen from; CompactPose needs it
 };
+
+// The pose a template's prompt shows: the start pose, or for CompactPose the current pose in the
+// start's frame (x ahead, y to the left, yaw counter-clockwise).
+PosePrompt prompt_pose(const PromptInputs& in, PromptTemplate t);
 
 struct Prompt {
   std::vector<int> tokens;

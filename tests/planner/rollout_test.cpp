@@ -7,6 +7,7 @@
 
 #include "../test_util.h"
 #include "rollout_fixture.h"
+#include "planner/action_prompt.h"
 #include "planner/evaluation.h"
 #include "planner/local_components.h"
 #include "planner/trainer.h"
@@ -49,6 +50,49 @@ TEST_F(RolloutTest, FollowsAlgorithmOneStepForStep) {
     EXPECT_NEAR(p.yaw, r.poses[t + 1].yaw, 1e-12);
     EXPECT_EQ(r.steps[t].imagined.size(), 64u);
   }
+}
+
+// compact_pose: each step's action prompt shows the pose dead-reckoned from the actions taken so
+// far, in the start's frame (zero at the first step).
+TEST_F(RolloutTest, CompactPosePromptsCarryThePoseDeadReckonedFromTheActionsTaken) {
+  using worldmodel::PromptTemplate;
+  LocalBackbone local(*bundle_->model, bundle_->vocab, bundle_->images->tokens_per_image());
+  LocalMemoryStore local_store(bundle_->memory);
+  Recorder rec;
+  RecordingBackbone backbone(local, rec);
+  CodeCache codes(*bundle_->images);
+  RolloutConfig rc;
+  rc.max_steps = 4;
+  rc.memory_config = bundle_->memory;
+  rc.decoding.sampling.temperature = 1.0f;
+  rc.decoding.sampling.seed = 5;
+  const RolloutContext ctx{bundle_->vocab, bundle_->text, PromptTemplate::CompactPose};
+  const RolloutInputs in = inputs(codes);
+  const auto r = rollout(ctx, backbone, local_store, in, rc);
+  worldmodel::PromptInputs layout;
+  layout.start = layout.goal = layout.current = in.start;
+  layout.current_pose = worldmodel::PosePrompt{};
+  const auto span = planner::action_prompt(bundle_->vocab, bundle_->text, PromptTemplate::CompactPose, layout).current_span;
+  const int after_view = span.offset + span.size + 1;
+  std::size_t t = 0;
+  int moved = 0;
+  for (std::size_t i = 0; i < rec.generated.size(); ++i) {
+    if (rec.generated[i].rfind("action", 0) != 0) continue;
+    ASSERT_LT(t, r.poses.size());
+    worldmodel::PromptInputs pose;
+    pose.start_pose = {in.start_pose.x, in.start_pose.y, in.start_pose.yaw};
+    pose.current_pose = worldmodel::PosePrompt{r.poses[t].x, r.poses[t].y, r.poses[t].yaw};
+    const std::string want = worldmodel::format_pose(worldmodel::prompt_pose(pose, PromptTemplate::CompactPose), PromptTemplate::CompactPose);
+    const auto& tokens = rec.prompts[i];
+    std::vector<int> ids;
+    for (std::size_t k = after_view; k + 1 < tokens.size(); ++k) ids.push_back(bundle_->vocab.text_id(tokens[k]));
+    EXPECT_EQ(bundle_->text.decode(ids), want) << "step " << t;
+    if (t == 0) EXPECT_EQ(want, "0.00 0.00 0.00");
+    moved += want != "0.00 0.00 0.00";
+    ++t;
+  }
+  EXPECT_EQ(t, r.steps.size());
+  EXPECT_GT(moved, 0) << "the sampled rollout should move before its last step";
 }
 
 // Every generate and extract of the local backbone, and how many prompt positions it reused.

@@ -89,6 +89,59 @@ TEST_F(TrainerTest, TrainingLowersBothLosses) {
   EXPECT_LT(mean(30, 40, true), mean(0, 10, true));
 }
 
+// compact_pose: the pose slot shows the current pose in the start's frame (x ahead, y to the
+// left), in both roles' prompts; nothing else changes. A fine-tune of a compact model adopts it
+// when its config names it, and a prompt without a current pose is refused.
+TEST_F(TrainerTest, CompactPosePromptsShowTheCurrentPoseInTheStartsFrameAndACompactModelTakesItOn) {
+  using worldmodel::PromptTemplate;
+  worldmodel::PromptInputs pose;
+  pose.start_pose = {1.0, 2.0, M_PI / 2};
+  pose.current_pose = worldmodel::PosePrompt{0.5, 3.0, M_PI / 2 + 0.1};
+  const auto seen = worldmodel::prompt_pose(pose, PromptTemplate::CompactPose);
+  EXPECT_NEAR(seen.x, 1.0, 1e-12);  // 1 ahead: the start faces +y
+  EXPECT_NEAR(seen.y, 0.5, 1e-12);  // 0.5 to its left (-x)
+  EXPECT_NEAR(seen.yaw, 0.1, 1e-12);
+  EXPECT_DOUBLE_EQ(worldmodel::prompt_pose(pose, PromptTemplate::Compact).x, 1.0);  // the start pose
+  pose.current_pose.reset();
+  test::expect_error_containing([&] { worldmodel::prompt_pose(pose, PromptTemplate::CompactPose); }, {"compact_pose", "no current pose"});
+  EXPECT_EQ(worldmodel::parse_prompt_template("compact_pose"), PromptTemplate::CompactPose);
+  EXPECT_EQ(worldmodel::to_string(PromptTemplate::CompactPose), "compact_pose");
+
+  train(TrainConfig::from_json(config("pose-base", 1), "pose-base"));
+  const ModelBundle base = ModelBundle::load(dir_->path() / "pose-base");
+  const auto eps = dataset::load_episodes(dir_->path() / "park");
+  CodeCache codes(*base.images);
+  const auto in = prompt_inputs(codes, eps[0], 0, eps[0].steps(), 3);
+  ASSERT_TRUE(in.current_pose.has_value());
+  EXPECT_DOUBLE_EQ(in.current_pose->x, eps[0].poses[3].x);
+  const std::string shown = worldmodel::format_pose(worldmodel::prompt_pose(in, PromptTemplate::CompactPose), PromptTemplate::CompactPose);
+  ASSERT_NE(shown, worldmodel::format_pose(in.start_pose, PromptTemplate::Compact));
+  // The text after the current view (the action prompt) and after the action (the world model's).
+  auto text_of = [&](const std::vector<int>& tokens, int from, int to) {
+    std::vector<int> ids;
+    for (int i = from; i < to; ++i) ids.push_back(base.vocab.text_id(tokens[i]));
+    return base.text.decode(ids);
+  };
+  const auto act = action_prompt(base.vocab, base.text, PromptTemplate::CompactPose, in);
+  const int after_view = act.current_span.offset + act.current_span.size + 1;
+  EXPECT_EQ(text_of(act.tokens, after_view, static_cast<int>(act.tokens.size()) - 1), shown);
+  const auto compact = action_prompt(base.vocab, base.text, PromptTemplate::Compact, in);
+  EXPECT_TRUE(std::equal(compact.tokens.begin(), compact.tokens.begin() + after_view, act.tokens.begin()));
+  const auto bins = base.vocab.actions().encode(std::vector<double>{0.5, 0.0, 0.1});
+  const auto see = worldmodel::visualization_prompt(base.vocab, base.text, PromptTemplate::CompactPose, in, bins);
+  const int after_action = 1 + static_cast<int>(base.text.encode("see").size() + bins.size());  // <bos> see <bins>
+  const int start_image = static_cast<int>(std::find(see.tokens.begin(), see.tokens.end(), base.vocab.begin_image()) - see.tokens.begin());
+  EXPECT_EQ(text_of(see.tokens, after_action, start_image), shown);
+
+  auto fine = config("pose-fine", 1);
+  fine["init_from"] = (dir_->path() / "pose-base").string();
+  fine["image_embeddings"] = "random";
+  fine["prompt_template"] = "compact_pose";
+  train(TrainConfig::from_json(fine, "pose-fine"));
+  EXPECT_EQ(ModelBundle::load(dir_->path() / "pose-fine").prompt_template, PromptTemplate::CompactPose);
+  EXPECT_EQ(ModelBundle::load(dir_->path() / "pose-base").prompt_template, PromptTemplate::Compact);
+}
+
 TEST_F(TrainerTest, PromptsHaveThePaperOrderAndTheCurrentSpan) {
   train(TrainConfig::from_json(config("e", 1), "e"));
   const ModelBundle m = ModelBundle::load(dir_->path() / "e");
