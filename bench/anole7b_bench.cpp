@@ -65,7 +65,7 @@ int time_uniwm_steps(const std::filesystem::path& dir, uw::MatmulPrecision matmu
   backbone.use_prefix_handle(reuse ? 1 : uw::kNoPrefixHandle);
   up::LocalMemoryStore store(bundle.memory);
   store.reset(1);
-  const up::RolloutContext ctx{bundle.vocab, bundle.text, bundle.prompt_template, bundle.images.get()};
+  const up::RolloutContext ctx{bundle.vocab, bundle.text, bundle.prompt_template, bundle.images.get(), bundle.world_anchor};
   const int codes = bundle.images->tokens_per_image();
   std::mt19937 rng(7);
   std::uniform_int_distribution<int> code(0, bundle.images->codebook_size() - 1);

@@ -99,7 +99,7 @@ EpisodeRecord run_episode(const Variant& v, const EpisodeTask& task, Backbone& b
   if (hooks.on_start) hooks.on_start(rec);
   RolloutConfig config = v.config;
   if (hooks.on_step) config.on_step = [&](int t, const RolloutStep& s) { hooks.on_step(rec.episode, t, s); };
-  const RolloutContext ctx{v.bundle->vocab, v.bundle->text, v.bundle->prompt_template, &images};
+  const RolloutContext ctx{v.bundle->vocab, v.bundle->text, v.bundle->prompt_template, &images, v.bundle->world_anchor};
   RolloutResult r = rollout(ctx, backbone, store, in, config);
   if (robot) {
     r.poses.back() = robot->pose();

@@ -38,7 +38,7 @@ json imagination(const ModelBundle& m, const ImageTokenizer& images, Backbone& b
   int n1 = 0, n5 = 0, failed = 0;
   // The official GT-action rollout re-reads the start, the goal and each view it feeds back
   // (_sanitize_generated_image), and gives up a trajectory whose step imagines no view.
-  const RolloutContext ctx{m.vocab, m.text, m.prompt_template, &images};
+  const RolloutContext ctx{m.vocab, m.text, m.prompt_template, &images, m.world_anchor};
   auto reread = [&](std::vector<int> view, int times) { return reread_view(ctx, std::move(view), times); };
   for (int e = 0; e < std::min<int>(max_episodes, static_cast<int>(eps.size())); ++e) {
     const auto& ep = eps[e];

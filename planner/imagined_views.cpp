@@ -129,7 +129,7 @@ ImagineSummary imagine_training_views(const ImagineConfig& c, const std::functio
   if (tasks.empty()) throw Error("imagine: no training task in the given data");
   LocalBackbone backbone(m);
   CodeCache codes(*m.images);
-  const RolloutContext ctx{m.vocab, m.text, m.prompt_template, m.images.get()};
+  const RolloutContext ctx{m.vocab, m.text, m.prompt_template, m.images.get(), m.world_anchor};
   // The official template re-reads the start, the goal and each view fed back (as the
   // imagination eval and the rollout do).
   auto reread = [&](std::vector<int> view, int times) { return reread_view(ctx, std::move(view), times); };

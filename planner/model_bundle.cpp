@@ -110,6 +110,11 @@ ModelBundle ModelBundle::load_folder(const fs::path& dir, const ModelLoadOptions
     b.step_length = j.value("step_length", 1.0);
     if (j.contains("step_strategy"))
       b.step_strategy = step_strategy_from(j.at("step_strategy").get<std::string>(), (dir / "uniwm.json").string() + ": field 'step_strategy'");
+    if (j.contains("world_anchor"))
+      b.world_anchor = world_anchor_from(j.at("world_anchor").get<std::string>(), (dir / "uniwm.json").string() + ": field 'world_anchor'");
+    if (b.world_anchor == WorldAnchor::StartView &&
+        (b.prompt_template != worldmodel::PromptTemplate::CompactPose || b.step_strategy != StepStrategy::Interleave))
+      throw Error((dir / "uniwm.json").string() + ": field 'world_anchor' start_view needs 'prompt_template' compact_pose and 'step_strategy' interleave");
     if (j.contains("decoding")) {
       const auto& d = j.at("decoding");
       worldmodel::reject_unknown_keys(d, {"stop_threshold", "bin_choice", "image_code_choice"}, (dir / "uniwm.json").string(), "decoding");
@@ -153,6 +158,7 @@ void ModelBundle::save(const fs::path& dir) const {
                             {"memory", memory.to_json()},
                             {"step_length", step_length},
                             {"step_strategy", to_string(step_strategy)},
+                            {"world_anchor", to_string(world_anchor)},
                             {"decoding",
                              {{"stop_threshold", decoding.stop_threshold},
                               {"bin_choice", worldmodel::to_string(decoding.bins)},

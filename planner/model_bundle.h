@@ -55,6 +55,8 @@ struct ModelBundle {
   worldmodel::DecodingSettings decoding;
   // step_strategy: how the model was trained to predict a step ("interleave" when absent).
   StepStrategy step_strategy = StepStrategy::Interleave;
+  // world_anchor: which view the image substep imagines from ("current_view" when absent).
+  WorldAnchor world_anchor = WorldAnchor::CurrentView;
   // The image substep's own decoding settings (the official model's); none: `decoding`.
   std::optional<worldmodel::DecodingSettings> image_decoding;
   // An adapter run unmerged on the (mapped) weights.

@@ -75,10 +75,13 @@ struct RolloutContext {
   // The official template needs it: its code re-reads every view through the tokenizer before
   // the view becomes the current one (ImageTokenizer::reencode).
   const worldmodel::ImageTokenizer* images = nullptr;
+  // Which view the image substep imagines from (the model's ModelBundle::world_anchor).
+  WorldAnchor world_anchor = WorldAnchor::CurrentView;
 };
 
 // The tokens the image substep continues from, for a move given as bins: the visualization
 // prompt (interleave), or the action prompt followed by the move's bin tokens (predict both).
+// A start-view anchored model's visualization prompt shows the start view as the current one.
 worldmodel::Prompt image_prompt(const RolloutContext& ctx, StepStrategy strategy, const worldmodel::PromptInputs& in,
                               std::span<const worldmodel::ActionBin> bins);
 

@@ -14,4 +14,16 @@ enum class StepStrategy { Interleave, PredictBoth };
 StepStrategy step_strategy_from(const std::string& name, const std::string& where);
 std::string to_string(StepStrategy strategy);
 
+// Which view the world-model substep imagines from. CurrentView (the paper): the current
+// observation, in open loop the view imagined the step before. StartView: the task's start view,
+// with the compact_pose template's current pose saying where the robot now stands, so each
+// imagined view is one prediction from a real view at the integrated pose rather than the last
+// of a chain. A deviation from the paper: open loop, a view imagined from an imagined view cannot
+// show a turn smaller than a code and so never accumulates one (docs/RESULTS.md, session 34).
+enum class WorldAnchor { CurrentView, StartView };
+
+// "current_view" | "start_view"; anything else throws naming `where`.
+WorldAnchor world_anchor_from(const std::string& name, const std::string& where);
+std::string to_string(WorldAnchor anchor);
+
 }  // namespace uniwm::planner

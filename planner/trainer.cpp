@@ -47,7 +47,7 @@ bool is_world_draw(double planner_share, int b) {
 TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
   if (!j.is_object()) throw Error(where + ": training config is not a JSON object");
   reject_unknown_keys(j, {"data", "test_fraction", "split_seed", "image_tokenizer", "tokenizer", "model", "prompt_template", "text_vocab",
-                          "steps", "batch", "optimizer", "loss", "augment", "distance", "planner_only", "roles", "step_strategy", "planner_outcome", "planner_outcome_at_goal", "world_target_at_goal", "lora",
+                          "steps", "batch", "optimizer", "loss", "augment", "distance", "planner_only", "roles", "step_strategy", "world_anchor", "planner_outcome", "planner_outcome_at_goal", "world_target_at_goal", "lora",
                           "init_from", "planner_share", "seed", "threads", "compute", "out", "checkpoint_every", "memory", "image_embeddings",
                           "image_pixel_map_lr"},
                       where);
@@ -108,6 +108,7 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
     c.planner_share = j.value("planner_share", c.planner_share);
     c.roles = j.value("roles", c.roles);
     if (j.contains("step_strategy")) c.step_strategy = step_strategy_from(j["step_strategy"].get<std::string>(), where + ": field 'step_strategy'");
+    if (j.contains("world_anchor")) c.world_anchor = world_anchor_from(j["world_anchor"].get<std::string>(), where + ": field 'world_anchor'");
     c.planner_outcome = j.value("planner_outcome", c.planner_outcome);
     c.planner_outcome_at_goal = j.value("planner_outcome_at_goal", c.planner_outcome_at_goal);
     c.world_target_at_goal = j.value("world_target_at_goal", c.world_target_at_goal);
@@ -164,7 +165,10 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
     throw Error(where + ": field 'image_pixel_map_lr' must be a finite number >= 0, got " + std::to_string(c.image_pixel_map_lr));
   if (c.image_pixel_map_lr > 0 && c.lora) throw Error(where + ": field 'image_pixel_map_lr' trains embed_tokens; it cannot go with 'lora'");
   if (c.lora && c.init_from.empty()) throw Error(where + ": LoRA training needs 'init_from' (a base model folder)");
-  parse_prompt_template(c.prompt_template);
+  const PromptTemplate t = parse_prompt_template(c.prompt_template);
+  if (c.world_anchor == WorldAnchor::StartView && (t != PromptTemplate::CompactPose || c.step_strategy != StepStrategy::Interleave))
+    throw Error(where + ": field 'world_anchor' start_view imagines from the start view at the current pose, which needs 'prompt_template' "
+                "compact_pose and 'step_strategy' interleave (got " + c.prompt_template + ", " + to_string(c.step_strategy) + ")");
   c.optimizer.total_steps = c.steps;
   return c;
 }
@@ -179,7 +183,7 @@ json TrainConfig::to_json() const {
                            {"weight_decay", optimizer.weight_decay}, {"clip_norm", optimizer.clip_norm},
                            {"warmup_steps", optimizer.warmup_steps}, {"min_lr_ratio", optimizer.min_lr_ratio}}},
             {"loss", {{"plan", loss.plan}, {"world", loss.world}, {"label_smoothing", loss.label_smoothing}, {"stop_decision", loss.stop_decision}, {"stop_vs_move", loss.stop_vs_move}, {"turn_sign", loss.turn_sign}, {"turn_threshold", loss.turn_threshold}, {"lateral_sign", loss.lateral_sign}, {"lateral_threshold", loss.lateral_threshold}, {"image_code_ce", loss.image_code_ce}, {"changed_code_weight", loss.changed_code_weight}, {"action_bin_sigma", loss.action_bin_sigma}}},
-            {"augment", augment.to_json()}, {"distance", distance}, {"planner_only", planner_only}, {"planner_share", planner_share}, {"roles", roles}, {"step_strategy", to_string(step_strategy)}, {"planner_outcome", planner_outcome}, {"planner_outcome_at_goal", planner_outcome_at_goal}, {"world_target_at_goal", world_target_at_goal}, {"init_from", init_from}, {"image_embeddings", image_embeddings}, {"image_pixel_map_lr", image_pixel_map_lr}, {"seed", seed},
+            {"augment", augment.to_json()}, {"distance", distance}, {"planner_only", planner_only}, {"planner_share", planner_share}, {"roles", roles}, {"step_strategy", to_string(step_strategy)}, {"world_anchor", to_string(world_anchor)}, {"planner_outcome", planner_outcome}, {"planner_outcome_at_goal", planner_outcome_at_goal}, {"world_target_at_goal", world_target_at_goal}, {"init_from", init_from}, {"image_embeddings", image_embeddings}, {"image_pixel_map_lr", image_pixel_map_lr}, {"seed", seed},
             {"threads", threads}, {"compute", worldmodel::to_string(compute)}, {"out", out}, {"checkpoint_every", checkpoint_every}, {"memory", memory.to_json()}};
   j["lora"] = lora ? json{{"rank", lora->rank}, {"alpha", lora->alpha}, {"adapt_o_proj", lora->adapt_o_proj}} : json(nullptr);
   return j;
@@ -207,12 +211,12 @@ std::string prompt_corpus(const std::vector<dataset::Episode>& episodes, PromptT
   return s;
 }
 
-// A fine-tune keeps its base model's prompt template, except that 'compact_pose' may take a
-// compact model on (the same words, another pose in the pose slot).
-void adopt_prompt_template(const TrainConfig& c, ModelBundle& bundle) {
+// A fine-tune or a resumed run keeps its base model's prompt template, except that
+// 'compact_pose' may take a compact model on (the same words, another pose in the pose slot).
+void adopt_prompt_template(const TrainConfig& c, ModelBundle& bundle, const std::string& base) {
   if (parse_prompt_template(c.prompt_template) != PromptTemplate::CompactPose || bundle.prompt_template == PromptTemplate::CompactPose) return;
   if (bundle.prompt_template != PromptTemplate::Compact)
-    throw Error("train: field 'prompt_template' is compact_pose, which fine-tunes a compact model only; 'init_from' " + c.init_from +
+    throw Error("train: field 'prompt_template' is compact_pose, which fine-tunes a compact model only; " + base +
                 " uses the " + to_string(bundle.prompt_template) + " template");
   bundle.prompt_template = PromptTemplate::CompactPose;
 }
@@ -393,9 +397,13 @@ TrainProgress train(const TrainConfig& c, const std::function<void(const TrainPr
                        : !c.init_from.empty() ? ModelBundle::load(c.init_from)
                                               : new_model(c, train_eps);
   if (resume && !anole) check_same_architecture(c, out);
-  if (!resume && !anole && !c.init_from.empty()) adopt_prompt_template(c, bundle);
+  if (!anole && (resume || !c.init_from.empty()))
+    adopt_prompt_template(c, bundle, resume ? "the resumed model " + out.string() : "'init_from' " + c.init_from);
   bundle.step_length = train_eps.front().step_length;
   bundle.step_strategy = c.step_strategy;
+  bundle.world_anchor = c.world_anchor;
+  if (bundle.world_anchor == WorldAnchor::StartView && bundle.prompt_template != PromptTemplate::CompactPose)
+    throw Error("train: field 'world_anchor' start_view needs a compact_pose model; this one uses the " + to_string(bundle.prompt_template) + " template");
   TrainingState st = training_state(c, bundle, resume, out, anole);
   if (st.finished) return TrainProgress{st.start_step, c.steps};
   ParameterSet& trained = st.trained(bundle);

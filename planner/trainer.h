@@ -47,6 +47,9 @@ struct TrainConfig {
   // interleave (UniWM: planner and world-model samples in turn) or predict_both (every sample
   // is a planner sample whose move is followed by the next observation's image tokens).
   StepStrategy step_strategy = StepStrategy::Interleave;
+  // Which view the world-model samples imagine from (step_strategy.h): current_view (the paper),
+  // or start_view, which needs prompt_template compact_pose and interleave. Saved with the model.
+  WorldAnchor world_anchor = WorldAnchor::CurrentView;
   // With interleave: each planner sample's move is also followed by the view it leads to, as in
   // predict both, while the world-model samples stay (a Stop, and a sample whose current view is
   // imagined, carry none). The rollout is unchanged.

@@ -93,6 +93,8 @@ TrainingSequence planner_sequence(const ModelBundle& m, CodeCache& codes, const 
 // `current`: the current view's codes, to weigh the codes that change (LossWeights::changed_code_weight).
 void append_image_target(TrainingSequence& seq, const ModelBundle& m, std::span<const int> codes,
                          const worldmodel::RowMatrix& distance, const LossWeights& w, std::span<const int> current = {});
+// The world-model sample: its visualization prompt (the current view replaced by `current`'s, or
+// by the start view for a start-view anchored model) and the next view as the target.
 TrainingSequence world_sequence(const ModelBundle& m, CodeCache& codes, const dataset::WorldModelSample& s,
                                 const worldmodel::RowMatrix& distance, const LossWeights& w, const CurrentOverride& current = {});
 

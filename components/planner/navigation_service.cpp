@@ -58,7 +58,7 @@ NavigationServer::Answer NavigationService::handle(const uniwm::msg::NavigationR
   record.step_length = scale;
   rc.on_step = [&](int t, const planner::RolloutStep& s) { system_.step_done(in.episode, t, s); };
   system_.episode_started(record);
-  const planner::RolloutContext ctx{bundle_.vocab, bundle_.text, bundle_.prompt_template, components_.tokenizer};
+  const planner::RolloutContext ctx{bundle_.vocab, bundle_.text, bundle_.prompt_template, components_.tokenizer, bundle_.world_anchor};
   const planner::RolloutResult r = planner::rollout(ctx, *components_.backbone, *components_.memory, in, rc);
   system_.episode_ended(record);
 

@@ -95,6 +95,52 @@ TEST_F(RolloutTest, CompactPosePromptsCarryThePoseDeadReckonedFromTheActionsTake
   EXPECT_GT(moved, 0) << "the sampled rollout should move before its last step";
 }
 
+// world_anchor start_view: every image substep's prompt shows the start view as its current
+// one, at the dead-reckoned pose, while each action prompt shows the view imagined the step before.
+TEST_F(RolloutTest, AStartViewAnchoredRolloutImaginesEveryViewFromTheStartAndActsOnTheImaginedOne) {
+  using worldmodel::PromptTemplate;
+  LocalBackbone local(*bundle_->model, bundle_->vocab, bundle_->images->tokens_per_image());
+  LocalMemoryStore local_store(bundle_->memory);
+  Recorder rec;
+  RecordingBackbone backbone(local, rec);
+  CodeCache codes(*bundle_->images);
+  RolloutConfig rc;
+  rc.max_steps = 4;
+  rc.memory_config = bundle_->memory;
+  rc.decoding.sampling.temperature = 1.0f;
+  rc.decoding.sampling.seed = 5;
+  const RolloutContext ctx{bundle_->vocab, bundle_->text, PromptTemplate::CompactPose, nullptr, WorldAnchor::StartView};
+  const RolloutInputs in = inputs(codes);
+  const auto r = rollout(ctx, backbone, local_store, in, rc);
+  // The current image is the last of a prompt's three.
+  auto current_view = [&](const std::vector<int>& tokens) {
+    const auto boi = std::find(tokens.rbegin(), tokens.rend(), bundle_->vocab.begin_image()).base();
+    std::vector<int> view;
+    for (auto it = boi; *it != bundle_->vocab.end_image(); ++it) view.push_back(bundle_->vocab.image_code(*it));
+    return view;
+  };
+  std::size_t images = 0, actions = 0;
+  for (std::size_t i = 0; i < rec.generated.size(); ++i) {
+    const auto seen = current_view(rec.prompts[i]);
+    if (rec.generated[i].rfind("image", 0) == 0) {
+      EXPECT_EQ(seen, in.start) << "image substep " << images;
+      ++images;
+    } else {
+      EXPECT_EQ(seen, actions == 0 ? in.start : r.steps[actions - 1].imagined) << "action substep " << actions;
+      ++actions;
+    }
+  }
+  EXPECT_EQ(actions, r.steps.size());
+  ASSERT_GE(images, 2u) << "the sampled rollout should move at least twice";
+  EXPECT_NE(r.steps[0].imagined, in.start) << "an untrained model sampled at temperature 1 imagines some other view";
+  // The current-view model's second image substep imagines from the first imagined view.
+  Recorder chained;
+  RecordingBackbone chained_backbone(local, chained);
+  const auto c = rollout(RolloutContext{bundle_->vocab, bundle_->text, PromptTemplate::CompactPose}, chained_backbone, local_store, in, rc);
+  for (std::size_t i = 0, k = 0; i < chained.generated.size(); ++i)
+    if (chained.generated[i].rfind("image", 0) == 0 && k++ == 1) EXPECT_EQ(current_view(chained.prompts[i]), c.steps[0].imagined);
+}
+
 // Every generate and extract of the local backbone, and how many prompt positions it reused.
 class ReuseWatcher final : public Backbone {
  public:

@@ -22,6 +22,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include "sim/generator.h"
 #include "worldmodel/error.h"
+#include "worldmodel/json_file.h"
 
 namespace uniwm::planner {
 namespace fs = std::filesystem;
@@ -140,6 +141,53 @@ TEST_F(TrainerTest, CompactPosePromptsShowTheCurrentPoseInTheStartsFrameAndAComp
   train(TrainConfig::from_json(fine, "pose-fine"));
   EXPECT_EQ(ModelBundle::load(dir_->path() / "pose-fine").prompt_template, PromptTemplate::CompactPose);
   EXPECT_EQ(ModelBundle::load(dir_->path() / "pose-base").prompt_template, PromptTemplate::Compact);
+}
+
+// world_anchor start_view: the world-model samples show the start view in the current view's
+// slot and the current pose in the pose slot; it needs compact_pose (refused otherwise, in the
+// config and in a model folder), and a resumed compact run can take both on.
+TEST_F(TrainerTest, AStartViewAnchoredWorldModelLearnsToImagineFromTheStartAtTheCurrentPose) {
+  using worldmodel::PromptTemplate;
+  auto wrong = config("anchor-wrong", 1);
+  wrong["world_anchor"] = "start_view";
+  test::expect_error_containing([&] { TrainConfig::from_json(wrong, "anchor.json"); }, {"anchor.json", "world_anchor", "compact_pose"});
+  wrong["world_anchor"] = "goal_view";
+  test::expect_error_containing([&] { TrainConfig::from_json(wrong, "anchor.json"); }, {"anchor.json", "world_anchor", "goal_view"});
+
+  // A compact run, resumed with more steps as compact_pose anchored at the start view.
+  train(TrainConfig::from_json(config("anchor", 1), "anchor"));
+  auto resumed = config("anchor", 2);
+  resumed["prompt_template"] = "compact_pose";
+  resumed["world_anchor"] = "start_view";
+  train(TrainConfig::from_json(resumed, "anchor"));
+  const ModelBundle m = ModelBundle::load(dir_->path() / "anchor");
+  EXPECT_EQ(m.prompt_template, PromptTemplate::CompactPose);
+  EXPECT_EQ(m.world_anchor, WorldAnchor::StartView);
+  EXPECT_EQ(worldmodel::read_json_file(dir_->path() / "anchor" / "uniwm.json", "settings").at("world_anchor"), "start_view");
+
+  const auto eps = dataset::load_episodes(dir_->path() / "park");
+  CodeCache codes(*m.images);
+  const auto sample = dataset::world_model_samples(eps[0])[3];
+  ASSERT_EQ(sample.current, 3);
+  const auto seq = world_sequence(m, codes, sample, worldmodel::codebook_distances(m.images->codebook(), false), LossWeights{});
+  auto in = prompt_inputs(codes, eps[0], sample.start, sample.goal, sample.current);
+  in.current = in.start;
+  const auto bins = m.vocab.actions().encode(std::vector<double>(sample.action.data(), sample.action.data() + 3));
+  const auto want = worldmodel::visualization_prompt(m.vocab, m.text, PromptTemplate::CompactPose, in, bins).tokens;
+  ASSERT_GT(seq.tokens.size(), want.size());
+  EXPECT_TRUE(std::equal(want.begin(), want.end(), seq.tokens.begin())) << "start view as the current one, the current pose shown";
+  const auto& next = codes.codes(eps[0].frames.at(sample.next));
+  for (std::size_t k = 0; k < next.size(); ++k) EXPECT_EQ(m.vocab.image_code(seq.tokens[want.size() + 1 + k]), next[k]);
+  ModelBundle chained = ModelBundle::load(dir_->path() / "anchor");
+  chained.world_anchor = WorldAnchor::CurrentView;
+  const auto unanchored = world_sequence(chained, codes, sample, worldmodel::codebook_distances(m.images->codebook(), false), LossWeights{});
+  EXPECT_FALSE(std::equal(want.begin(), want.end(), unanchored.tokens.begin())) << "the current-view model shows frame 3";
+
+  // A folder that says start_view with another template is refused, naming the field.
+  auto settings = worldmodel::read_json_file(dir_->path() / "anchor" / "uniwm.json", "settings");
+  settings["prompt_template"] = "compact";
+  worldmodel::write_json_file(dir_->path() / "anchor" / "uniwm.json", settings);
+  test::expect_error_containing([&] { ModelBundle::load(dir_->path() / "anchor"); }, {"uniwm.json", "world_anchor", "compact_pose"});
 }
 
 TEST_F(TrainerTest, PromptsHaveThePaperOrderAndTheCurrentSpan) {
