@@ -36,7 +36,8 @@ void serve_until_stopped(const std::string& node, Server& server, const std::str
   server.run(stop_requested());
   const auto c = server.counts();
   log_line(node, "stopped; requests answered " + std::to_string(c.served) + " (" + std::to_string(c.failed) + " with an error), dropped unanswered " +
-                     std::to_string(c.dropped) + ", answers with no reader to reach " + std::to_string(c.unreachable));
+                     std::to_string(c.dropped) + ", answers with no reader to reach " + std::to_string(c.unreachable) +
+                     " (" + std::to_string(c.delivered_late) + " delivered once it matched)");
 }
 
 }  // namespace uniwm::components

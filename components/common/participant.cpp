@@ -6,6 +6,8 @@
 #include <fastdds/dds/subscriber/qos/DataReaderQos.hpp>
 #include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
 #include <fastdds/rtps/transport/shared_mem/SharedMemTransportDescriptor.h>
+#include <fastrtps/attributes/LibrarySettingsAttributes.h>
+#include <fastrtps/xmlparser/XMLProfileManager.h>
 
 #include "components/common/raw_type.h"
 #include "components/common/shm_ports.h"
@@ -43,9 +45,23 @@ DomainParticipantQos builtin_qos(const ParticipantOptions& o) {
   return q;
 }
 
+// Builtin traffic (discovery, writer liveliness) between participants of one process goes through
+// the transports, not delivered in place. Fast DDS 2.9.1 delivers a participant's liveliness
+// assertion in place while holding its own PDP mutex, and the receiving participant's listener
+// takes that participant's PDP mutex: two participants asserting at once deadlock each other (an
+// ABBA), and so does whatever then deletes one of their endpoints (eProsima/Fast-DDS#1950, #3115).
+// Session 36 caught it in an in-process test, 1 hang in 60 runs. User data keeps in-place delivery.
+// A profiles file loaded afterwards may set library_settings of its own.
+void deliver_builtin_traffic_through_transports() {
+  eprosima::fastrtps::LibrarySettingsAttributes settings;
+  settings.intraprocess_delivery = eprosima::fastrtps::INTRAPROCESS_USER_DATA_ONLY;
+  eprosima::fastrtps::xmlparser::XMLProfileManager::library_settings(settings);
+}
+
 }  // namespace
 
 Participant::Participant(const ParticipantOptions& o) : name_(o.name) {
+  deliver_builtin_traffic_through_transports();
   auto* factory = DomainParticipantFactory::get_instance();
   DomainParticipantQos q;
   if (!o.profiles_file.empty() && factory->load_XML_profiles_file(o.profiles_file) != ReturnCode_t::RETCODE_OK)

@@ -316,6 +316,7 @@ class ServiceServer {
         if (!got) break;
         admit(std::move(*got));
       }
+      deliver_held();
       if (auto next = pick()) {
         serve(std::move(next->got), next->refusal);
         return true;
@@ -323,7 +324,10 @@ class ServiceServer {
       const auto now = std::chrono::steady_clock::now();
       if (now >= until) return false;
       // A request, or the blocks of one already waiting (checked again within a few ms).
-      const auto step = waiting_.empty() ? until - now : std::min<std::chrono::steady_clock::duration>(until - now, std::chrono::milliseconds(2));
+      // Held answers are looked at again every 10 ms.
+      const auto step = !waiting_.empty() ? std::min<std::chrono::steady_clock::duration>(until - now, std::chrono::milliseconds(2))
+                        : !held_.empty()  ? std::min<std::chrono::steady_clock::duration>(until - now, std::chrono::milliseconds(10))
+                                          : until - now;
       if (auto got = requests_.take(std::chrono::duration_cast<std::chrono::milliseconds>(step))) admit(std::move(*got));
     }
   }
@@ -353,10 +357,15 @@ class ServiceServer {
     std::uint64_t served = 0;   // answers sent, errors included
     std::uint64_t failed = 0;   // of which error answers
     std::uint64_t dropped = 0;  // requests left unanswered: their client had too many waiting or queued
-    std::uint64_t unreachable = 0;  // answers not written: their client had no matched reply reader
+    std::uint64_t unreachable = 0;  // answers not written when served: their client had no matched reply reader
+    std::uint64_t delivered_late = 0;  // of which written afterwards, once its reader matched
   };
   // May be read from any thread.
-  Counts counts() const { return {served_.load(), failed_.load(), dropped_.load() + requests_.dropped(), unreachable_.load()}; }
+  Counts counts() const {
+    return {served_.load(), failed_.load(), dropped_.load() + requests_.dropped(), unreachable_.load(), delivered_late_.load()};
+  }
+  // How long an answer waits for its client's reply reader to match (see hold).
+  static constexpr std::chrono::milliseconds kHeldFor{5000};
 
   std::function<void(const std::string&)> on_error;  // failed requests, at most limits().error_lines_per_second lines a second
 
@@ -477,11 +486,16 @@ class ServiceServer {
     // A client with no reply reader here cannot receive its answer (replies are volatile), and
     // writing it anyway makes every other client's reply reader take and discard it: a flood
     // from a participant that reads no replies would then load the valid clients. Its answer
-    // stays cached for a re-issue once its reader has matched.
+    // stays cached for a re-issue, and is held for its reader to match (hold).
     if (!replies_.may_reach(got.info.sample_identity.writer_guid().guidPrefix)) {
       ++unreachable_;
+      hold(got);
       return;
     }
+    write_answer(got, a);
+  }
+
+  void write_answer(const Received& got, const Answer& a) {
     try {
       for (const auto& b : a.blocks) kv_out_.write(b);
       eprosima::fastrtps::rtps::WriteParams wp;
@@ -490,6 +504,35 @@ class ServiceServer {
     } catch (const std::exception& e) {
       // The client re-issues the request and gets the cached answer; keep serving.
       report(std::string("reply not sent: ") + e.what());
+    }
+  }
+
+  // Discovery runs each way on its own: a client may see the server's endpoints, and send, before
+  // the server has matched the client's reply reader. Its answer (cached) is then held and written
+  // as soon as that reader matches, rather than when the client re-issues (resend_after, 5 s by
+  // default). Held for kHeldFor at most, as many per client and in all as may wait to be served:
+  // a participant that never reads replies only ever costs those entries.
+  void hold(const Received& got) {
+    const std::uint64_t client = client_of(got.info);
+    std::size_t mine = 0;
+    for (const auto& h : held_) mine += h.client == client;
+    if (mine >= limits_.waiting_per_client) held_.erase(std::find_if(held_.begin(), held_.end(), [&](const Held& h) { return h.client == client; }));
+    else if (held_.size() >= limits_.waiting) held_.pop_front();
+    held_.push_back({got, client, std::chrono::steady_clock::now() + kHeldFor});
+  }
+  void deliver_held() {
+    if (held_.empty()) return;
+    const auto now = std::chrono::steady_clock::now();
+    for (auto it = held_.begin(); it != held_.end();) {
+      if (replies_.may_reach(it->got.info.sample_identity.writer_guid().guidPrefix)) {
+        if (const Answer* cached = find(key(it->got))) {
+          write_answer(it->got, *cached);
+          ++delivered_late_;
+        }
+        it = held_.erase(it);
+      } else {
+        it = now >= it->until ? held_.erase(it) : std::next(it);
+      }
     }
   }
 
@@ -554,8 +597,14 @@ class ServiceServer {
   KvAssembler assembler_;
   std::list<Cached> cache_;      // oldest first
   std::list<Waiting> waiting_;  // in arrival order
+  struct Held {
+    Received got;
+    std::uint64_t client;
+    std::chrono::steady_clock::time_point until;
+  };
+  std::list<Held> held_;  // oldest first
   std::uint64_t last_client_ = 0;
-  std::atomic<std::uint64_t> served_{0}, failed_{0}, dropped_{0}, unreachable_{0};
+  std::atomic<std::uint64_t> served_{0}, failed_{0}, dropped_{0}, unreachable_{0}, delivered_late_{0};
   std::chrono::steady_clock::time_point log_window_{};
   int lines_in_window_ = 0;
   std::uint64_t unlogged_ = 0;

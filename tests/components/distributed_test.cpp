@@ -836,9 +836,47 @@ TEST_F(Distributed, AnswersGoOnlyToClientsThatReadReplies) {
   SmallRequest r = small_request(client);
   const auto got = client.call(r.rq, r.blocks, r.options);
   EXPECT_EQ(got.reply.error(), "layers 3");
-  EXPECT_EQ(server.counts().unreachable, flood);
+  // The valid client's answer may have been served before the server matched its reply reader,
+  // and then delivered once it did (AnAnswerServedBeforeItsClientsReplyReaderMatched...).
+  const auto counts = server.counts();
+  EXPECT_LE(counts.delivered_late, 1u);
+  EXPECT_EQ(counts.unreachable, flood + counts.delivered_late);
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   EXPECT_EQ(heard.load(), 1) << "the watcher heard the rogue's answers, or not the valid client's";
+}
+
+// Discovery runs each way on its own, so a client can send before the server has matched its
+// reply reader. The answer is then held and written once that reader matches, without the client
+// re-issuing: here a participant sends a request and opens its reply reader only after the
+// server has served it, and never sends again.
+TEST_F(Distributed, AnAnswerServedBeforeItsClientsReplyReaderMatchedIsDeliveredOnceItMatches) {
+  components::Participant participant(in_process_options(domain_, "test"));
+  MemoryServer server(participant, "uniwm/test", answer_with_layer_count);
+  const Serving serving(server);
+  components::Participant late(in_process_options(domain_, "late"));
+  components::Writer<uniwm::msg::MemoryRequestPubSubType> requests(late, "rq/uniwm/testRequest", components::Channel::Control);
+  ASSERT_TRUE(requests.wait_for_readers(1, std::chrono::seconds(20)));
+  uniwm::msg::MemoryRequest rq;
+  rq.request_id((std::uint64_t{0x1A7E} << 32) + 1);
+  requests.write(rq);
+  auto until = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  while (server.counts().served < 1 && std::chrono::steady_clock::now() < until) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  ASSERT_EQ(server.counts().served, 1u);
+  EXPECT_EQ(server.counts().unreachable, 1u) << "the request was answered before any reply reader existed";
+  EXPECT_EQ(server.counts().delivered_late, 0u);
+
+  std::atomic<int> heard{0};
+  std::atomic<std::uint64_t> answered{0};
+  components::Reader<uniwm::msg::MemoryReplyPubSubType> replies(late, "rr/uniwm/testReply", components::Channel::Control, [&](auto&& r) {
+    answered = r.sample.request_id();
+    ++heard;
+  });
+  until = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  while (heard.load() < 1 && std::chrono::steady_clock::now() < until) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  EXPECT_EQ(heard.load(), 1) << "the held answer never reached the reader that matched after it was served";
+  EXPECT_EQ(answered.load(), rq.request_id());
+  EXPECT_EQ(server.counts().delivered_late, 1u);
+  EXPECT_EQ(server.counts().served, 1u) << "delivered from the cache, not served again";
 }
 
 // `uniwm replay FILE --summary`: messages per topic, the total, and the cut of a cut file.
