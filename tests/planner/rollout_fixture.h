@@ -91,6 +91,16 @@ class RolloutTest : public ::testing::Test {
     in.start_pose = eps[0].poses.front();
     return in;
   }
+  // A rollout of the fixture model with its memory settings, sampled at temperature 1 (the
+  // untrained model decoded greedily would not move).
+  static RolloutConfig sampled_rollout(int steps) {
+    RolloutConfig rc;
+    rc.max_steps = steps;
+    rc.memory_config = bundle_->memory;
+    rc.decoding.sampling.temperature = 1.0f;
+    rc.decoding.sampling.seed = 5;
+    return rc;
+  }
   // A small evaluation of the fixture model on campus (every trajectory a test one): memory
   // none, open loop only, no imagination metrics.
   static EvalConfig quick_eval(const std::string& out, int episodes) {

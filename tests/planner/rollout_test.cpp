@@ -25,11 +25,7 @@ TEST_F(RolloutTest, FollowsAlgorithmOneStepForStep) {
   RecordingBackbone backbone(local, rec);
   RecordingStore store(local_store, rec);
   CodeCache codes(*bundle_->images);
-  RolloutConfig rc;
-  rc.max_steps = 3;
-  rc.memory_config = bundle_->memory;
-  rc.decoding.sampling.temperature = 1.0f;  // an untrained model: sample so that it moves
-  rc.decoding.sampling.seed = 5;
+  const RolloutConfig rc = sampled_rollout(3);
   const RolloutContext ctx{bundle_->vocab, bundle_->text, bundle_->prompt_template};
   const auto r = rollout(ctx, backbone, store, inputs(codes), rc);
   ASSERT_FALSE(r.steps.empty());
@@ -61,11 +57,7 @@ TEST_F(RolloutTest, CompactPosePromptsCarryThePoseDeadReckonedFromTheActionsTake
   Recorder rec;
   RecordingBackbone backbone(local, rec);
   CodeCache codes(*bundle_->images);
-  RolloutConfig rc;
-  rc.max_steps = 4;
-  rc.memory_config = bundle_->memory;
-  rc.decoding.sampling.temperature = 1.0f;
-  rc.decoding.sampling.seed = 5;
+  const RolloutConfig rc = sampled_rollout(4);
   const RolloutContext ctx{bundle_->vocab, bundle_->text, PromptTemplate::CompactPose};
   const RolloutInputs in = inputs(codes);
   const auto r = rollout(ctx, backbone, local_store, in, rc);
@@ -104,11 +96,7 @@ TEST_F(RolloutTest, AStartViewAnchoredRolloutImaginesEveryViewFromTheStartAndAct
   Recorder rec;
   RecordingBackbone backbone(local, rec);
   CodeCache codes(*bundle_->images);
-  RolloutConfig rc;
-  rc.max_steps = 4;
-  rc.memory_config = bundle_->memory;
-  rc.decoding.sampling.temperature = 1.0f;
-  rc.decoding.sampling.seed = 5;
+  const RolloutConfig rc = sampled_rollout(4);
   const RolloutContext ctx{bundle_->vocab, bundle_->text, PromptTemplate::CompactPose, nullptr, WorldAnchor::StartView};
   const RolloutInputs in = inputs(codes);
   const auto r = rollout(ctx, backbone, local_store, in, rc);
