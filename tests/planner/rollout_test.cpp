@@ -126,7 +126,9 @@ TEST_F(RolloutTest, AStartViewAnchoredRolloutImaginesEveryViewFromTheStartAndAct
   RecordingBackbone chained_backbone(local, chained);
   const auto c = rollout(RolloutContext{bundle_->vocab, bundle_->text, PromptTemplate::CompactPose}, chained_backbone, local_store, in, rc);
   for (std::size_t i = 0, k = 0; i < chained.generated.size(); ++i)
-    if (chained.generated[i].rfind("image", 0) == 0 && k++ == 1) EXPECT_EQ(current_view(chained.prompts[i]), c.steps[0].imagined);
+    if (chained.generated[i].rfind("image", 0) == 0 && k++ == 1) {
+      EXPECT_EQ(current_view(chained.prompts[i]), c.steps[0].imagined);
+    }
 }
 
 // Every generate and extract of the local backbone, and how many prompt positions it reused.
