@@ -79,7 +79,9 @@ TEST_F(RolloutTest, CompactPosePromptsCarryThePoseDeadReckonedFromTheActionsTake
     std::vector<int> ids;
     for (std::size_t k = after_view; k + 1 < tokens.size(); ++k) ids.push_back(bundle_->vocab.text_id(tokens[k]));
     EXPECT_EQ(bundle_->text.decode(ids), want) << "step " << t;
-    if (t == 0) EXPECT_EQ(want, "0.00 0.00 0.00");
+    if (t == 0) {
+      EXPECT_EQ(want, "0.00 0.00 0.00");
+    }
     moved += want != "0.00 0.00 0.00";
     ++t;
   }
