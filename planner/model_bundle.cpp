@@ -112,9 +112,7 @@ ModelBundle ModelBundle::load_folder(const fs::path& dir, const ModelLoadOptions
       b.step_strategy = step_strategy_from(j.at("step_strategy").get<std::string>(), (dir / "uniwm.json").string() + ": field 'step_strategy'");
     if (j.contains("world_anchor"))
       b.world_anchor = world_anchor_from(j.at("world_anchor").get<std::string>(), (dir / "uniwm.json").string() + ": field 'world_anchor'");
-    if (b.world_anchor == WorldAnchor::StartView &&
-        (b.prompt_template != worldmodel::PromptTemplate::CompactPose || b.step_strategy != StepStrategy::Interleave))
-      throw Error((dir / "uniwm.json").string() + ": field 'world_anchor' start_view needs 'prompt_template' compact_pose and 'step_strategy' interleave");
+    check_world_anchor(b.world_anchor, b.prompt_template, b.step_strategy, (dir / "uniwm.json").string());
     if (j.contains("decoding")) {
       const auto& d = j.at("decoding");
       worldmodel::reject_unknown_keys(d, {"stop_threshold", "bin_choice", "image_code_choice"}, (dir / "uniwm.json").string(), "decoding");

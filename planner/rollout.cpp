@@ -31,12 +31,8 @@ std::string memory_mode_name(MemoryMode m) {
 }
 
 Prompt image_prompt(const RolloutContext& ctx, StepStrategy strategy, const PromptInputs& in, std::span<const ActionBin> bins) {
-  if (strategy == StepStrategy::Interleave) {
-    if (ctx.world_anchor == WorldAnchor::CurrentView) return visualization_prompt(ctx.vocab, ctx.text, ctx.prompt_template, in, bins);
-    PromptInputs anchored = in;
-    anchored.current = in.start;
-    return visualization_prompt(ctx.vocab, ctx.text, ctx.prompt_template, anchored, bins);
-  }
+  if (strategy == StepStrategy::Interleave)
+    return visualization_prompt(ctx.vocab, ctx.text, ctx.prompt_template, world_model_inputs(in, ctx.world_anchor), bins);
   Prompt p = action_prompt(ctx.vocab, ctx.text, ctx.prompt_template, in);
   for (const ActionBin& b : bins) p.tokens.push_back(ctx.vocab.action_token(b));
   return p;

@@ -6,6 +6,8 @@
 // carry both targets.
 #include <string>
 
+#include "worldmodel/prompt.h"
+
 namespace uniwm::planner {
 
 enum class StepStrategy { Interleave, PredictBoth };
@@ -25,5 +27,9 @@ enum class WorldAnchor { CurrentView, StartView };
 // "current_view" | "start_view"; anything else throws naming `where`.
 WorldAnchor world_anchor_from(const std::string& name, const std::string& where);
 std::string to_string(WorldAnchor anchor);
+// Throws, naming `where`, for start_view without compact_pose and interleave.
+void check_world_anchor(WorldAnchor anchor, worldmodel::PromptTemplate t, StepStrategy strategy, const std::string& where);
+// The world-model substep's inputs: `in`, with the start view as the current one when anchored there.
+worldmodel::PromptInputs world_model_inputs(const worldmodel::PromptInputs& in, WorldAnchor anchor);
 
 }  // namespace uniwm::planner

@@ -165,10 +165,7 @@ TrainConfig TrainConfig::from_json(const json& j, const std::string& where) {
     throw Error(where + ": field 'image_pixel_map_lr' must be a finite number >= 0, got " + std::to_string(c.image_pixel_map_lr));
   if (c.image_pixel_map_lr > 0 && c.lora) throw Error(where + ": field 'image_pixel_map_lr' trains embed_tokens; it cannot go with 'lora'");
   if (c.lora && c.init_from.empty()) throw Error(where + ": LoRA training needs 'init_from' (a base model folder)");
-  const PromptTemplate t = parse_prompt_template(c.prompt_template);
-  if (c.world_anchor == WorldAnchor::StartView && (t != PromptTemplate::CompactPose || c.step_strategy != StepStrategy::Interleave))
-    throw Error(where + ": field 'world_anchor' start_view imagines from the start view at the current pose, which needs 'prompt_template' "
-                "compact_pose and 'step_strategy' interleave (got " + c.prompt_template + ", " + to_string(c.step_strategy) + ")");
+  check_world_anchor(c.world_anchor, parse_prompt_template(c.prompt_template), c.step_strategy, where);
   c.optimizer.total_steps = c.steps;
   return c;
 }
@@ -402,8 +399,7 @@ TrainProgress train(const TrainConfig& c, const std::function<void(const TrainPr
   bundle.step_length = train_eps.front().step_length;
   bundle.step_strategy = c.step_strategy;
   bundle.world_anchor = c.world_anchor;
-  if (bundle.world_anchor == WorldAnchor::StartView && bundle.prompt_template != PromptTemplate::CompactPose)
-    throw Error("train: field 'world_anchor' start_view needs a compact_pose model; this one uses the " + to_string(bundle.prompt_template) + " template");
+  check_world_anchor(bundle.world_anchor, bundle.prompt_template, bundle.step_strategy, "train: the model to train");
   TrainingState st = training_state(c, bundle, resume, out, anole);
   if (st.finished) return TrainProgress{st.start_step, c.steps};
   ParameterSet& trained = st.trained(bundle);

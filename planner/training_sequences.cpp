@@ -125,9 +125,7 @@ TrainingSequence world_sequence(const ModelBundle& m, CodeCache& codes, const da
   PromptInputs in = prompt_inputs(codes, *s.episode, s.start, s.goal, s.current);
   if (!current.codes.empty()) in.current = current.codes;
   if (current.pose) in.current_pose = current.pose;
-  // Anchored at the start view: the view to imagine is seen from the current pose (the prompt's
-  // pose slot), the one real view to imagine it from is the start.
-  if (m.world_anchor == WorldAnchor::StartView) in.current = in.start;
+  in = world_model_inputs(in, m.world_anchor);  // the same inputs as the rollout's image substep
   const auto bins = m.vocab.actions().encode(std::vector<double>(s.action.data(), s.action.data() + s.action.size()));
   TrainingSequence seq;
   seq.planner = false;
